@@ -1,0 +1,36 @@
+# The two set-up commands of the README. Each creates or reuses .venv, installs what it needs
+# (Debian packages through apt-get when missing; we run as root here), and then runs.
+VENV    := .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+APT_RUN := libllvm19
+APT_TEST:= libllvm19 prosody chromium
+
+.PHONY: demo test test-fast system-run system-test clean
+
+demo: system-run $(STAMP)
+	$(VENV)/bin/magarro demo
+
+test: system-test $(STAMP)
+	$(PY) -m pytest -q
+
+# The pure and in-process tests only (seconds), without the slow end-to-end ones.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test]"
+	touch $(STAMP)
+
+system-run:
+	@sh -c 'missing=""; for p in $(APT_RUN); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	  [ -z "$$missing" ] || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; }'
+
+system-test:
+	@sh -c 'missing=""; for p in $(APT_TEST); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	  [ -z "$$missing" ] || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; }'
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

@@ -1,0 +1,1 @@
+"""FIPA interaction protocols as pure state tables."""

@@ -1,0 +1,1 @@
+"""magarro.rules"""
