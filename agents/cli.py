@@ -10,6 +10,17 @@ import argparse
 import sys
 
 
+# Each module exposes `register(subparsers)`; a sub-command sets `run(args) -> int` as its default.
+# Registration must stay cheap: import Mitsuba, SPADE and friends inside `run`, not at module top.
+COMMAND_MODULES = (
+    "magarro.platform.launcher",        # up, demo (platform demonstration)
+    "magarro.platform.trace_commands",  # trace view | show | check
+    "magarro.render.commands",          # render --local
+    "magarro.rules.commands",           # rules check | export-fcl
+    "magarro.agents.commands",          # render (through the agents), agent
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="magarro", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -20,9 +31,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _command_modules():
-    """Each sub-command module exposes `register(subparsers)` that sets `run` as a default."""
     registered = []
-    for name in ("magarro.platform.commands", "magarro.render.commands", "magarro.agents.commands"):
+    for name in COMMAND_MODULES:
         try:
             module = __import__(name, fromlist=["register"])
         except ModuleNotFoundError as error:
