@@ -1,0 +1,360 @@
+"""XMPP servers the platform starts and stops itself: pyjabber (SPADE's embedded server) and Prosody.
+
+Why not `spade.run(..., embedded_xmpp_server=True)` (DESIGN section 3, measured here): it
+hard-codes localhost and ports 5222/5269/9090, keeps its database in memory (gone after the first
+client disconnects), exits 1 silently when a port is taken and leaves forked workers holding its
+ports after a SIGKILL. So this module:
+
+- runs pyjabber in a child process of its own session (process group), on uvloop (a TLS
+  handshake race hangs the stock loop under load), with a file database in a run folder, bound
+  to loopback only (pyjabber would also bind the machine's LAN address), with the HTTP upload and
+  admin servers (fixed port 9090) left out;
+- chooses free ports, or checks the one asked for, and says so clearly when it is taken;
+- waits until the server accepts connections, and reports the server's own last log lines when
+  it exits instead;
+- stops the whole process group (SIGTERM, then SIGKILL after a grace period).
+
+Prosody (Debian's package) is started the same way from a generated configuration: loopback,
+free port, in-band registration, no s2s, Nagle off, a self-signed certificate for the host.
+Never run `prosody --version`: it starts a server from the system configuration.
+
+The JID domain is the server's host name (`localhost`): pyjabber silently drops messages between
+processes whose domain differs from its `--host`.
+
+Trust: pyjabber does not check senders (a client may send as `ams@localhost`); Prosody stamps
+`from` with the authenticated full JID. The AMS and DF are only as safe as the server.
+
+Run as a script, this module is the pyjabber child: `python -m magarro.platform.xmpp_server ...`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+LOOPBACK = "127.0.0.1"
+DEFAULT_DOMAIN = "localhost"
+READY_FILE = "pyjabber.ready"
+START_TIMEOUT_S = 20.0
+STOP_GRACE_S = 3.0
+
+
+class ServerError(RuntimeError):
+    """An XMPP server that cannot be started, reached or used; the message is one clear line."""
+
+
+class PortInUse(ServerError):
+    pass
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class XmppEndpoint:
+    """Where agents connect: the JID domain (also the TCP host name) and the client port."""
+
+    domain: str
+    port: int
+    kind: str = "external"  # "pyjabber", "prosody" or "external"
+
+    def jid(self, name: str) -> str:
+        return f"{name}@{self.domain}"
+
+    def unique_jid(self, prefix: str) -> str:
+        """A JID never used before on this server (a reused JID after a restart loses messages)."""
+        return self.jid(f"{prefix}-{uuid.uuid4().hex[:10]}")
+
+    @staticmethod
+    def password_for(jid: str) -> str:
+        """The password the platform's own agents use on servers with in-band registration."""
+        return f"pw-{jid.split('@')[0]}"
+
+
+def free_port(host: str = LOOPBACK) -> int:
+    """A TCP port free on `host` right now (the kernel's choice)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((host, 0))
+        return sock.getsockname()[1]
+
+
+def check_port_free(port: int, host: str = LOOPBACK) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind((host, port))
+        except OSError as error:
+            raise PortInUse(f"port {port} on {host} is in use ({error.strerror}); "
+                            "choose another with --port, or 0 for a free one") from None
+
+
+def accepts_connections(host: str, port: int, timeout: float = 0.5) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def wait_until_answering(host: str, port: int, timeout: float = 5.0) -> None:
+    """Raise ServerError unless host:port accepts TCP connections within `timeout` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if accepts_connections(host, port):
+            return
+        time.sleep(0.05)
+    raise ServerError(f"the XMPP server at {host}:{port} does not answer "
+                      f"(no TCP connection within {timeout:g} s)")
+
+
+def _tail(path: Path, lines: int = 5) -> str:
+    try:
+        text = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(line.strip() for line in text[-lines:])
+
+
+class _ChildServer:
+    """A server process in its own session, stopped by process group."""
+
+    name = "server"
+
+    def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0):
+        self.run_dir = Path(run_dir).resolve()
+        self.domain = domain
+        self.requested_port = port
+        self.port = 0
+        self.process: subprocess.Popen | None = None
+        self.log_path = self.run_dir / f"{self.name}.log"
+
+    @property
+    def endpoint(self) -> XmppEndpoint:
+        if not self.port:
+            raise ServerError(f"{self.name} is not started")
+        return XmppEndpoint(domain=self.domain, port=self.port, kind=self.name)
+
+    def _choose_port(self) -> int:
+        if self.requested_port:
+            check_port_free(self.requested_port)
+            return self.requested_port
+        return free_port()
+
+    def _command(self) -> list[str]:
+        raise NotImplementedError
+
+    def _ready(self) -> bool:
+        return accepts_connections(LOOPBACK, self.port)
+
+    def start(self) -> XmppEndpoint:
+        if self.process is not None:
+            raise ServerError(f"{self.name} already started")
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.port = self._choose_port()
+        command = self._command()
+        log = open(self.log_path, "wb")
+        try:
+            self.process = subprocess.Popen(command, cwd=self.run_dir, stdout=log,
+                                            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                            start_new_session=True)
+        finally:
+            log.close()
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while time.monotonic() < deadline:
+            code = self.process.poll()
+            if code is not None:
+                self.process = None
+                self._kill_group_leftovers()
+                raise ServerError(f"{self.name} exited with status {code} while starting "
+                                  f"(port {self.port}): {_tail(self.log_path)}")
+            if self._ready():
+                return self.endpoint
+            time.sleep(0.05)
+        self.stop()
+        raise ServerError(f"{self.name} did not accept connections on port {self.port} within "
+                          f"{START_TIMEOUT_S:g} s; see {self.log_path}")
+
+    def _kill_group_leftovers(self) -> None:
+        pass
+
+    def stop(self) -> None:
+        """Stop the server and every process of its group within a few seconds."""
+        process, self.process = self.process, None
+        if process is None:
+            return
+        pgid = process.pid  # session leader: pgid == pid
+        try:
+            os.killpg(pgid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        try:
+            process.wait(timeout=STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            pass
+        # Forked workers may outlive the leader: the group goes, whatever is left of it.
+        try:
+            os.killpg(pgid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        try:
+            process.wait(timeout=STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            pass
+
+    def __enter__(self) -> XmppEndpoint:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+class EmbeddedServer(_ChildServer):
+    """pyjabber in a child process: file database and certificates in `run_dir`."""
+
+    name = "pyjabber"
+
+    def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0):
+        super().__init__(run_dir, domain=domain, port=port)
+        self.db_path = self.run_dir / "pyjabber.db"
+        self.s2s_port = 0
+
+    def _command(self) -> list[str]:
+        self.s2s_port = free_port()
+        (self.run_dir / READY_FILE).unlink(missing_ok=True)
+        self_signed_certificate(self.run_dir, self.domain)
+        return [sys.executable, "-m", "magarro.platform.xmpp_server",
+                "--domain", self.domain, "--client-port", str(self.port),
+                "--server-port", str(self.s2s_port), "--database", str(self.db_path),
+                "--certs", str(self.run_dir), "--ready-file", str(self.run_dir / READY_FILE)]
+
+    def _ready(self) -> bool:
+        return (self.run_dir / READY_FILE).exists()
+
+
+class ProsodyServer(_ChildServer):
+    """Debian's Prosody from a generated configuration in `run_dir`."""
+
+    name = "prosody"
+
+    @staticmethod
+    def available() -> bool:
+        return shutil.which("prosody") is not None and shutil.which("openssl") is not None
+
+    def _command(self) -> list[str]:
+        if not self.available():
+            raise ServerError("prosody (and openssl) not found: apt-get install prosody")
+        data = self.run_dir / "prosody-data"
+        data.mkdir(exist_ok=True)
+        key, cert = self_signed_certificate(self.run_dir, self.domain)
+        config = self.run_dir / "prosody.cfg.lua"
+        config.write_text(prosody_config(domain=self.domain, port=self.port, data_path=data,
+                                         key=key, cert=cert, log_path=self.log_path))
+        return ["prosody", "-F", "--config", str(config)]
+
+
+def self_signed_certificate(folder: Path, domain: str) -> tuple[Path, Path]:
+    """(key, certificate) for `domain` in `folder`, made with openssl unless already there.
+
+    Named as pyjabber looks for them (`{domain}_key.pem`, `{domain}_cert.pem`)."""
+    key, cert = folder / f"{domain}_key.pem", folder / f"{domain}_cert.pem"
+    if key.exists() and cert.exists():
+        return key, cert
+    if shutil.which("openssl") is None:
+        raise ServerError("openssl not found: apt-get install openssl")
+    result = subprocess.run(
+        ["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
+         "-nodes", "-days", "3650", "-subj", f"/CN={domain}",
+         "-addext", f"subjectAltName=DNS:{domain}", "-keyout", str(key), "-out", str(cert)],
+        capture_output=True, text=True)
+    if result.returncode != 0:
+        raise ServerError(f"openssl could not make a certificate: {result.stderr.strip()}")
+    return key, cert
+
+
+def prosody_config(*, domain: str, port: int, data_path: Path, key: Path, cert: Path,
+                   log_path: Path) -> str:
+    """A Prosody 0.12 configuration for one loopback test server."""
+    return f"""-- generated by magarro.platform.xmpp_server
+run_as_root = true
+pidfile = "{data_path}/prosody.pid"
+data_path = "{data_path}"
+interfaces = {{ "127.0.0.1" }}
+local_interfaces = {{ "127.0.0.1" }}
+c2s_ports = {{ {port} }}
+c2s_direct_tls_ports = {{ }}
+s2s_ports = {{ }}
+http_ports = {{ }}
+https_ports = {{ }}
+component_ports = {{ }}
+network_settings = {{ nagle = false }}
+modules_enabled = {{ "roster", "saslauth", "tls", "disco", "ping", "register", "presence", "posix" }}
+modules_disabled = {{ "s2s", "offline", "c2s_limits" }}
+allow_registration = true
+authentication = "internal_hashed"
+storage = "internal"
+c2s_require_encryption = false
+log = {{ info = "{log_path}" }}
+VirtualHost "{domain}"
+    ssl = {{ key = "{key}", certificate = "{cert}" }}
+"""
+
+
+# ------------------------------------------------------------------------------------------------
+# The pyjabber child process.
+
+def _serve_pyjabber(args: argparse.Namespace) -> int:
+    import asyncio
+
+    import uvloop
+    from loguru import logger
+    from pyjabber.server import Server
+    from pyjabber.server_parameters import Parameters
+
+    logger.remove()
+    logger.add(sys.stderr, level="WARNING",
+               format="{time:HH:mm:ss.SSS} pyjabber {level}: {message}")
+    plugins = [p for p in Parameters().plugins if p != "urn:xmpp:http:upload:0"]
+    items = {k: v for k, v in Parameters().items.items() if k != "upload.$"}
+    params = Parameters(host=args.domain, client_port=args.client_port,
+                        server_port=args.server_port, database_path=args.database,
+                        cert_path=args.certs, message_persistence=False,
+                        plugins=plugins, items=items)
+    server = Server(params)
+    server._public_ip = None  # loopback only: pyjabber also binds the LAN address otherwise
+
+    async def main() -> None:
+        serving = asyncio.ensure_future(server.start())
+        ready = asyncio.ensure_future(server.ready.wait())
+        done, _ = await asyncio.wait({serving, ready}, return_when=asyncio.FIRST_COMPLETED)
+        if ready in done:
+            Path(args.ready_file).write_text(str(os.getpid()))
+            await serving
+        else:
+            ready.cancel()
+            serving.result()
+
+    try:
+        uvloop.run(main())
+    except SystemExit as error:
+        return int(error.code or 0)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="pyjabber child of magarro.platform")
+    parser.add_argument("--domain", default=DEFAULT_DOMAIN)
+    parser.add_argument("--client-port", type=int, required=True)
+    parser.add_argument("--server-port", type=int, required=True)
+    parser.add_argument("--database", required=True)
+    parser.add_argument("--certs", required=True)
+    parser.add_argument("--ready-file", required=True)
+    return _serve_pyjabber(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
