@@ -1,0 +1,159 @@
+"""The `magarro-blackboard` ontology: reads and writes of the shared Blackboard (paper, "Blackboard
+service").
+
+A Blackboard row holds the paper's seven fields, IdWork, IdTask, Size, Complexity, T_est, T_real
+and Agent, plus what the workflow needs: the task's state (open, assigned, done, failed), how
+many times it was assigned, and the tile result of a finished task (so a restarted Master finds
+finished work and composes it without rendering it again). Schema and examples:
+docs/ontology-blackboard.md.
+
+| conversation | performative: term |
+|---|---|
+| reads, fipa-query | query-ref: `bb-query`; inform: `bb-rows` |
+| writes, fipa-request | request: `bb-create-work`, `bb-write-estimate`, `bb-assign`, `bb-write-real`, `bb-release`; inform: `bb-rows` (the rows as written); failure: `bb-error` |
+
+The writer is the message's sender, never a field of the content: only the agent assigned to a
+task may write its T_real (`bb-write-real`), only the Master creates works, assigns and releases.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated
+
+from msgspec import Meta
+
+from magarro.ontology.language import Ontology, Term, register_ontology
+from magarro.ontology.rendering import MAX_TASKS, Id, Seconds, Text, TileResult
+
+ONTOLOGY_NAME = "magarro-blackboard"
+
+Size = Annotated[int, Meta(ge=1, le=1 << 32)]
+Complexity = Annotated[float, Meta(ge=0, le=1)]
+Agent = Annotated[str, Meta(min_length=1, max_length=3071)]  # a JID
+
+
+class TaskState(StrEnum):
+    OPEN = "open"            # waiting for an auction
+    ASSIGNED = "assigned"    # awarded to `agent`, not finished yet
+    DONE = "done"            # T_real written by the assigned agent
+    FAILED = "failed"        # given up: the work failed
+
+
+class Order(StrEnum):
+    ID_TASK = "id-task"
+    COMPLEXITY_DESC = "complexity-desc"   # most complex first, then by task id
+
+
+class BbErrorReason(StrEnum):
+    UNKNOWN_WORK = "unknown-work"
+    UNKNOWN_TASK = "unknown-task"
+    UNAUTHORISED = "unauthorised"    # e.g. T_real from an agent the task is not assigned to
+    WRONG_STATE = "wrong-state"      # e.g. assigning a task that is done
+    CONFLICT = "conflict"            # a work created again with different tasks
+    INTERNAL_ERROR = "internal-error"
+
+
+class _Value(Term, omit_defaults=True, kw_only=True):
+    """Terms of this ontology leave out defaults on the wire; `kw_only` is repeated per class
+    because msgspec does not inherit it."""
+
+
+class BbTask(_Value, tag="bb-task", kw_only=True):
+    id_task: Id
+    size: Size
+    complexity: Complexity
+
+
+class BbRow(_Value, tag="bb-row", kw_only=True):
+    id_work: Id
+    id_task: Id
+    size: Size
+    complexity: Complexity
+    t_est: Seconds | None = None
+    t_real: Seconds | None = None
+    agent: Agent | None = None
+    state: TaskState = TaskState.OPEN
+    attempts: Annotated[int, Meta(ge=0)] = 0
+    result: TileResult | None = None
+
+
+class BbQuery(_Value, tag="bb-query", kw_only=True):
+    """Rows of one work, optionally one task or one state, in an order, at most `limit`.
+
+    By work: `{id-work}`; by task: `{id-work, id-task}`; open tasks by complexity:
+    `{id-work, state: "open", order: "complexity-desc"}`.
+    """
+
+    id_work: Id
+    id_task: Id | None = None
+    state: TaskState | None = None
+    order: Order = Order.ID_TASK
+    limit: Annotated[int, Meta(ge=1, le=MAX_TASKS)] | None = None
+    offset: Annotated[int, Meta(ge=0)] = 0
+    with_results: bool = False  # include each done row's tile result (about 1 KB a row)
+
+
+class BbRows(_Value, tag="bb-rows", kw_only=True):
+    """Rows that matched, from `offset`. An ACL content is bounded (64 KiB), so the Blackboard
+    answers a page; `next_offset` is where the next page starts, None after the last."""
+
+    rows: tuple[BbRow, ...] = ()
+    total: Annotated[int, Meta(ge=0)] = 0
+    next_offset: Annotated[int, Meta(ge=0)] | None = None
+
+
+class BbCreateWork(_Value, tag="bb-create-work", kw_only=True):
+    """Master: the work's tasks, all open. Creating the same work again with the same tasks is a
+    no-op that answers its current rows (a restarted Master); with other tasks it is a conflict."""
+
+    id_work: Id
+    tasks: Annotated[tuple[BbTask, ...], Meta(min_length=1, max_length=MAX_TASKS)]
+
+
+class BbWriteEstimate(_Value, tag="bb-write-estimate", kw_only=True):
+    """A render agent's profiled T_est for a task that is not finished."""
+
+    id_work: Id
+    id_task: Id
+    t_est: Seconds
+
+
+class BbAssign(_Value, tag="bb-assign", kw_only=True):
+    """Master: the task is awarded to `agent` (open -> assigned; attempts + 1)."""
+
+    id_work: Id
+    id_task: Id
+    agent: Agent
+
+
+class BbWriteReal(_Value, tag="bb-write-real", kw_only=True):
+    """The assigned agent: the task is finished in `t_real` seconds (assigned -> done)."""
+
+    id_work: Id
+    id_task: Id
+    t_real: Seconds
+    result: TileResult | None = None
+
+
+class BbRelease(_Value, tag="bb-release", kw_only=True):
+    """Master: the assigned agent failed, timed out or vanished: the task goes back to open for
+    a new auction, or to failed when `give_up` (the work is given up)."""
+
+    id_work: Id
+    id_task: Id
+    reason: Text = ""
+    give_up: bool = False
+
+
+class BbError(_Value, tag="bb-error", kw_only=True):
+    reason: BbErrorReason
+    detail: Text = ""
+
+
+Content = (BbQuery | BbRows | BbCreateWork | BbWriteEstimate | BbAssign | BbWriteReal | BbRelease
+           | BbError)
+
+BLACKBOARD = register_ontology(Ontology(
+    ONTOLOGY_NAME, BbQuery, BbRows, BbCreateWork, BbWriteEstimate, BbAssign, BbWriteReal,
+    BbRelease, BbError, BbRow, BbTask))

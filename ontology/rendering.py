@@ -1,0 +1,326 @@
+"""The `magarro-rendering` ontology: works, tasks, auctions, tiles and blobs of MAgarRO.
+
+Terms are JSON objects of the platform's content language (`magarro.ontology.language`), tagged by
+`"@type"` in kebab-case, with kebab-case fields; the schema, with the performative each term
+travels in, is docs/ontology-rendering.md. In brief:
+
+| conversation | performative: term |
+|---|---|
+| user -> Master, fipa-request | request: `work-request`; inform: `work-result`; failure: `work-failed` |
+| Master -> render agents | inform: `work-announcement` (scene, image size, task outlines) |
+| Master <-> render agents, fipa-contract-net | cfp: `call-for-bids`; propose: `bid`; accept-proposal: `render-task`; reject-proposal: `bid-rejected`; inform: `tile-result`; failure: `task-failed` |
+| anyone -> Model Repository, fipa-query | query-ref: `repository-query`; inform: `repository-info` |
+| Model Repository -> subscribers | inform: `blob-stored` |
+
+Large payloads (scenes, tiles, images, reports) never travel in ACL: a `blob-ref` names them by
+URL, SHA-256 and size, and the receiver checks the digest of what it fetched.
+
+Every `tile-result` and `task-failed` carries a `tile-spec`: everything needed to render that
+tile again (scene digest, image size, rectangle, band, samples, depth, seed, variant).
+
+Ranges are checked on decode (a value out of range is a `ContentError` naming the field); terms
+built in Python are checked by `check(term)`, which encodes and decodes them once.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated
+
+from msgspec import Meta
+
+from magarro.ontology.language import Ontology, Term, register_ontology
+
+ONTOLOGY_NAME = "magarro-rendering"
+
+Sha256 = Annotated[str, Meta(pattern=r"^[0-9a-f]{64}$")]
+Url = Annotated[str, Meta(pattern=r"^https?://[^\s]+$", max_length=2048)]
+Id = Annotated[str, Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$")]
+Pixels = Annotated[int, Meta(ge=0, le=65_536)]
+Extent = Annotated[int, Meta(ge=1, le=65_536)]
+Bytes = Annotated[int, Meta(ge=0, le=1 << 40)]
+Samples = Annotated[int, Meta(ge=1, le=1 << 20)]
+Depth = Annotated[int, Meta(ge=-1, le=1024)]     # Mitsuba's max_depth; -1 is unbounded
+Seed = Annotated[int, Meta(ge=0, le=2**32 - 1)]  # Mitsuba seeds are 32-bit
+Seconds = Annotated[float, Meta(gt=0, le=1e7)]
+Unit = Annotated[float, Meta(ge=0, le=1)]        # normalised complexity, neighbour difference
+Variant = Annotated[str, Meta(pattern=r"^(scalar|llvm|cuda)_[a-z_]+$")]
+Text = Annotated[str, Meta(max_length=4096)]
+MAX_TASKS = 256  # a work of 256 tasks announces in about 46 KB, under the 64 KiB ACL limit
+
+
+class Level(StrEnum):
+    """The linguistic labels of the fuzzy variables (and of the user's optimisation level)."""
+
+    VS = "VS"
+    S = "S"
+    N = "N"
+    B = "B"
+    VB = "VB"
+
+
+class _Value(Term, omit_defaults=True, kw_only=True):
+    """Terms of this ontology leave out fields at their default value on the wire. msgspec does
+    not inherit `kw_only`: each term class repeats it, so no term takes positional arguments."""
+
+
+class BlobRef(_Value, tag="blob-ref", kw_only=True):
+    """A blob in the Model Repository: fetch `url`, check `size` bytes hashing to `sha256`."""
+
+    url: Url
+    sha256: Sha256
+    size: Bytes
+
+
+class Rectangle(_Value, tag="rectangle", kw_only=True):
+    """Pixels [x, x + width) x [y, y + height) of the image; y grows downwards."""
+
+    x: Pixels
+    y: Pixels
+    width: Extent
+    height: Extent
+
+    @property
+    def size(self) -> int:
+        """The paper's Size: the number of pixels."""
+        return self.width * self.height
+
+    def fits(self, width: int, height: int) -> bool:
+        return self.x + self.width <= width and self.y + self.height <= height
+
+    def grown(self, band: int, width: int, height: int) -> Rectangle:
+        """This rectangle grown by `band` pixels on every side, clipped to the image."""
+        x0, y0 = max(0, self.x - band), max(0, self.y - band)
+        x1 = min(width, self.x + self.width + band)
+        y1 = min(height, self.y + self.height + band)
+        return Rectangle(x=x0, y=y0, width=x1 - x0, height=y1 - y0)
+
+
+def _check_fits(rect: Rectangle, width: int, height: int, what: str) -> None:
+    if not rect.fits(width, height):
+        raise ValueError(f"{what} {rect.x},{rect.y} {rect.width}x{rect.height} lies outside the "
+                         f"{width}x{height} image")
+
+
+class TileSpec(_Value, tag="tile-spec", kw_only=True):
+    """Everything needed to render one tile again, bit for bit on the same variant."""
+
+    scene_sha256: Sha256
+    image_width: Extent
+    image_height: Extent
+    rect: Rectangle          # the task's own rectangle
+    band: Pixels = 0         # interpolation band: the tile rendered is `rect` grown by it
+    spp: Samples
+    max_depth: Depth
+    seed: Seed
+    variant: Variant
+
+    def __post_init__(self) -> None:
+        _check_fits(self.rect, self.image_width, self.image_height, "rectangle")
+
+    @property
+    def tile(self) -> Rectangle:
+        """The film crop actually rendered."""
+        return self.rect.grown(self.band, self.image_width, self.image_height)
+
+    def describe(self) -> str:
+        r, t = self.rect, self.tile
+        return (f"scene {self.scene_sha256[:12]} image {self.image_width}x{self.image_height} "
+                f"rect {r.x},{r.y} {r.width}x{r.height} band {self.band} (crop {t.x},{t.y} "
+                f"{t.width}x{t.height}) spp {self.spp} max_depth {self.max_depth} "
+                f"seed {self.seed} variant {self.variant}")
+
+
+class TaskOutline(_Value, tag="task-outline", kw_only=True):
+    """One task as the Analyst made it: what the fuzzy rules read (C, Nd, S)."""
+
+    task_id: Id
+    rect: Rectangle
+    complexity: Unit
+    neighbour_difference: Unit = 0.0
+
+
+class WorkRequest(_Value, tag="work-request", kw_only=True):
+    """The user's request to the Master: render `scene` (already in the Repository)."""
+
+    work_id: Id
+    scene: BlobRef
+    scene_name: Text = ""
+    level: Annotated[int, Meta(ge=1, le=3)] = 1
+    optimisation: Level = Level.VS
+    spp: Samples | None = None          # None: the scene's own (unoptimised) settings
+    max_depth: Depth | None = None
+    reference: BlobRef | None = None     # an image to report the error against
+    variant: Variant | None = None       # None: each agent's default
+
+
+class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
+    """Master -> render agents: a new work to fetch and profile (workflow step 4)."""
+
+    work_id: Id
+    scene: BlobRef
+    image_width: Extent
+    image_height: Extent
+    baseline_spp: Samples
+    baseline_max_depth: Depth
+    optimisation: Level
+    tasks: Annotated[tuple[TaskOutline, ...], Meta(max_length=MAX_TASKS)]
+
+    def __post_init__(self) -> None:
+        for task in self.tasks:
+            _check_fits(task.rect, self.image_width, self.image_height, f"task {task.task_id}")
+
+
+class OpenTask(_Value, tag="open-task", kw_only=True):
+    task_id: Id
+    complexity: Unit
+    t_est: Seconds | None = None        # from the Blackboard, when profiled
+
+
+class CallForBids(_Value, tag="call-for-bids", kw_only=True):
+    """The CFP of one auction round: the open tasks of a work."""
+
+    work_id: Id
+    tasks: Annotated[tuple[OpenTask, ...], Meta(max_length=MAX_TASKS)]
+
+
+class BidChoice(_Value, tag="bid-choice", kw_only=True):
+    task_id: Id
+    t_est: Seconds | None = None        # this agent's estimate for the task
+
+
+class Bid(_Value, tag="bid", kw_only=True):
+    """A render agent's proposal: the tasks it would take, most complex first. The bidder is
+    the message's sender."""
+
+    work_id: Id
+    choices: Annotated[tuple[BidChoice, ...], Meta(min_length=1, max_length=MAX_TASKS)]
+    capacity: Annotated[int, Meta(ge=1, le=64)] = 1
+
+
+class RenderTask(_Value, tag="render-task", kw_only=True):
+    """The task awarded (accept-proposal): what the agent needs to choose Rl, Ls, Ibs and render.
+
+    `baseline_spp` and `baseline_max_depth` are the unoptimised settings; the agent's rules
+    lower them (and choose the band) according to C, Nd, S and the user's optimisation level.
+    """
+
+    work_id: Id
+    task_id: Id
+    scene: BlobRef
+    image_width: Extent
+    image_height: Extent
+    rect: Rectangle
+    complexity: Unit
+    neighbour_difference: Unit = 0.0
+    baseline_spp: Samples
+    baseline_max_depth: Depth
+    optimisation: Level
+    seed: Seed
+    variant: Variant | None = None
+
+    def __post_init__(self) -> None:
+        _check_fits(self.rect, self.image_width, self.image_height, f"task {self.task_id}")
+
+
+class BidRejected(_Value, tag="bid-rejected", kw_only=True):
+    work_id: Id
+    reason: Text                         # outbid, excluded, failed-before, no-open-task
+
+
+class TileResult(_Value, tag="tile-result", kw_only=True):
+    """A rendered tile (inform): float32 linear RGB of `spec.tile`, stored as a blob."""
+
+    work_id: Id
+    task_id: Id
+    spec: TileSpec
+    tile: BlobRef
+    t_real: Seconds
+    t_est: Seconds | None = None
+    rl: Level | None = None              # the labels the agent's rules chose
+    ls: Level | None = None
+    ibs: Level | None = None
+    nonfinite_pixels: Annotated[int, Meta(ge=0)] = 0
+
+
+class FailureKind(StrEnum):
+    SCENE_UNAVAILABLE = "scene-unavailable"   # the Repository did not deliver it
+    DIGEST_MISMATCH = "digest-mismatch"       # what was fetched is not what was named
+    RENDER_ERROR = "render-error"             # Mitsuba raised
+    NONFINITE_PIXELS = "nonfinite-pixels"     # NaN or Inf in the tile
+    STORE_FAILED = "store-failed"             # the tile could not be stored
+    CANCELLED = "cancelled"
+    INTERNAL_ERROR = "internal-error"
+
+
+class TaskFailed(_Value, tag="task-failed", kw_only=True):
+    """A task the agent could not finish (failure), with what it takes to reproduce it."""
+
+    work_id: Id
+    task_id: Id
+    spec: TileSpec
+    kind: FailureKind
+    detail: Text = ""
+
+
+class WorkResult(_Value, tag="work-result", kw_only=True):
+    """The finished work (inform to the user)."""
+
+    work_id: Id
+    image_exr: BlobRef
+    image_png: BlobRef
+    report: BlobRef
+    seconds: Seconds
+
+
+class WorkFailed(_Value, tag="work-failed", kw_only=True):
+    """A work given up (failure to the user): why, and the failures that decided it."""
+
+    work_id: Id
+    reason: Text
+    task_id: Id | None = None
+    failures: Annotated[tuple[TaskFailed, ...], Meta(max_length=16)] = ()
+
+
+class RepositoryQuery(_Value, tag="repository-query", kw_only=True):
+    """Where is the Model Repository's HTTP server? (query-ref)"""
+
+
+class RepositoryInfo(_Value, tag="repository-info", kw_only=True):
+    """The answer: PUT /blobs/<sha256> or POST /blobs under `base_url`, GET /blobs/<sha256>."""
+
+    base_url: Url
+    max_blob_bytes: Bytes
+
+
+class BlobKind(StrEnum):
+    SCENE = "scene"
+    TILE = "tile"
+    IMAGE = "image"
+    REPORT = "report"
+    OTHER = "other"
+
+
+class BlobStored(_Value, tag="blob-stored", kw_only=True):
+    """A blob now held by the Repository (inform; also sent by the uploader as a claim)."""
+
+    ref: BlobRef
+    kind: BlobKind = BlobKind.OTHER
+    work_id: Id | None = None
+
+
+Content = (WorkRequest | WorkAnnouncement | CallForBids | Bid | RenderTask | BidRejected
+           | TileResult | TaskFailed | WorkResult | WorkFailed | RepositoryQuery | RepositoryInfo
+           | BlobStored)
+
+RENDERING = register_ontology(Ontology(
+    ONTOLOGY_NAME, WorkRequest, WorkAnnouncement, CallForBids, Bid, RenderTask, BidRejected,
+    TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo, BlobStored,
+    BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice))
+
+
+def check(term):
+    """`term` itself if it satisfies every range of the schema; ContentError naming the field
+    otherwise (msgspec checks ranges only when decoding)."""
+    RENDERING.decode(RENDERING.encode(term))
+    return term
