@@ -1,0 +1,139 @@
+"""The importance map: a grey-scale image whose value predicts what each pixel costs to render.
+
+How it is made (DESIGN section 6, measured here): counting bounces is nearly free but correlates
+only 0.65-0.72 with measured tile cost (it misses a dense mesh's intersection cost), while timing
+renders at about 1-2% of the samples predicts it closely. So the map is a *timed* pass: the image
+is cut into blocks, each block rendered as a film crop at a few samples and timed (after a warm-up
+render that absorbs kernel compilation), the fixed cost of a render call subtracted. Whatever
+makes a pixel expensive (path length, glass, mirrors, caustics, a dense BVH) shows in its time.
+One camera ray per pixel of a coarse grid also marks background and specular pixels, so a
+partition can say where depth or samples are not needed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from magarro.render.rect import Rect
+from magarro.render.scene import LoadedScene
+
+
+@dataclass(frozen=True, eq=False)
+class ImportanceMap:
+    """Predicted render cost per pixel, full resolution.
+
+    `cost[y, x]`: predicted seconds for that pixel at `baseline_spp` samples (excluding the fixed
+    cost per render call, `call_seconds`). `background`/`delta`: per-pixel masks (camera ray
+    misses / hits a mirror or glass). `seconds`: what making the map took.
+    """
+
+    cost: np.ndarray
+    background: np.ndarray
+    delta: np.ndarray
+    block: int
+    spp: int
+    baseline_spp: int
+    call_seconds: float
+    seconds: float
+
+    @property
+    def width(self) -> int:
+        return int(self.cost.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.cost.shape[0])
+
+    def predicted_seconds(self, rect: Rect, *, spp: int | None = None) -> float:
+        """Predicted time of rendering `rect` at `spp` samples (default: the baseline)."""
+        work = float(self.cost[rect.slices].sum())
+        return self.call_seconds + work * (spp or self.baseline_spp) / self.baseline_spp
+
+    def grey(self) -> np.ndarray:
+        """The map as an 8-bit grey image: dark is cheap, white expensive (log scale)."""
+        positive = self.cost[self.cost > 0]
+        if positive.size == 0:
+            return np.zeros(self.cost.shape, dtype=np.uint8)
+        low, high = float(positive.min()), float(positive.max())
+        if high <= low * (1 + 1e-9):
+            return np.full(self.cost.shape, 128, dtype=np.uint8)
+        scaled = (np.log(np.maximum(self.cost, low)) - math.log(low)) / (math.log(high) - math.log(low))
+        return np.round(255 * np.clip(scaled, 0, 1)).astype(np.uint8)
+
+
+def importance_map(scene: LoadedScene, *, block: int | None = None, spp: int | None = None,
+                   max_depth: int | None = None, seed: int = 0, mask_pixels: int = 4096) -> ImportanceMap:
+    """Time a few-sample render of every block of `scene` and return the cost prediction.
+
+    `block` is the block side in pixels (default: about 12 blocks along the longer side, at
+    least 8 pixels); `spp` defaults to about 1.6% of the baseline's (at least 4); `max_depth` to
+    the baseline's depth. A block's first render compiles its crop's kernel (170-280 ms, cached
+    on disk afterwards), so a cold cache makes the first map slow; the timed render is the second.
+    """
+    spp = spp or max(4, scene.baseline.spp // 64)   # about 1.6% of the baseline's samples
+    if spp < 1:
+        raise ValueError(f"importance map spp must be >= 1, got {spp}")
+    width, height = scene.width, scene.height
+    side = block or max(8, math.ceil(max(width, height) / 12))
+    if side < 1:
+        raise ValueError(f"importance map block must be >= 1 pixel, got {side}")
+    depth = max_depth or scene.baseline.max_depth
+    started = time.perf_counter()
+    call = _call_seconds(scene, spp, depth, seed)
+    cost = np.zeros((height, width), dtype=np.float64)
+    for y in range(0, height, side):
+        for x in range(0, width, side):
+            rect = Rect(x, y, min(side, width - x), min(side, height - y))
+            scene.render(rect, spp=spp, max_depth=depth, seed=seed)        # compiles (or loads) the kernel
+            t0 = time.perf_counter()
+            scene.render(rect, spp=spp, max_depth=depth, seed=seed + 1)
+            spent = time.perf_counter() - t0
+            work = max(spent - call, 0.02 * spent) * scene.baseline.spp / spp
+            cost[rect.slices] = work / rect.area
+    background, delta = _masks(scene, mask_pixels)
+    return ImportanceMap(cost=cost, background=background, delta=delta, block=side, spp=spp,
+                         baseline_spp=scene.baseline.spp, call_seconds=call,
+                         seconds=time.perf_counter() - started)
+
+
+def uniform_map(width: int, height: int, *, value: float = 1e-6, baseline_spp: int = 16) -> ImportanceMap:
+    """A map with the same cost everywhere (for tests and for the stiff case)."""
+    return map_from_cost(np.full((height, width), value), baseline_spp=baseline_spp)
+
+
+def map_from_cost(cost: np.ndarray, *, background: np.ndarray | None = None, delta: np.ndarray | None = None,
+                  baseline_spp: int = 16) -> ImportanceMap:
+    """An importance map from a given per-pixel cost array (synthetic maps, replays)."""
+    cost = np.asarray(cost, dtype=np.float64)
+    if cost.ndim != 2 or cost.size == 0:
+        raise ValueError(f"a cost map must be a non-empty 2-D array, got shape {cost.shape}")
+    if not np.all(np.isfinite(cost)) or np.any(cost < 0):
+        raise ValueError("a cost map must be finite and non-negative")
+    none = np.zeros(cost.shape, dtype=bool)
+    return ImportanceMap(cost=cost, background=none if background is None else background,
+                         delta=none if delta is None else delta, block=1, spp=0,
+                         baseline_spp=baseline_spp, call_seconds=0.0, seconds=0.0)
+
+
+def _call_seconds(scene: LoadedScene, spp: int, depth: int, seed: int) -> float:
+    one = Rect(0, 0, 1, 1)
+    scene.render(one, spp=spp, max_depth=depth, seed=seed)
+    times = []
+    for i in range(3):
+        t0 = time.perf_counter()
+        scene.render(one, spp=spp, max_depth=depth, seed=seed + 1 + i)
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def _masks(scene: LoadedScene, pixels: int) -> tuple[np.ndarray, np.ndarray]:
+    scale = min(1.0, math.sqrt(pixels / (scene.width * scene.height)))
+    w, h = max(1, round(scene.width * scale)), max(1, round(scene.height * scale))
+    masks = scene.surface_masks(w, h)
+    rows = np.minimum((np.arange(scene.height) + 0.5) * h / scene.height, h - 1).astype(int)
+    cols = np.minimum((np.arange(scene.width) + 0.5) * w / scene.width, w - 1).astype(int)
+    return masks.background[np.ix_(rows, cols)], masks.delta[np.ix_(rows, cols)]

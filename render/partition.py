@@ -1,0 +1,253 @@
+"""The paper's three-level partitioning of an image into tasks, from an importance map.
+
+Level 1: recursive division of a zone in two while its complexity exceeds the maximum and both
+halves keep the minimum size. Level 2: neighbouring zones of similar complexity/size ratio are
+joined while the union stays a rectangle and within the maximum complexity. Level 3: zones are
+balanced to nearly equal complexity (predicted time): the most complex is cut at its cost median,
+then neighbours that fit together are joined. Tasks are rectangles covering the image exactly once.
+
+Complexity is the importance map's predicted seconds at the baseline samples; the values the fuzzy
+rules read are normalised: `relative_complexity` (the task's complexity/size ratio over the
+image's, 1 is average) and `neighbour_difference` (in [0, 1]).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from magarro.render.importance import ImportanceMap
+from magarro.render.rect import Rect
+
+UNIFORM_TOLERANCE = 0.05
+
+
+@dataclass(frozen=True, kw_only=True)
+class Task:
+    """One rectangle of the image to render, with what the fuzzy rules and the Blackboard read.
+
+    complexity: predicted seconds at the baseline samples (importance map). size: pixels.
+    relative_complexity: complexity/size over the image's mean (1 = average).
+    neighbour_difference: max over neighbours of |r_i - r_j| / max(r_i, r_j), 0 (same) to 1.
+    background_only: every camera ray misses the scene (one bounce and few samples suffice).
+    specular_fraction: share of pixels whose camera ray hits a mirror or glass (0: no extra depth).
+    uniform: the predicted cost is the same (within 5%) over the whole task.
+    """
+
+    id: int
+    x: int
+    y: int
+    w: int
+    h: int
+    complexity: float
+    size: int
+    relative_complexity: float
+    neighbour_difference: float
+    neighbours: tuple[int, ...]
+    background_only: bool
+    specular_fraction: float
+    uniform: bool
+
+    @property
+    def rect(self) -> Rect:
+        return Rect(self.x, self.y, self.w, self.h)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Partition:
+    """The tasks of one image at one level, with what the partitioning left out, in words."""
+
+    level: int
+    width: int
+    height: int
+    max_complexity: float
+    min_size: int
+    tasks: tuple[Task, ...]
+    left_out: tuple[str, ...]
+
+    @property
+    def imbalance(self) -> float:
+        """Most complex task over the mean task complexity (1 is perfectly balanced)."""
+        values = [t.complexity for t in self.tasks]
+        mean = sum(values) / len(values)
+        return max(values) / mean if mean > 0 else 1.0
+
+
+class _Costs:
+    """Sums of the cost map over rectangles in O(1) (summed-area table)."""
+
+    def __init__(self, cost: np.ndarray) -> None:
+        self.cost = cost
+        self.table = np.zeros((cost.shape[0] + 1, cost.shape[1] + 1))
+        self.table[1:, 1:] = cost.cumsum(0).cumsum(1)
+
+    def sum(self, r: Rect) -> float:
+        t = self.table
+        return float(t[r.y1, r.x1] - t[r.y, r.x1] - t[r.y1, r.x] + t[r.y, r.x])
+
+    def ratio(self, r: Rect) -> float:
+        return self.sum(r) / r.area
+
+
+def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min_size: int = 8,
+              max_complexity: float | None = None, similarity: float = 0.25,
+              balance_tolerance: float = 0.15) -> Partition:
+    """Split the image of `importance` into tasks at `level` 1, 2 or 3.
+
+    `max_complexity` defaults to the total over `tasks`; `min_size` is the smallest side a split
+    may leave (a minimum larger than the image gives one task). `similarity` is how far two
+    complexity/size ratios may differ (relatively) to be joined at level 2.
+    """
+    if level not in (1, 2, 3):
+        raise ValueError(f"partition level must be 1, 2 or 3, got {level}")
+    if tasks < 1:
+        raise ValueError(f"tasks must be >= 1, got {tasks}")
+    if min_size < 1:
+        raise ValueError(f"min_size must be >= 1, got {min_size}")
+    if not 0 <= similarity <= 1:
+        raise ValueError(f"similarity must lie in [0, 1], got {similarity}")
+    costs = _Costs(importance.cost)
+    height, width = importance.cost.shape
+    whole = Rect(0, 0, width, height)
+    total = costs.sum(whole)
+    limit = max_complexity if max_complexity is not None else total / tasks
+    if limit < 0:
+        raise ValueError(f"max_complexity must be >= 0, got {limit}")
+    notes: list[str] = []
+    zones = _level1(whole, costs, limit, min_size)
+    if level >= 2:
+        before = len(zones)
+        zones = _join(zones, costs, lambda a, b, u: costs.sum(u) <= limit and _similar(costs, a, b, similarity))
+        if before > len(zones):
+            notes.append(f"{before - len(zones)} splits of zones with similar complexity undone (level 2)")
+    if level == 3:
+        target = total / tasks
+        zones = _balance(zones, costs, target * (1 + balance_tolerance), min_size)
+    found = _tasks(zones, costs, importance)
+    return Partition(level=level, width=width, height=height, max_complexity=limit, min_size=min_size,
+                     tasks=found, left_out=tuple(notes + _left_out(found)))
+
+
+def _level1(whole: Rect, costs: _Costs, limit: float, min_size: int) -> list[Rect]:
+    leaves, stack = [], [whole]
+    while stack:
+        zone = stack.pop()
+        halves = _halves(zone, min_size) if costs.sum(zone) > limit else None
+        if halves is None:
+            leaves.append(zone)
+        else:
+            stack.extend(halves)
+    return leaves
+
+
+def _halves(zone: Rect, min_size: int, cut: int | None = None, vertical: bool | None = None):
+    """Two rectangles from cutting `zone` across its longer side (or the other when too short)."""
+    order = (True, False) if zone.w >= zone.h else (False, True)
+    for split_x in ([vertical] if vertical is not None else order):
+        length = zone.w if split_x else zone.h
+        if length < 2 * min_size:
+            continue
+        at = min(max(cut if cut is not None else length // 2, min_size), length - min_size)
+        if split_x:
+            return Rect(zone.x, zone.y, at, zone.h), Rect(zone.x + at, zone.y, zone.w - at, zone.h)
+        return Rect(zone.x, zone.y, zone.w, at), Rect(zone.x, zone.y + at, zone.w, zone.h - at)
+    return None
+
+
+def _similar(costs: _Costs, a: Rect, b: Rect, similarity: float) -> bool:
+    ra, rb = costs.ratio(a), costs.ratio(b)
+    top = max(ra, rb)
+    return top == 0 or abs(ra - rb) / top <= similarity
+
+
+def _join(zones: list[Rect], costs: _Costs, allowed) -> list[Rect]:
+    """Join pairs whose union is a rectangle and `allowed`, cheapest union first, until none."""
+    zones = list(zones)
+    while True:
+        best = None
+        for i, a in enumerate(zones):
+            for b in zones[i + 1:]:
+                union = a.union_if_rectangle(b)
+                if union is not None and allowed(a, b, union):
+                    value = costs.sum(union)
+                    if best is None or value < best[0]:
+                        best = (value, a, b, union)
+        if best is None:
+            return zones
+        _, a, b, union = best
+        zones.remove(a)
+        zones.remove(b)
+        zones.append(union)
+
+
+def _balance(zones: list[Rect], costs: _Costs, ceiling: float, min_size: int) -> list[Rect]:
+    zones = list(zones)
+    frozen: set[Rect] = set()
+    while True:
+        candidates = [z for z in zones if z not in frozen and costs.sum(z) > ceiling]
+        if not candidates:
+            break
+        zone = max(candidates, key=costs.sum)
+        halves = _median_halves(zone, costs, min_size)
+        if halves is None:
+            frozen.add(zone)
+            continue
+        zones.remove(zone)
+        zones.extend(halves)
+    return _join(zones, costs, lambda a, b, u: costs.sum(u) <= ceiling)
+
+
+def _median_halves(zone: Rect, costs: _Costs, min_size: int):
+    """Cut `zone` where half its cost lies on either side, along its longer side if possible."""
+    order = (True, False) if zone.w >= zone.h else (False, True)
+    block = costs.cost[zone.slices]
+    for split_x in order:
+        profile = block.sum(axis=0 if split_x else 1)
+        length = len(profile)
+        if length < 2 * min_size:
+            continue
+        cumulative = np.cumsum(profile)
+        cut = int(np.searchsorted(cumulative, cumulative[-1] / 2)) + 1 if cumulative[-1] > 0 else length // 2
+        return _halves(zone, min_size, cut=cut, vertical=split_x)
+    return None
+
+
+def _tasks(zones: list[Rect], costs: _Costs, importance: ImportanceMap) -> tuple[Task, ...]:
+    zones = sorted(zones, key=lambda r: (r.y, r.x))
+    whole = sum(costs.sum(z) for z in zones)
+    mean_ratio = whole / sum(z.area for z in zones)
+    ratios = [costs.ratio(z) for z in zones]
+    result = []
+    for i, zone in enumerate(zones):
+        neighbours = tuple(j for j, other in enumerate(zones) if j != i and zone.touches(other))
+        difference = 0.0
+        for j in neighbours:
+            top = max(ratios[i], ratios[j])
+            if top > 0:
+                difference = max(difference, abs(ratios[i] - ratios[j]) / top)
+        block = importance.cost[zone.slices]
+        low, high = float(block.min()), float(block.max())
+        result.append(Task(
+            id=i, x=zone.x, y=zone.y, w=zone.w, h=zone.h, complexity=costs.sum(zone), size=zone.area,
+            relative_complexity=ratios[i] / mean_ratio if mean_ratio > 0 else 1.0,
+            neighbour_difference=difference, neighbours=neighbours,
+            background_only=bool(importance.background[zone.slices].all()),
+            specular_fraction=float(importance.delta[zone.slices].mean()),
+            uniform=high <= low * (1 + UNIFORM_TOLERANCE) or high == 0.0,
+        ))
+    return tuple(result)
+
+
+def _left_out(tasks: tuple[Task, ...]) -> list[str]:
+    notes = []
+    background = [t.id for t in tasks if t.background_only]
+    if background:
+        notes.append(f"{len(background)} background-only tasks need 1 bounce and few samples: {background}")
+    plain = [t.id for t in tasks if t.specular_fraction == 0 and not t.background_only]
+    if plain:
+        notes.append(f"{len(plain)} tasks see no mirror or glass directly: no extra depth needed: {plain}")
+    calm = [t.id for t in tasks if t.neighbour_difference < 0.1]
+    if calm:
+        notes.append(f"{len(calm)} tasks agree with all neighbours (difference < 0.1): band can be 0: {calm}")
+    return notes
