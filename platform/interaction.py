@@ -1,0 +1,126 @@
+"""The values that agents' protocol helpers take and return (no SPADE import).
+
+Responders: a handler receives an `Incoming` (the ACL message, its decoded content) and returns
+a `Reply`, built with `agree`, `inform`, `refuse`, `failure`, `propose`:
+
+    async def handle(incoming: Incoming) -> Reply:
+        match incoming.content:
+            case Register(description=d):
+                return inform(Done(action=...))
+            case _:
+                return refuse(FailureReason(...))
+
+`agree(then=...)` answers agree at once, then awaits `then()` (another Reply, inform or
+failure) and sends it as the result. Content is an ontology term (encoded with the ontology of
+the message it answers, or `ontology=` given), a ready JSON string, or None (empty content).
+
+Initiators get an `Outcome` (`kind` = how the conversation ended: "done", "refused", "failed",
+"not-understood", "timed-out", "cancelled", "cancel-failed"; the final message and its decoded
+content) or, for contract net, a `ContractNetOutcome`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from magarro.platform.acl import AclMessage, Performative
+
+__all__ = ["ContractNetOutcome", "Incoming", "Iterate", "Outcome", "Proposal", "Reply", "agree",
+           "failure", "inform", "propose", "refuse"]
+
+
+@dataclass(frozen=True, slots=True)
+class Incoming:
+    """A message handed to a handler: the ACL message, its decoded content (None when the
+    message has no content), and its trace id."""
+
+    message: AclMessage
+    content: Any
+    msg_id: str = ""
+
+    @property
+    def sender(self) -> str:
+        return self.message.sender
+
+
+@dataclass(frozen=True, slots=True)
+class Reply:
+    performative: Performative
+    content: Any = None
+    ontology: str | None = None
+    then: Callable[[], Awaitable[Reply]] | None = None
+
+
+def agree(content: Any = None, *, then: Callable[[], Awaitable[Reply]] | None = None) -> Reply:
+    return Reply(Performative.AGREE, content, then=then)
+
+
+def inform(content: Any = None, *, ontology: str | None = None) -> Reply:
+    return Reply(Performative.INFORM, content, ontology)
+
+
+def refuse(content: Any = None, *, ontology: str | None = None) -> Reply:
+    return Reply(Performative.REFUSE, content, ontology)
+
+
+def failure(content: Any = None, *, ontology: str | None = None) -> Reply:
+    return Reply(Performative.FAILURE, content, ontology)
+
+
+def propose(content: Any = None, *, ontology: str | None = None) -> Reply:
+    return Reply(Performative.PROPOSE, content, ontology)
+
+
+def _kind(state: str) -> str:
+    return state.lower().replace("_", "-")
+
+
+@dataclass(frozen=True, slots=True)
+class Outcome:
+    """How one initiated conversation ended."""
+
+    kind: str
+    message: AclMessage | None = None
+    content: Any = None
+    agreed: bool = False
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.kind == "done"
+
+
+@dataclass(frozen=True, slots=True)
+class Proposal:
+    """A propose received in a contract net round."""
+
+    sender: str
+    message: AclMessage
+    content: Any
+
+
+@dataclass(frozen=True, slots=True)
+class Iterate:
+    """Returned by a proposal evaluator (iterated contract net): send a new cfp with `content`
+    to the proposers in `to` (all proposers when empty); the other proposals are rejected."""
+
+    content: Any
+    to: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class ContractNetOutcome:
+    """One contract net: every responder's proposal, refusal, result or silence."""
+
+    conversation_id: str
+    proposals: dict[str, Proposal] = field(default_factory=dict)
+    accepted: tuple[str, ...] = ()
+    results: dict[str, Incoming] = field(default_factory=dict)   # inform after accept
+    failures: dict[str, Incoming] = field(default_factory=dict)  # failure after accept
+    refused: tuple[str, ...] = ()
+    not_understood: tuple[str, ...] = ()
+    silent: tuple[str, ...] = ()     # no answer to the cfp before its reply-by
+    unfinished: tuple[str, ...] = ()  # accepted, but no result before the result timeout
+    rounds: int = 1
