@@ -51,6 +51,7 @@ class BbErrorReason(StrEnum):
     UNAUTHORISED = "unauthorised"    # e.g. T_real from an agent the task is not assigned to
     WRONG_STATE = "wrong-state"      # e.g. assigning a task that is done
     CONFLICT = "conflict"            # a work created again with different tasks
+    BAD_VALUE = "unrecognised-value" # e.g. a time that is not a positive finite number
     INTERNAL_ERROR = "internal-error"
 
 
