@@ -105,7 +105,7 @@ class BlackboardStore:
             where.append("state = ?")
             args.append(str(query.state))
         condition = " AND ".join(where)
-        order = ("complexity DESC, id_task" if query.order is Order.COMPLEXITY_DESC
+        order = ("complexity DESC, id_task" if query.order == Order.COMPLEXITY_DESC
                  else "id_task")
         total = self._db.execute(f"SELECT COUNT(*) FROM tasks WHERE {condition}",
                                  args).fetchone()[0]
