@@ -82,7 +82,7 @@ def run_local(args: argparse.Namespace) -> int:
     write_png(out, result.image)
     write_exr(out.with_suffix(".exr"), result.image)
     write_grey_png(out.with_name(out.stem + "-importance.png"), result.importance.grey())
-    data = report(None, result, scene, reference=reference_note)
+    data = report(result, scene, reference=reference_note)
     out.with_suffix(".json").write_text(json.dumps(data, indent=2))
     phases = ", ".join(f"{k} {v:.2f}s" for k, v in result.phases.items())
     error = f" relMSE {result.error.relmse:.4g} RMSE {result.error.rmse:.4g} FLIP {result.error.flip:.4g}" \

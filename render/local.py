@@ -77,7 +77,7 @@ def render_local(scene: LoadedScene, options: LocalOptions = LocalOptions(), *,
                        phases=phases, error=error)
 
 
-def report(scene: LocalResult | None, result: LocalResult, loaded: LoadedScene, **extra) -> dict:
+def report(result: LocalResult, loaded: LoadedScene, **extra) -> dict:
     """A JSON-friendly report: phases, per-task settings and times, what was left out, error."""
     return {
         "scene": loaded.name, "digest": loaded.digest, "variant": loaded.variant,

@@ -1,0 +1,35 @@
+"""`magarro render --local` end to end at a tiny size (real Mitsuba, one process)."""
+
+import argparse
+import json
+
+import numpy as np
+
+from magarro.render import commands
+from magarro.render.image_io import read_exr
+
+
+def _parser():
+    parser = argparse.ArgumentParser()
+    commands.register(parser.add_subparsers(dest="command"))
+    return parser
+
+
+def test_render_local__tiny_cornell__writes_png_exr_json_with_phases_and_error(tmp_path):
+    # importance map -> partition -> tiles -> composition -> error against a cached reference
+    out = tmp_path / "c.png"
+    args = _parser().parse_args(["render", "--local", "cornell", "-o", str(out), "--width", "24", "--height", "24",
+                                 "--spp", "8", "--max-depth", "4", "--tasks", "4", "--reference-spp", "32",
+                                 "--cache-dir", str(tmp_path / "cache")])
+    assert args.run(args) == 0
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert set(report["phases_seconds"]) >= {"importance_map", "partition", "tiles", "composition"}
+    assert np.isfinite(report["error"]["relmse"]) and report["tasks"] == len(report["per_task"])
+    image = read_exr(out.with_suffix(".exr"))
+    assert image.shape == (24, 24, 3) and np.all(np.isfinite(image))
+
+
+def test_render_local__missing_scene_file__exit_1_with_the_file_named(tmp_path, capsys):
+    args = _parser().parse_args(["render", "--local", str(tmp_path / "x.xml"), "-o", str(tmp_path / "o.png")])
+    assert args.run(args) == 1
+    assert "x.xml: no such scene file" in capsys.readouterr().err
