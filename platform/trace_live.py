@@ -147,6 +147,9 @@ class LiveFeed:
             await asyncio.sleep(self.poll_interval)
 
 
+FEED: web.AppKey[LiveFeed] = web.AppKey("feed", LiveFeed)
+
+
 def make_live_app(trace_path: str | os.PathLike, *, title: str | None = None,
                   poll_interval: float = 0.2) -> web.Application:
     """The aiohttp application of the live viewer (start it with any aiohttp runner)."""
@@ -187,7 +190,7 @@ def make_live_app(trace_path: str | os.PathLike, *, title: str | None = None,
         await feed.stop()
 
     app = web.Application()
-    app["feed"] = feed
+    app[FEED] = feed
     app.router.add_get("/", index)
     app.router.add_get("/events", events)
     app.on_startup.append(on_startup)

@@ -18,6 +18,7 @@ from magarro.platform.tracing import TraceRecorder
 
 DOMAIN = "localhost"
 T0 = 1_760_000_000.0
+_IDS = itertools.count(1)  # shared, so that ids stay unique across scripts writing one file
 
 
 def jid(name: str) -> str:
@@ -33,7 +34,6 @@ class TraceScript:
         self.recorder.run("test-run", "magarro-test", t=t0)
         self.now = t0
         self.latency = latency
-        self._ids = itertools.count(1)
         self.sent: list[tuple[str, AclMessage]] = []
 
     def close(self) -> Path:
@@ -53,7 +53,7 @@ class TraceScript:
         return datetime.fromtimestamp(self.now + seconds, timezone.utc)
 
     def new_id(self, prefix: str) -> str:
-        return f"{prefix}-{next(self._ids)}"
+        return f"{prefix}-{next(_IDS)}"
 
     def send(self, performative: str, sender: str, receivers: list[str], *,
              record_send: bool = True, record_recv: bool = True, gap: float = 0.004,
