@@ -1,0 +1,91 @@
+"""The Blackboard agent: the shared table of the work's tasks (paper, "Blackboard service").
+
+Role: holds the seven fields per task (IdWork, IdTask, Size, Complexity, T_est, T_real, Agent)
+plus state, attempts and results, in SQLite (`magarro.agents.blackboard_store`), and answers:
+
+- fipa-query, responder: `query-ref` with a `bb-query` -> `inform` `bb-rows` (one page that fits
+  the ACL content limit; `next-offset` says where the next page starts);
+- fipa-request, responder: `bb-create-work`, `bb-assign`, `bb-release` (from the Master only),
+  `bb-write-estimate`, `bb-write-real` (the writer is the sender; only the assignee writes
+  T_real) -> `inform` `bb-rows`, or `failure` `bb-error` naming the reason.
+
+Senders are compared by bare JID. On pyjabber senders are not authenticated (DESIGN section 3).
+State owned: the SQLite file; every SQLite call runs on the store's own thread.
+"""
+
+from __future__ import annotations
+
+from magarro.agents.blackboard_store import AsyncBlackboardStore, BlackboardError
+from magarro.ontology.blackboard import (
+    BLACKBOARD, ONTOLOGY_NAME, BbAssign, BbCreateWork, BbError, BbErrorReason, BbQuery,
+    BbRelease, BbRows, BbWriteEstimate, BbWriteReal,
+)
+from magarro.platform.acl import MAX_CONTENT_BYTES
+from magarro.platform.agent import FipaAgent
+from magarro.platform.interaction import Incoming, Reply, failure, inform, refuse
+
+# Room left in an ACL content for the envelope of a page of rows.
+PAGE_BYTES = MAX_CONTENT_BYTES - 2048
+_MASTER_ONLY = (BbCreateWork, BbAssign, BbRelease)
+
+
+def bare(jid: str) -> str:
+    return jid.split("/", 1)[0]
+
+
+def fit_page(page: BbRows, offset: int, budget: int = PAGE_BYTES) -> BbRows:
+    """`page` cut down, from its end, until its encoding fits `budget` bytes."""
+    rows = page.rows
+    while rows and len(BLACKBOARD.encode(BbRows(rows=rows, total=page.total,
+                                                next_offset=offset + len(rows)))) > budget:
+        rows = rows[: len(rows) // 2]
+    end = offset + len(rows)
+    return BbRows(rows=rows, total=page.total, next_offset=end if end < page.total else None)
+
+
+class BlackboardAgent(FipaAgent):
+    """`BlackboardAgent(jid, password, db_path=..., masters={"master@host"})`; with no masters
+    given, any agent may create, assign and release (a single trusted machine)."""
+
+    def __init__(self, jid: str, password: str, *, db_path, masters=(), **kwargs) -> None:
+        super().__init__(jid, password, **kwargs)
+        self.db_path = db_path
+        self.masters = frozenset(bare(m) for m in masters)
+        self.store: AsyncBlackboardStore | None = None
+
+    async def setup(self) -> None:
+        self.store = await AsyncBlackboardStore.open(self.db_path)
+        self.serve_queries(ONTOLOGY_NAME, self._on_query)
+        self.serve_requests(ONTOLOGY_NAME, self._on_request)
+
+    async def stop(self) -> None:
+        await super().stop()
+        if self.store is not None:
+            await self.store.close()
+            self.store = None
+
+    async def _on_query(self, incoming: Incoming) -> Reply:
+        match incoming.content:
+            case BbQuery() as query:
+                return inform(fit_page(await self.store.query(query), query.offset))
+            case other:
+                return refuse(BbError(reason=BbErrorReason.BAD_VALUE,
+                                      detail=f"{type(other).__name__} is not a bb-query"))
+
+    async def _on_request(self, incoming: Incoming) -> Reply:
+        sender = bare(incoming.sender)
+        match incoming.content:
+            case BbCreateWork() | BbAssign() | BbRelease() as write:
+                if self.masters and sender not in self.masters:
+                    return refuse(BbError(reason=BbErrorReason.UNAUTHORISED,
+                                          detail=f"only the Master may {type(write).__name__}"))
+            case BbWriteEstimate() | BbWriteReal():
+                pass
+            case other:
+                return refuse(BbError(reason=BbErrorReason.BAD_VALUE,
+                                      detail=f"{type(other).__name__} is not a blackboard write"))
+        try:
+            rows = await self.store.apply(incoming.content, sender)
+        except BlackboardError as error:
+            return failure(BbError(reason=error.reason, detail=error.detail))
+        return inform(fit_page(rows, 0))
