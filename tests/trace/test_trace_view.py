@@ -52,3 +52,12 @@ def test_view_command__unwritable_output__exit_2(tmp_path, capsys):
     trace_path = tracegen.platform_run(tmp_path / "run.jsonl")
     assert main(["trace", "view", str(trace_path), "-o", str(tmp_path / "no" / "x.html")]) == 2
     assert "cannot write" in capsys.readouterr().err
+
+
+def test_sample_trace__committed_platform_run__checks_clean(capsys):
+    # tests/trace/data/platform_run.jsonl stands in for the demo's trace in docs/
+    from pathlib import Path
+
+    sample = Path(__file__).parent / "data" / "platform_run.jsonl"
+    assert main(["trace", "check", str(sample)]) == 0
+    assert "0 violations" in capsys.readouterr().out

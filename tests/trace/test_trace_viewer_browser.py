@@ -199,3 +199,20 @@ async def test_viewer__20000_messages__fast_to_build_and_only_visible_rows_drawn
     assert last.msg_id in ids and len(ids) < 120
     print(f"20000 messages: page built in {built:.2f} s, loaded in {loaded:.2f} s, "
           f"filtered in {filtered:.3f} s")
+
+
+def test_screenshot_script__sample_trace__png_written(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "shot.png"
+    done = subprocess.run([sys.executable, str(root / "docs" / "make_screenshot.py"),
+                           "--out", str(out), "--size", "800,500"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from PIL import Image
+
+    assert Image.open(out).size == (800, 500)

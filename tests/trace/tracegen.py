@@ -146,9 +146,15 @@ def platform_run(path: Path) -> Path:
         for name in ["df", "blackboard", "repository", "master", *agents]:
             request(script, name, "ams", {"register": {"name": jid(name)}})
             script.wait(0.05)
+        subscription = script.send("subscribe", "master", ["df"], protocol="fipa-subscribe",
+                                   conversation_id=script.new_id("sub"),
+                                   reply_with=script.new_id("sub"), ontology="fipa-agent-management",
+                                   content=_content(search={"service": "render"}))
+        script.reply(subscription, "agree", "df")
         for name in agents:
             request(script, name, "df", {"register": {"name": jid(name),
                                                       "services": [{"type": "render"}]}})
+            script.reply(subscription, "inform", "df", content=_content(registered=jid(name)))
             script.wait(0.02)
         conv = script.new_id("search")
         ask = script.send("request", "master", ["df"], protocol="fipa-request",
@@ -170,6 +176,10 @@ def platform_run(path: Path) -> Path:
         script.reply(ask, "inform", "blackboard",
                      content=_content(rows=[["w-1", "task-1", 1.61], ["w-1", "task-2", 1.8]]))
         request(script, "render-1", "df", {"deregister": {"name": jid("render-1")}})
+        cancel = script.send("cancel", "master", ["df"], protocol="fipa-subscribe",
+                             conversation_id=subscription.conversation_id,
+                             reply_with=script.new_id("cancel"), ontology="fipa-agent-management")
+        script.reply(cancel, "inform", "df")
     return path
 
 
