@@ -132,12 +132,23 @@ class TileSpec(_Value, tag="tile-spec", kw_only=True):
 
 
 class TaskOutline(_Value, tag="task-outline", kw_only=True):
-    """One task as the Analyst made it: what the fuzzy rules read (C, Nd, S)."""
+    """One task as the Analyst made it: what the fuzzy rules read (C, Nd, S), and what the
+    importance pass saw of it, so that an agent leaves out what the task does not need.
+
+    `complexity` is the task's complexity/size ratio squashed to [0, 1]: r / (1 + r) with r its
+    ratio over the image's mean (0.5: an average task). `cost` is the predicted seconds at the
+    baseline samples on the Analyst's machine. `specular_fraction`: share of its camera rays that
+    hit a mirror or glass (0: no depth beyond direct light is needed for delta paths).
+    """
 
     task_id: Id
     rect: Rectangle
     complexity: Unit
     neighbour_difference: Unit = 0.0
+    cost: Annotated[float, Meta(ge=0, le=1e7)] = 0.0
+    background_only: bool = False
+    specular_fraction: Unit = 1.0
+    uniform: bool = False
 
 
 class WorkRequest(_Value, tag="work-request", kw_only=True):
@@ -147,6 +158,7 @@ class WorkRequest(_Value, tag="work-request", kw_only=True):
     scene: BlobRef
     scene_name: Text = ""
     level: Annotated[int, Meta(ge=1, le=3)] = 1
+    tasks: Annotated[int, Meta(ge=1, le=MAX_TASKS)] = 16   # about how many tasks to make
     optimisation: Level = Level.VS
     spp: Samples | None = None          # None: the scene's own (unoptimised) settings
     max_depth: Depth | None = None
@@ -165,10 +177,54 @@ class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
     baseline_max_depth: Depth
     optimisation: Level
     tasks: Annotated[tuple[TaskOutline, ...], Meta(max_length=MAX_TASKS)]
+    profile: Annotated[tuple[Id, ...], Meta(max_length=MAX_TASKS)] = ()  # tasks this agent profiles
+    variant: Variant | None = None
 
     def __post_init__(self) -> None:
         for task in self.tasks:
             _check_fits(task.rect, self.image_width, self.image_height, f"task {task.task_id}")
+
+
+class TaskCost(_Value, tag="task-cost", kw_only=True):
+    """A profiled task: its cost in reference seconds (what a V_cp = 1 agent would take at the
+    baseline settings), measured from about 5% of the final samples."""
+
+    task_id: Id
+    cost: Seconds
+    profile_seconds: Seconds
+    profile_spp: Samples
+
+
+class ProfileReport(_Value, tag="profile-report", kw_only=True):
+    """A render agent's answer to a work-announcement: the scene is loaded, these are its costs."""
+
+    work_id: Id
+    costs: Annotated[tuple[TaskCost, ...], Meta(max_length=MAX_TASKS)] = ()
+    vcp: Annotated[float, Meta(gt=0, le=1e6)] = 1.0
+
+
+class AnalyseScene(_Value, tag="analyse-scene", kw_only=True):
+    """Master -> Analyst (fipa-request): importance map and partition of a scene."""
+
+    work_id: Id
+    scene: BlobRef
+    level: Annotated[int, Meta(ge=1, le=3)] = 3
+    tasks: Annotated[int, Meta(ge=1, le=MAX_TASKS)] = 16
+    min_size: Annotated[int, Meta(ge=1, le=4096)] = 8
+    variant: Variant | None = None
+
+
+class Analysis(_Value, tag="analysis", kw_only=True):
+    """The Analyst's answer: the tasks, and what the partition left out, in words."""
+
+    work_id: Id
+    image_width: Extent
+    image_height: Extent
+    baseline_spp: Samples
+    baseline_max_depth: Depth
+    tasks: Annotated[tuple[TaskOutline, ...], Meta(max_length=MAX_TASKS)]
+    left_out: Annotated[tuple[Text, ...], Meta(max_length=64)] = ()
+    seconds: Annotated[float, Meta(ge=0, le=1e7)] = 0.0
 
 
 class OpenTask(_Value, tag="open-task", kw_only=True):
@@ -309,12 +365,13 @@ class BlobStored(_Value, tag="blob-stored", kw_only=True):
     work_id: Id | None = None
 
 
-Content = (WorkRequest | WorkAnnouncement | CallForBids | Bid | RenderTask | BidRejected
+Content = (WorkRequest | WorkAnnouncement | ProfileReport | AnalyseScene | Analysis | CallForBids | Bid | RenderTask | BidRejected
            | TileResult | TaskFailed | WorkResult | WorkFailed | RepositoryQuery | RepositoryInfo
            | BlobStored)
 
 RENDERING = register_ontology(Ontology(
-    ONTOLOGY_NAME, WorkRequest, WorkAnnouncement, CallForBids, Bid, RenderTask, BidRejected,
+    ONTOLOGY_NAME, WorkRequest, WorkAnnouncement, ProfileReport, TaskCost, AnalyseScene, Analysis,
+    CallForBids, Bid, RenderTask, BidRejected,
     TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo, BlobStored,
     BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice))
 

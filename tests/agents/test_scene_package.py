@@ -1,0 +1,41 @@
+"""Scene packages: what a render agent fetches from the Repository to load a scene."""
+
+import pytest
+
+from magarro.agents.scene_package import ScenePackageError, pack_scene, read_manifest, unpack_scene
+from magarro.scenes import Baseline
+
+
+def test_scene_package__builtin__loads_the_same_scene_digest(tmp_path):
+    data = pack_scene("cornell", width=16, height=12, baseline=Baseline(spp=4, max_depth=3))
+    loaded = unpack_scene(data, tmp_path)
+    again = unpack_scene(pack_scene("cornell", width=16, height=12,
+                                    baseline=Baseline(spp=4, max_depth=3)), tmp_path)
+    assert (loaded.width, loaded.height) == (16, 12)
+    assert loaded.baseline == Baseline(spp=4, max_depth=3)
+    assert loaded.digest == again.digest
+
+
+def test_scene_package__xml_with_its_folder__unpacks_and_loads(tmp_path):
+    scene_dir = tmp_path / "user"
+    scene_dir.mkdir()
+    (scene_dir / "scene.xml").write_text("""<scene version="3.0.0">
+  <integrator type="path"><integer name="max_depth" value="4"/></integrator>
+  <sensor type="perspective"><film type="hdrfilm"><integer name="width" value="8"/>
+  <integer name="height" value="8"/></film><sampler type="independent">
+  <integer name="sample_count" value="2"/></sampler></sensor>
+  <emitter type="constant"/></scene>""")
+    data = pack_scene(scene_dir / "scene.xml")
+    assert read_manifest(data)["kind"] == "xml"
+    loaded = unpack_scene(data, tmp_path / "agent")
+    assert (loaded.width, loaded.height, loaded.baseline.max_depth) == (8, 8, 4)
+
+
+def test_scene_package__missing_file__error_names_it(tmp_path):
+    with pytest.raises(ScenePackageError, match="nope.xml"):
+        pack_scene(tmp_path / "nope.xml")
+
+
+def test_scene_package__random_bytes__refused_as_not_a_package():
+    with pytest.raises(ScenePackageError, match="not a scene package"):
+        read_manifest(b"\x00garbage" * 10)
