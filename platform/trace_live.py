@@ -70,17 +70,17 @@ class TraceFollower:
         data = self._partial + chunk
         lines = data.split(b"\n")
         self._partial = lines.pop()
-        changed: dict[str, TraceMessage] = {}
+        changed: dict[str, None] = {}
         for raw in lines:
             self._line += 1
             parsed = parse_record(raw.decode("utf-8", "replace"), self._line)
             if isinstance(parsed, TraceRecord):
-                message = self.joiner.add(parsed)
-                if message is not None:
-                    changed[message.msg_id] = message
+                key = self.joiner.add(parsed)
+                if key is not None:
+                    changed[key] = None
             elif isinstance(parsed, TraceProblem):
                 self.problems.append(parsed)
-        return reset, list(changed.values())
+        return reset, [self.joiner.message(key) for key in changed]
 
     def snapshot(self) -> Trace:
         return Trace(messages=self.joiner.messages(), problems=tuple(self.problems))
@@ -93,9 +93,11 @@ def _event(name: str, data: object) -> bytes:
 class LiveFeed:
     """One follower shared by every open page; each page gets its own queue of events."""
 
-    def __init__(self, path: str | os.PathLike, poll_interval: float) -> None:
+    def __init__(self, path: str | os.PathLike, poll_interval: float,
+                 check_interval: float = 1.0) -> None:
         self.follower = TraceFollower(path)
         self.poll_interval = poll_interval
+        self.check_interval = check_interval  # the checker runs at most this often
         self.messages: dict[str, dict] = {}
         self.violations: dict[str, list[dict]] = {}
         self.clients: set[asyncio.Queue] = set()
@@ -123,6 +125,8 @@ class LiveFeed:
         return events + [_event("violations", self.violations)]
 
     async def _run(self) -> None:
+        loop = asyncio.get_running_loop()
+        stale, checked_at = False, -float("inf")
         while True:
             try:
                 reset, changed = self.follower.poll()
@@ -138,13 +142,19 @@ class LiveFeed:
                     self.messages[item["msg_id"]] = item
                 for i in range(0, len(batch), BATCH):
                     self._broadcast(_event("messages", batch[i:i + BATCH]))
-                trace = self.follower.snapshot()
-                report = await asyncio.to_thread(check_trace, trace, include_open=False)
-                marked = violations_by_message(report)
+                stale = True
+            if stale and loop.time() - checked_at >= self.check_interval:
+                # Only this task touches the follower, so the worker thread may read it.
+                marked = await asyncio.to_thread(self._violations)
+                stale, checked_at = False, loop.time()
                 if marked != self.violations:
                     self.violations = marked
                     self._broadcast(_event("violations", marked))
             await asyncio.sleep(self.poll_interval)
+
+    def _violations(self) -> dict[str, list[dict]]:
+        report = check_trace(self.follower.snapshot(), include_open=False)
+        return violations_by_message(report)
 
 
 FEED: web.AppKey[LiveFeed] = web.AppKey("feed", LiveFeed)

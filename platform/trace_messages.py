@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -209,72 +209,76 @@ def parse_lines(lines: Iterable[str], first_line: int = 1
     return records, problems, run
 
 
+class _Draft:
+    """The records of one message seen so far (mutable while a trace is being read)."""
+
+    __slots__ = ("key", "record", "sent", "received")
+
+    def __init__(self, key: str, record: TraceRecord) -> None:
+        self.key = key
+        self.record = record  # the sender's record once seen, else the first receipt
+        self.sent = record.event == "send"
+        self.received: dict[str, TraceRecord] = {}
+        if not self.sent:
+            self.received[record.agent] = record
+
+    def message(self, index: int = 0) -> TraceMessage:
+        r = self.record
+        receipts = sorted((rec.t, agent) for agent, rec in self.received.items())
+        t = r.t if self.sent else receipts[0][0]
+        line = r.line if self.sent else min(rec.line for rec in self.received.values())
+        return TraceMessage(
+            index=index, msg_id=self.key, t=t, performative=r.performative, sender=r.sender,
+            receivers=r.receivers, reply_to=r.reply_to, protocol=r.protocol,
+            conversation_id=r.conversation_id, reply_with=r.reply_with,
+            in_reply_to=r.in_reply_to, reply_by=r.reply_by, ontology=r.ontology,
+            language=r.language, content=r.content, content_size=r.content_size,
+            truncated=r.truncated, sent_at=r.t if self.sent else None,
+            received=tuple((agent, rt) for rt, agent in receipts), line=line)
+
+    def sort_key(self) -> tuple[float, int]:
+        if self.sent:
+            return self.record.t, self.record.line
+        first = min(self.received.values(), key=lambda rec: (rec.t, rec.line))
+        return first.t, first.line
+
+
 class MessageJoiner:
     """Joins records into messages as they come, for a file read whole or tailed live.
 
-    `add` returns the message the record belongs to, new or updated, or None for a record that
-    repeats one already joined (the same agent recording the same event twice).
+    `add` returns the msg_id of the message the record opened or changed, or None for a record
+    that repeats one already joined (the same agent recording the same event twice).
     """
 
     def __init__(self) -> None:
-        self._by_id: dict[str, TraceMessage] = {}
-        self._anonymous = 0
+        self._drafts: dict[str, _Draft] = {}
 
     def __len__(self) -> int:
-        return len(self._by_id)
+        return len(self._drafts)
+
+    def message(self, msg_id: str) -> TraceMessage:
+        return self._drafts[msg_id].message()
 
     def messages(self) -> tuple[TraceMessage, ...]:
-        ordered = sorted(self._by_id.values(), key=lambda m: (m.t, m.line))
-        return tuple(_with_index(message, i) for i, message in enumerate(ordered))
+        ordered = sorted(self._drafts.values(), key=_Draft.sort_key)
+        return tuple(draft.message(i) for i, draft in enumerate(ordered))
 
-    def add(self, record: TraceRecord) -> TraceMessage | None:
-        key = record.msg_id
-        if not key:
-            self._anonymous += 1
-            key = f"line-{record.line}"
-        old = self._by_id.get(key)
-        if old is None:
-            message = _from_record(record, key)
-        else:
-            message = _joined(old, record)
-            if message is None:
+    def add(self, record: TraceRecord) -> str | None:
+        key = record.msg_id or f"line-{record.line}"
+        draft = self._drafts.get(key)
+        if draft is None:
+            self._drafts[key] = _Draft(key, record)
+            return key
+        if record.event == "send":
+            if draft.sent:
                 return None
-        self._by_id[key] = message
-        return message
-
-
-def _from_record(record: TraceRecord, key: str) -> TraceMessage:
-    sent = record.event == "send"
-    return TraceMessage(
-        index=0, msg_id=key, t=record.t, performative=record.performative,
-        sender=record.sender, receivers=record.receivers, reply_to=record.reply_to,
-        protocol=record.protocol, conversation_id=record.conversation_id,
-        reply_with=record.reply_with, in_reply_to=record.in_reply_to, reply_by=record.reply_by,
-        ontology=record.ontology, language=record.language, content=record.content,
-        content_size=record.content_size, truncated=record.truncated,
-        sent_at=record.t if sent else None,
-        received=() if sent else ((record.agent, record.t),), line=record.line,
-    )
-
-
-def _joined(old: TraceMessage, record: TraceRecord) -> TraceMessage | None:
-    if record.event == "send":
-        if old.sent_at is not None:
+            # The sender's own record is the reference for the message's fields and time.
+            draft.record, draft.sent = record, True
+            return key
+        if record.agent in draft.received:
             return None
-        # The sender's own record is the reference for the message's fields and time.
-        fresh = _from_record(record, old.msg_id)
-        return replace(fresh, received=old.received)
-    if any(agent == record.agent for agent, _ in old.received):
-        return None
-    received = tuple(sorted(old.received + ((record.agent, record.t),), key=lambda p: p[1]))
-    if old.sent_at is None:
-        return replace(old, received=received, t=min(old.t, record.t),
-                       line=min(old.line, record.line))
-    return replace(old, received=received)
-
-
-def _with_index(message: TraceMessage, index: int) -> TraceMessage:
-    return message if message.index == index else replace(message, index=index)
+        draft.received[record.agent] = record
+        return key
 
 
 def merge_records(records: Iterable[TraceRecord]) -> tuple[TraceMessage, ...]:

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import tracegen
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from magarro.agents.cli import main
 from magarro.platform.trace_check import ViolationKind, check_trace
 from magarro.platform.trace_messages import read_trace, trace_from_lines
+from magarro.platform.trace_text import render_text
 
 
 def kinds(report) -> set[str]:
@@ -140,3 +145,46 @@ def test_check__messages_outside_any_protocol__not_checked():
 
 def test_violation_kind__every_kind_has_a_breaking_trace():
     assert set(tracegen.EXPECTED_KIND.values()) | {"bad-record"} == {str(k) for k in ViolationKind}
+
+
+def test_trace_commands__registration__imports_nothing_heavy():
+    import subprocess
+    import sys
+
+    code = ("import sys, argparse; import magarro.platform.trace_commands as c; "
+            "c.register(argparse.ArgumentParser().add_subparsers()); "
+            "heavy = {'aiohttp', 'spade', 'mitsuba', 'magarro.platform.trace_check'} "
+            "& set(sys.modules); assert not heavy, heavy")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
+
+
+_PERFORMATIVES = ["request", "agree", "refuse", "inform", "failure", "cfp", "propose",
+                  "accept-proposal", "reject-proposal", "cancel", "not-understood",
+                  "subscribe", "query-ref", "confirm"]
+_record = st.fixed_dictionaries({
+    "t": st.floats(0, 100), "event": st.sampled_from(["send", "recv"]),
+    "agent": st.sampled_from(["a@x", "b@x", "c@x"]),
+    "msg_id": st.sampled_from(["", "1", "2", "3", "4", "5", "6"]),
+    "performative": st.sampled_from(_PERFORMATIVES),
+    "sender": st.sampled_from(["a@x", "b@x", "c@x"]),
+    "receivers": st.lists(st.sampled_from(["a@x", "b@x", "c@x"]), max_size=3),
+    "protocol": st.sampled_from(["", "fipa-request", "fipa-contract-net", "fipa-subscribe",
+                                 "fipa-iterated-contract-net", "no-such"]),
+    "conversation_id": st.sampled_from(["", "c1", "c2"]),
+    "reply_with": st.sampled_from(["", "r1", "r2"]),
+    "in_reply_to": st.sampled_from(["", "r1", "r2", "zz"]),
+    "reply_by": st.sampled_from([None, "1970-01-01T00:00:50Z", "bad"]),
+})
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.one_of(_record.map(json.dumps), st.text(max_size=20)), max_size=25))
+def test_check__any_lines__violations_name_a_message_or_a_line_never_crash(lines):
+    trace = trace_from_lines(lines)
+    report = check_trace(trace)
+    ids = {m.msg_id for m in trace.messages}
+    for violation in report.violations:
+        assert violation.msg_id in ids or (violation.kind == ViolationKind.BAD_RECORD
+                                           and 1 <= violation.line <= len(lines))
+    render_text(trace.messages, {}, form="diagram")
+    render_text(trace.messages, {}, form="list")
