@@ -29,7 +29,8 @@ text that XML 1.0 cannot carry (control characters other than tab, LF, CR; U+FFF
 surrogates): such a body closes the sender's XMPP connection on both pyjabber and Prosody. JSON
 content never holds them raw (JSON escapes them as `\\u0000`), so this only stops bad raw
 content. A carriage return in a body is turned into LF by XML parsing on the receiving side;
-JSON content is unaffected (CR is escaped).
+JSON content is unaffected (CR is escaped). Empty content travels as a body of one space (SPADE's
+slixmpp client ignores a `<message>` without `<body>`); a blank body decodes as empty content.
 
 API (stable): `to_spade(msg, msg_id) -> list[spade.message.Message]`,
 `from_spade(spade_msg) -> Envelope` (CodecError when the message is not an ACL message),
@@ -78,6 +79,9 @@ _TEXT_KEYS = {  # metadata key -> AclMessage attribute, for the plain string par
     LANGUAGE: "language", ENCODING: "encoding", ONTOLOGY: "ontology", PROTOCOL: "protocol",
     CONVERSATION_ID: "conversation_id", REPLY_WITH: "reply_with", IN_REPLY_TO: "in_reply_to",
 }
+# slixmpp (SPADE's client) fires its "message" event only for stanzas with a <body>: a message
+# without one is lost. Empty content travels as one space; a blank body decodes as "".
+EMPTY_BODY = " "
 _KNOWN_KEYS = {PERFORMATIVE, RECEIVERS, REPLY_TO, REPLY_BY, MSG_ID, *_TEXT_KEYS}
 
 
@@ -141,7 +145,7 @@ def to_spade(msg: AclMessage, msg_id: str = "") -> list[Message]:
         check_xml_text(key, "a parameter name")
         check_xml_text(value, f"parameter {key}")
     return [
-        Message(to=receiver, sender=msg.sender or None, body=msg.content,
+        Message(to=receiver, sender=msg.sender or None, body=msg.content or EMPTY_BODY,
                 thread=msg.conversation_id or None, metadata=dict(metadata))
         for receiver in msg.receivers
     ]
@@ -182,7 +186,7 @@ def from_spade(spade_msg: Message) -> Envelope:
     try:
         acl = AclMessage(
             performative=performative, sender=sender, receivers=receivers,
-            reply_to=_jid_list(metadata.get(REPLY_TO), REPLY_TO), content=spade_msg.body or "",
+            reply_to=_jid_list(metadata.get(REPLY_TO), REPLY_TO), content="" if not (spade_msg.body or "").strip() else spade_msg.body,
             reply_by=reply_by, user_params=user_params, **fields,
         )
     except CodecError:
