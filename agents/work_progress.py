@@ -4,7 +4,7 @@ All the state the Master's auction loop needs, and nothing about how messages tr
 is in one of three states:
 
     open --award--> assigned(agent) --finish--> done
-                        |  \--fail / time out / vanish--> open (or the work fails)
+                        +-- fail / time out / vanish --> open (or the work fails)
 
 A task finished by an agent it is no longer assigned to (a late result after a timeout, a
 duplicate) is refused, so no tile is ever counted twice. Credits (`magarro.agents.credits`)
