@@ -1,0 +1,104 @@
+"""The Analyst agent: where is the image expensive, and how to split it (workflow step 2).
+
+Role: fipa-request responder for `analyse-scene` (magarro-rendering). It fetches the scene
+package from the Model Repository (digest checked), renders the importance map (a timed pass at
+a few percent of the samples, `magarro.render.importance`) and partitions the image at the
+level asked (`magarro.render.partition`), answering an `analysis`: one `task-outline` per task
+with what the fuzzy rules read (complexity, neighbour difference, size) and what the task does
+not need (background only, no specular surface, uniform cost).
+
+State owned: loaded scenes by package digest (the last few), in a scratch folder. Every render
+runs in a worker thread: the agent keeps answering while it analyses.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import tempfile
+import time
+from pathlib import Path
+
+from magarro.agents.blob_store import BlobClient, BlobError
+from magarro.agents.scene_package import ScenePackageError, unpack_scene
+from magarro.ontology.rendering import (
+    ONTOLOGY_NAME, AnalyseScene, Analysis, Rectangle, TaskOutline,
+)
+from magarro.platform.agent import FipaAgent
+from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, refuse
+
+SCENES_KEPT = 2
+
+
+def squash_complexity(relative: float) -> float:
+    """A task's complexity/size ratio over the image mean (1 = average), squashed to [0, 1):
+    r / (1 + r), so an average task is 0.5 whatever the scene, and a uniform scene is all 0.5."""
+    r = max(0.0, float(relative))
+    return r / (1.0 + r)
+
+
+def outlines(partition) -> tuple[TaskOutline, ...]:
+    """The tasks of a `magarro.render.partition.Partition` as ontology terms."""
+    return tuple(
+        TaskOutline(task_id=str(t.id), rect=Rectangle(x=t.x, y=t.y, width=t.w, height=t.h),
+                    complexity=min(1.0, squash_complexity(t.relative_complexity)),
+                    neighbour_difference=min(1.0, max(0.0, t.neighbour_difference)),
+                    cost=max(0.0, t.complexity), background_only=t.background_only,
+                    specular_fraction=min(1.0, max(0.0, t.specular_fraction)), uniform=t.uniform)
+        for t in partition.tasks)
+
+
+class AnalystAgent(FipaAgent):
+    """`AnalystAgent(jid, password, blobs=BlobClient, variant=None)`."""
+
+    def __init__(self, jid: str, password: str, *, blobs: BlobClient, variant: str | None = None,
+                 **kwargs) -> None:
+        super().__init__(jid, password, **kwargs)
+        self.blobs = blobs
+        self.variant = variant
+        self.scenes: dict[str, object] = {}
+        self.scratch = Path(tempfile.mkdtemp(prefix="magarro-analyst-"))
+
+    async def setup(self) -> None:
+        self.serve_requests(ONTOLOGY_NAME, self._on_request)
+
+    async def _on_request(self, incoming: Incoming) -> Reply:
+        match incoming.content:
+            case AnalyseScene() as job:
+                return agree(then=lambda: self._analyse(job))
+            case other:
+                return refuse(f"{type(other).__name__} is not an analyse-scene request")
+
+    async def _analyse(self, job: AnalyseScene) -> Reply:
+        started = time.perf_counter()
+        try:
+            scene = await self._scene(job)
+        except (BlobError, ScenePackageError, ValueError) as error:
+            return failure(f"scene {job.scene.sha256[:12]} unavailable: {error}")
+        try:
+            imap, parts = await asyncio.to_thread(self._partition, scene, job)
+        except Exception as error:  # noqa: BLE001 (a Mitsuba error becomes a FIPA failure)
+            return failure(f"analysis of {scene.name} failed: {error}")
+        return inform(Analysis(
+            work_id=job.work_id, image_width=scene.width, image_height=scene.height,
+            baseline_spp=scene.baseline.spp, baseline_max_depth=scene.baseline.max_depth,
+            tasks=outlines(parts), left_out=tuple(parts.left_out)[:64],
+            seconds=time.perf_counter() - started))
+
+    async def _scene(self, job: AnalyseScene):
+        key = f"{job.scene.sha256}:{job.variant or self.variant}"
+        if key not in self.scenes:
+            data = await self.blobs.fetch(job.scene)
+            folder = self.scratch / job.scene.sha256[:16]
+            self.scenes[key] = await asyncio.to_thread(
+                unpack_scene, data, folder, variant=job.variant or self.variant)
+            while len(self.scenes) > SCENES_KEPT:
+                self.scenes.pop(next(iter(self.scenes)))
+        return self.scenes[key]
+
+    @staticmethod
+    def _partition(scene, job: AnalyseScene):
+        from magarro.render.importance import importance_map
+        from magarro.render.partition import partition
+
+        imap = importance_map(scene)
+        return imap, partition(imap, level=job.level, tasks=job.tasks, min_size=job.min_size)
