@@ -8,7 +8,8 @@ each is an error at load, naming the variable, term or rule (with its line):
 - names: duplicate variables, terms or rule ids; a rule that names an unknown variable or label,
   uses an input twice, or concludes an output twice; an output no rule concludes; a bad default;
 - trapezoids: a <= b <= c <= d, inside the universe, of positive width, no vertical edge inside
-  the universe (only a shoulder at its end may be vertical);
+  the universe (only a shoulder at its end may be vertical); an output's terms listed from
+  smallest to biggest (render_settings maps outputs through their labels in that order);
 - coverage: every point of an input's universe belongs to some term with degree > 0;
 - firing: for every output, every point of the input space fires at least one rule concluding
   it. Membership functions are piecewise linear, so the set of terms with degree > 0 is constant
@@ -143,6 +144,14 @@ def _check_terms(variable: Variable) -> list[str]:
             problems.append(f"{where}: vertical left edge at {a:g} inside the universe")
         if c == d and d < high:
             problems.append(f"{where}: vertical right edge at {d:g} inside the universe")
+    if variable.kind == "output" and not problems:
+        # render_settings maps an output through its labels in file order: it must be ascending
+        for before, after in zip(variable.terms, variable.terms[1:]):
+            if not before.shape.centroid() < after.shape.centroid():
+                problems.append(f"line {after.line}: output {variable.name} term {after.label} "
+                                f"(centre {after.shape.centroid():g}) must lie above "
+                                f"{before.label} (centre {before.shape.centroid():g}): list "
+                                f"output terms from smallest to biggest")
     return problems
 
 

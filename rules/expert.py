@@ -1,0 +1,67 @@
+"""A render agent's expert knowledge: its own rule file, evaluated for the tasks it renders.
+
+Each agent may load a different rule file (paper: "each agent may model different expert
+knowledge"); `Expert.from_file()` without a path loads the shipped path-tracing set. The task is
+described by `TaskSituation`, in the units the render core produces:
+
+- complexity: the task's mean importance, normalised to [0, 1] (input C);
+- neighbour_difference: how unlike its neighbours the task is, normalised to [0, 1] (input Nd);
+- size_px: width x height in pixels, >= 1 (input S, universe 1 .. 4096 x 4096);
+- optimisation: the user's level, one of VS, S, N, B, VB (input Op, 0 .. 4).
+
+Values outside a universe are clipped by the engine and reported in `TaskSettings.clipped`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from magarro.rules.engine import FuzzyEngine
+from magarro.rules.render_settings import Baseline, TaskSettings, task_settings
+
+PATHTRACING_RULES = Path(__file__).with_name("pathtracing.rules")
+OPTIMISATION_LEVELS = ("VS", "S", "N", "B", "VB")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TaskSituation:
+    complexity: float
+    neighbour_difference: float
+    size_px: float
+    optimisation: str
+
+    def __post_init__(self):
+        if self.optimisation not in OPTIMISATION_LEVELS:
+            raise ValueError(f"optimisation must be one of {', '.join(OPTIMISATION_LEVELS)}, "
+                             f"got {self.optimisation!r}")
+
+    def inputs(self) -> dict[str, object]:
+        """The rule inputs; the engine checks the numbers (NaN, None, strings are refused)."""
+        return {"C": self.complexity, "Nd": self.neighbour_difference, "S": self.size_px,
+                "Op": float(OPTIMISATION_LEVELS.index(self.optimisation))}
+
+
+class Expert:
+    """One agent's rule set with its engine: task situation + scene baseline -> settings."""
+
+    def __init__(self, engine: FuzzyEngine):
+        self.engine = engine
+
+    @classmethod
+    def from_file(cls, path: str | Path | None = None, **engine_options) -> Expert:
+        return cls(FuzzyEngine.from_file(path or PATHTRACING_RULES, **engine_options))
+
+    @property
+    def name(self) -> str:
+        return self.engine.rule_set.name
+
+    def choose(self, situation: TaskSituation, baseline: Baseline) -> TaskSettings:
+        evaluation = self.engine.evaluate(situation.inputs())
+        return task_settings(evaluation, self.engine.rule_set, baseline)
+
+    def choose_many(self, situations: Sequence[TaskSituation],
+                    baseline: Baseline) -> list[TaskSettings]:
+        evaluations = self.engine.evaluate_many([s.inputs() for s in situations])
+        return [task_settings(e, self.engine.rule_set, baseline) for e in evaluations]
