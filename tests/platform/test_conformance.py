@@ -32,9 +32,9 @@ class Answer(Term):
 
 
 try:
-    ontology_named("test-agent")
+    ontology_named("test-conformance")
 except Exception:
-    register_ontology(Ontology("test-agent", Ask, Answer))
+    register_ontology(Ontology("test-conformance", Ask, Answer))
 
 
 async def _records(out: Path, count: int, timeout: float = 10.0) -> list[dict]:
@@ -86,13 +86,13 @@ async def agent(prosody_xmpp):
 async def test_request_initiator__responder_refuses__refused(agent, start_peer):
     # request -> refuse
     peer, _ = await start_peer("refuse")
-    outcome = await agent.request(peer, Ask(n=1), ontology="test-agent", timeout=5)
+    outcome = await agent.request(peer, Ask(n=1), ontology="test-conformance", timeout=5)
     assert outcome.kind == "refused"
 
 
 async def test_request_initiator__responder_not_understood__not_understood(agent, start_peer):
     peer, _ = await start_peer("not-understood")
-    outcome = await agent.request(peer, Ask(n=1), ontology="test-agent", timeout=5)
+    outcome = await agent.request(peer, Ask(n=1), ontology="test-conformance", timeout=5)
     assert outcome.kind == "not-understood"
 
 
@@ -100,7 +100,7 @@ async def test_request_initiator__propose_out_of_sequence__answered_then_times_o
         agent, start_peer):
     # request -> propose (out of sequence: not-understood back) -> silence --> timed out
     peer, out = await start_peer("out-of-sequence")
-    outcome = await agent.request(peer, Ask(n=1), ontology="test-agent", timeout=1.0)
+    outcome = await agent.request(peer, Ask(n=1), ontology="test-conformance", timeout=1.0)
     assert outcome.kind == "timed-out"
     records = await _records(out, 3)
     assert records[2]["performative"] == "not-understood"
@@ -109,14 +109,14 @@ async def test_request_initiator__propose_out_of_sequence__answered_then_times_o
 
 async def test_request_initiator__silent_past_reply_by__timed_out(agent, start_peer):
     peer, _ = await start_peer("silent")
-    outcome = await agent.request(peer, Ask(n=1), ontology="test-agent", timeout=0.5)
+    outcome = await agent.request(peer, Ask(n=1), ontology="test-conformance", timeout=0.5)
     assert outcome.kind == "timed-out"
 
 
 async def test_request_initiator__undecodable_inform__not_understood_names_problem(
         agent, start_peer):
     peer, out = await start_peer("undecodable")
-    outcome = await agent.request(peer, Ask(n=1), ontology="test-agent", timeout=5)
+    outcome = await agent.request(peer, Ask(n=1), ontology="test-conformance", timeout=5)
     assert outcome.kind == "not-understood" and "not valid JSON" in outcome.reason
     records = await _records(out, 3)
     assert records[2]["performative"] == "not-understood"
@@ -124,7 +124,7 @@ async def test_request_initiator__undecodable_inform__not_understood_names_probl
 
 async def test_request_initiator__reply_to_other_message__out_of_sequence(agent, start_peer):
     peer, out = await start_peer("wrong-in-reply-to")
-    outcome = await agent.request(peer, Ask(n=1), ontology="test-agent", timeout=1.0)
+    outcome = await agent.request(peer, Ask(n=1), ontology="test-conformance", timeout=1.0)
     assert outcome.kind == "timed-out"
     records = await _records(out, 3)
     assert "does not answer" in ERROR.decode(records[2]["content"]).reason
@@ -133,7 +133,7 @@ async def test_request_initiator__reply_to_other_message__out_of_sequence(agent,
 async def test_contract_net_initiator__propose_then_fail__failure(agent, start_peer):
     # cfp -> propose -> accept -> failure
     peer, _ = await start_peer("propose-then-fail")
-    outcome = await agent.contract_net([peer], Ask(n=1), ontology="test-agent",
+    outcome = await agent.contract_net([peer], Ask(n=1), ontology="test-conformance",
                                        evaluate=lambda ps: [p.sender for p in ps],
                                        deadline=3, result_timeout=3)
     assert outcome.accepted == (peer,) and peer in outcome.failures
@@ -144,7 +144,7 @@ async def test_contract_net_initiator__late_propose__silent_and_rejected_out_of_
     # cfp(reply-by 0.4 s) -> (1 s) propose --> responder silent, its propose not-understood
     late, out = await start_peer("propose-late")
     on_time, _ = await start_peer("propose-then-fail")
-    outcome = await agent.contract_net([late, on_time], Ask(n=1), ontology="test-agent",
+    outcome = await agent.contract_net([late, on_time], Ask(n=1), ontology="test-conformance",
                                        evaluate=lambda ps: [], deadline=0.4, result_timeout=1)
     assert outcome.silent == (late,) and set(outcome.proposals) == {on_time}
     records = await _records(out, 3)
@@ -154,13 +154,13 @@ async def test_contract_net_initiator__late_propose__silent_and_rejected_out_of_
 # -- responder under test -------------------------------------------------------------------
 
 def _msg(to, performative, **fields):
-    return {"to": [to], "performative": performative, "ontology": "test-agent",
+    return {"to": [to], "performative": performative, "ontology": "test-conformance",
             "protocol": fields.pop("protocol", "fipa-request"), **fields}
 
 
 async def test_request_responder__reused_conversation_id_and_undecodable__not_understood(
         agent, start_peer):
-    agent.serve_requests("test-agent", lambda i: _value(inform(Answer(n=i.content.n))))
+    agent.serve_requests("test-conformance", lambda i: _value(inform(Answer(n=i.content.n))))
     script = [
         _msg(agent.address, "request", content='{"@type":"ask","n":1}', conversation_id="c1",
              reply_with="a"),
@@ -182,7 +182,7 @@ async def test_request_responder__reused_conversation_id_and_undecodable__not_un
 
 
 async def test_contract_net_responder__accept_without_cfp__not_understood(agent, start_peer):
-    agent.serve_contract_net("test-agent", lambda i: _value(propose(Answer(n=1))),
+    agent.serve_contract_net("test-conformance", lambda i: _value(propose(Answer(n=1))),
                              lambda i: _value(inform()))
     script = [_msg(agent.address, "accept-proposal", protocol="fipa-contract-net",
                    conversation_id="c9", reply_with="z")]
