@@ -38,7 +38,7 @@ import asyncio
 import logging
 import time
 from collections import OrderedDict
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from datetime import datetime, timedelta, timezone
 from typing import Any
 
@@ -427,10 +427,15 @@ class FipaAgent(Agent):
                            evaluate: Callable[[list[Proposal]], Any],
                            deadline: float = DEFAULT_TIMEOUT,
                            result_timeout: float = DEFAULT_TIMEOUT,
-                           iterated: bool = False, max_rounds: int = 5) -> ContractNetOutcome:
+                           iterated: bool = False, max_rounds: int = 5,
+                           on_result: Callable[[Incoming], Any] | None = None
+                           ) -> ContractNetOutcome:
         """Runs (iterated) contract net. `evaluate(proposals)` returns the JIDs to accept (the
-        others are rejected) or, when `iterated`, an `Iterate` for another round. It may be a
-        coroutine function."""
+        others are rejected), or a mapping JID -> content to accept each with that content
+        (e.g. the task awarded; by default the accept echoes the proposal), or, when
+        `iterated`, an `Iterate` for another round. `on_result(incoming)` is called for each
+        inform or failure after an accept as it arrives, so the initiator need not wait for the
+        slowest responder. Both may be coroutine functions."""
         protocol = contract_net.ITERATED_NAME if iterated else contract_net.NAME
         conversation_id = new_id("c-")
         responders = tuple(dict.fromkeys(cfp_to))
@@ -511,8 +516,10 @@ class FipaAgent(Agent):
                 else:
                     chosen = () if isinstance(decision, Iterate) else tuple(decision or ())
                     accepted = tuple(r for r in chosen if r in round_proposals)
+                    awarded = decision if isinstance(decision, Mapping) else {}
                     for r in round_proposals:
-                        await self._answer_proposal(sessions[r], last[r], r in accepted)
+                        await self._answer_proposal(sessions[r], last[r], r in accepted,
+                                                    awarded.get(r))
                 break
             results, failures = {}, {}
             pending = set(accepted)
@@ -539,6 +546,10 @@ class FipaAgent(Agent):
                     not_understood.append(msg.sender)
                     continue
                 target[msg.sender] = Incoming(msg, value, envelope.msg_id)
+                if on_result is not None:
+                    called = on_result(target[msg.sender])
+                    if asyncio.iscoroutine(called):
+                        await called
             for r in pending:
                 self._log(sessions[r].timeout(), last[r], r)
             return ContractNetOutcome(
@@ -549,10 +560,12 @@ class FipaAgent(Agent):
 
         return await self._initiate(run, conversation_id)
 
-    async def _answer_proposal(self, session: Session, proposal: AclMessage, accept: bool) -> None:
+    async def _answer_proposal(self, session: Session, proposal: AclMessage, accept: bool,
+                               content: Any = None) -> None:
+        text = proposal.content if content is None else (
+            content if isinstance(content, str) else self._encode(content, proposal.ontology))
         answer = proposal.reply(P.ACCEPT_PROPOSAL if accept else P.REJECT_PROPOSAL,
-                                sender=self.address, content=proposal.content,
-                                reply_with=new_id("w-"))
+                                sender=self.address, content=text, reply_with=new_id("w-"))
         self._log(session.sent(answer), answer, proposal.sender)
         await self.send_acl(answer)
 
