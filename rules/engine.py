@@ -26,6 +26,7 @@ import math
 import numbers
 import operator
 import threading
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ import numpy as np
 
 from magarro.rules.mamdani import CompiledRules, input_universe, output_universe
 from magarro.rules.rule_file import RuleSet, load_rule_set
+from magarro.rules.validation import validate
 
 DEFAULT_MIN_FIRING = 1e-6  # below this an output counts as not fired (skfuzzy's centroid collapses)
 DEFAULT_OUTPUT_RESOLUTION = 101  # evenly spaced points of each output universe, plus breakpoints
@@ -80,6 +82,7 @@ class FuzzyEngine:
                  output_resolution: int = DEFAULT_OUTPUT_RESOLUTION):
         if not 0.0 < min_firing < 1.0:
             raise ValueError(f"min_firing must be in (0, 1), got {min_firing!r}")
+        validate(rule_set)  # cheap (milliseconds), and a RuleSet may come from parse_rule_set
         self.rule_set = rule_set
         self.min_firing = min_firing
         self._compiled = CompiledRules(rule_set, output_resolution=output_resolution)
@@ -100,7 +103,10 @@ class FuzzyEngine:
             simulation = self._simulation
             for name, value in zip(self.rule_set.input_names, values):
                 simulation.input[name] = float(value)
-            simulation.compute()
+            with warnings.catch_warnings():
+                # skfuzzy 0.5.0 calls np.maximum(a, b, out) positionally: deprecated in numpy 2.4
+                warnings.simplefilter("ignore", DeprecationWarning)
+                simulation.compute()
             computed = dict(simulation.output)
         crisp = {}
         for output, act in zip(self.rule_set.output_names, activations):

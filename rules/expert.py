@@ -9,6 +9,7 @@ described by `TaskSituation`, in the units the render core produces:
 - size_px: width x height in pixels, >= 1 (input S, universe 1 .. 4096 x 4096);
 - optimisation: the user's level, one of VS, S, N, B, VB (input Op, 0 .. 4).
 
+A rule set may read only some of these inputs (it must not declare others).
 Values outside a universe are clipped by the engine and reported in `TaskSettings.clipped`.
 """
 
@@ -23,6 +24,7 @@ from magarro.rules.render_settings import Baseline, TaskSettings, task_settings
 
 PATHTRACING_RULES = Path(__file__).with_name("pathtracing.rules")
 OPTIMISATION_LEVELS = ("VS", "S", "N", "B", "VB")
+_SITUATION_INPUTS = ("C", "Nd", "S", "Op")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -47,6 +49,11 @@ class Expert:
     """One agent's rule set with its engine: task situation + scene baseline -> settings."""
 
     def __init__(self, engine: FuzzyEngine):
+        unknown = set(engine.rule_set.input_names) - set(_SITUATION_INPUTS)
+        if unknown:
+            raise ValueError(f"rule set {engine.rule_set.name!r} has input(s) "
+                             f"{', '.join(sorted(unknown))} that a task situation does not "
+                             f"give (it gives {', '.join(_SITUATION_INPUTS)})")
         self.engine = engine
 
     @classmethod
@@ -58,10 +65,15 @@ class Expert:
         return self.engine.rule_set.name
 
     def choose(self, situation: TaskSituation, baseline: Baseline) -> TaskSettings:
-        evaluation = self.engine.evaluate(situation.inputs())
+        evaluation = self.engine.evaluate(self._inputs(situation))
         return task_settings(evaluation, self.engine.rule_set, baseline)
 
     def choose_many(self, situations: Sequence[TaskSituation],
                     baseline: Baseline) -> list[TaskSettings]:
-        evaluations = self.engine.evaluate_many([s.inputs() for s in situations])
+        evaluations = self.engine.evaluate_many([self._inputs(s) for s in situations])
         return [task_settings(e, self.engine.rule_set, baseline) for e in evaluations]
+
+    def _inputs(self, situation: TaskSituation) -> dict[str, object]:
+        """The inputs this rule set reads (a rule set may ignore some, e.g. size)."""
+        wanted = self.engine.rule_set.input_names
+        return {k: v for k, v in situation.inputs().items() if k in wanted}
