@@ -1,0 +1,416 @@
+"""The Master agent: takes works, auctions their tasks, composes the tiles (workflow steps 3-8).
+
+Role and protocols:
+- fipa-request responder for `work-request` (magarro-rendering): agree at once, then inform a
+  `work-result` (image and report as blobs in the Model Repository) or fail with `work-failed`;
+- fipa-request initiator to the Analyst (`analyse-scene`), to the render agents
+  (`work-announcement`: fetch the scene, profile these tasks) and to the Blackboard (create the
+  work, assign and release tasks);
+- fipa-request initiator to the DF (search for `render` services);
+- fipa-contract-net initiator, one auction round at a time per group of idle agents: cfp
+  `call-for-bids` with the open tasks, bids resolved by credits (`magarro.agents.auction`), the
+  winners accepted with their `render-task`, the others rejected; each `tile-result` or
+  `task-failed` handled as it arrives.
+
+State owned: one `WorkProgress` per running work (credits, failures, who renders what) and the
+analysis of each work under `state_dir`, so that a restarted Master with the same work id reuses
+the same tasks and the tiles the Blackboard says are done (nothing finished is rendered again).
+A task whose agent fails, stays silent past its deadline or leaves the DF goes back to auction;
+the work fails only once three different agents have failed one task.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from magarro.agents import auction
+from magarro.agents.blob_store import BlobClient, BlobError
+from magarro.agents.credits import Outcome
+from magarro.agents.master_composition import compose_work, fetch_tile
+from magarro.agents.master_report import work_report
+from magarro.agents.work_progress import WorkProgress
+from magarro.ontology.agent_management import (
+    ONTOLOGY_NAME as AGENT_MANAGEMENT, DfAgentDescription, Result, Search, ServiceDescription,
+)
+from magarro.ontology.blackboard import (
+    ONTOLOGY_NAME as BLACKBOARD, BbAssign, BbCreateWork, BbQuery, BbRelease, BbRows, BbTask,
+    TaskState,
+)
+from magarro.ontology.rendering import (
+    ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, ProfileReport,
+    RenderTask, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
+)
+from magarro.platform.agent import FipaAgent
+from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, refuse
+
+log = logging.getLogger("magarro.master")
+
+RENDER_SERVICE = "render"
+BID_DEADLINE_S = 5.0            # reply-by of a cfp
+ANNOUNCE_TIMEOUT_S = 600.0      # fetch the scene, load it, profile its tasks
+ANALYSIS_TIMEOUT_S = 1800.0
+RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own deadlines act first
+LIVENESS_PERIOD_S = 2.0         # how often busy agents are looked up in the DF
+NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
+
+
+class WorkError(Exception):
+    """A work that cannot be finished, with the failures that decided it."""
+
+    def __init__(self, reason: str, *, task_id: str | None = None, failures=()) -> None:
+        super().__init__(reason)
+        self.task_id = task_id
+        self.failures = tuple(failures)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Services:
+    """Where the Master finds the platform's services (from the AMS's ap-description)."""
+
+    df: str
+    analyst: str
+    blackboard: str
+    repository_url: str
+
+
+@dataclass
+class _Run:
+    work: WorkRequest
+    analysis: Analysis
+    progress: WorkProgress
+    agents: set[str] = field(default_factory=set)
+    announced: set[str] = field(default_factory=set)
+    pixels: dict = field(default_factory=dict)       # task id -> checked tile pixels
+    bidding: set[str] = field(default_factory=set)
+    changed: asyncio.Event = field(default_factory=asyncio.Event)
+    phases: dict[str, float] = field(default_factory=dict)
+    vcp: dict[str, float] = field(default_factory=dict)
+    messages: int = 0
+    rounds: int = 0
+
+
+class MasterAgent(FipaAgent):
+    """`MasterAgent(jid, password, services=Services(...), blobs=BlobClient, state_dir=...)`."""
+
+    def __init__(self, jid: str, password: str, *, services: Services, blobs: BlobClient,
+                 state_dir: Path, max_agents: int | None = None, **kwargs) -> None:
+        super().__init__(jid, password, **kwargs)
+        self.services = services
+        self.blobs = blobs
+        self.state_dir = Path(state_dir)
+        self.max_agents = max_agents
+        self.runs: dict[str, _Run] = {}
+
+    async def setup(self) -> None:
+        self.serve_requests(RENDERING, self._on_request)
+
+    async def _on_request(self, incoming: Incoming) -> Reply:
+        match incoming.content:
+            case WorkRequest() as work:
+                if work.work_id in self.runs:
+                    return refuse(f"work {work.work_id} is already running")
+                return agree(then=lambda: self._work(work))
+            case other:
+                return refuse(f"{type(other).__name__} is not a work-request")
+
+    # -- one work ------------------------------------------------------------------------------
+
+    async def _work(self, work: WorkRequest) -> Reply:
+        started = time.perf_counter()
+        try:
+            result = await self._run_work(work, started)
+        except WorkError as error:
+            log.warning("work=%s failed: %s", work.work_id, error)
+            return failure(WorkFailed(work_id=work.work_id, reason=str(error)[:4000],
+                                      task_id=error.task_id, failures=error.failures[:16]))
+        finally:
+            self.runs.pop(work.work_id, None)
+        return inform(result)
+
+    async def _run_work(self, work: WorkRequest, started: float) -> WorkResult:
+        t0 = time.perf_counter()
+        analysis = await self._analysis(work)
+        phases = {"analysis": time.perf_counter() - t0}
+        progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks})
+        run = _Run(work, analysis, progress, phases=phases)
+        self.runs[work.work_id] = run
+        await self._create_on_blackboard(run)
+        if not progress.finished:
+            t0 = time.perf_counter()
+            await self._announce(run)
+            phases["profiling"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            await self._auction_until_done(run)
+            phases["rendering"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        try:
+            image_exr, image_png, composed = await compose_work(
+                self.blobs, self.services.repository_url, analysis, progress, run.pixels)
+        except (BlobError, ValueError) as error:
+            raise WorkError(f"composition failed: {error}") from None
+        phases["composition"] = time.perf_counter() - t0
+        report = work_report(run, composed, seconds=time.perf_counter() - started)
+        report_ref = await self.blobs.upload(self.services.repository_url,
+                                             json.dumps(report, indent=1).encode())
+        return WorkResult(work_id=work.work_id, image_exr=image_exr, image_png=image_png,
+                          report=report_ref, seconds=max(1e-6, time.perf_counter() - started))
+
+    async def _analysis(self, work: WorkRequest) -> Analysis:
+        """The work's tasks: from an earlier run of this work (same id), else from the Analyst."""
+        saved = self.state_dir / "works" / f"{work.work_id}.analysis.json"
+        if saved.is_file():
+            from magarro.ontology.rendering import RENDERING as ONTOLOGY
+            analysis = ONTOLOGY.decode(saved.read_text())
+            if isinstance(analysis, Analysis):
+                log.info("work=%s analysis reused from %s", work.work_id, saved)
+                return analysis
+        outcome = await self.request(
+            self.services.analyst, AnalyseScene(work_id=work.work_id, scene=work.scene,
+                                                level=work.level, tasks=work.tasks,
+                                                variant=work.variant),
+            ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
+        if not outcome.ok or not isinstance(outcome.content, Analysis):
+            raise WorkError(f"the Analyst did not analyse the scene: {outcome.kind} "
+                            f"{outcome.reason or outcome.content!r}"[:2000])
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        from magarro.ontology.rendering import RENDERING as ONTOLOGY
+        saved.write_text(ONTOLOGY.encode(outcome.content))
+        return outcome.content
+
+    async def _create_on_blackboard(self, run: _Run) -> None:
+        work_id = run.work.work_id
+        tasks = tuple(BbTask(id_task=t.task_id, size=t.rect.size, complexity=t.complexity)
+                      for t in run.analysis.tasks)
+        created = await self._bb(BbCreateWork(id_work=work_id, tasks=tasks))
+        if not created.ok:
+            raise WorkError(f"the Blackboard refused the work: {created.reason or created.content}")
+        offset: int | None = 0
+        while offset is not None:
+            page = await self.query(self.services.blackboard,
+                                    BbQuery(id_work=work_id, with_results=True, offset=offset),
+                                    ontology=BLACKBOARD)
+            if not page.ok or not isinstance(page.content, BbRows):
+                raise WorkError(f"the Blackboard did not answer: {page.kind} {page.reason}")
+            for row in page.content.rows:
+                if row.state is TaskState.DONE and row.result is not None:
+                    run.progress.reuse(row.id_task, row.agent or "?", row.result,
+                                       row.t_est, row.t_real or row.result.t_real)
+                elif row.state is TaskState.ASSIGNED:   # left by a Master that stopped
+                    await self._bb(BbRelease(id_work=work_id, id_task=row.id_task,
+                                             reason="the Master restarted"))
+            offset = page.content.next_offset
+
+    async def _bb(self, content):
+        return await self.request(self.services.blackboard, content, ontology=BLACKBOARD)
+
+    # -- agents --------------------------------------------------------------------------------
+
+    async def _render_agents(self) -> list[str]:
+        template = DfAgentDescription(services=(ServiceDescription(type=RENDER_SERVICE),))
+        outcome = await self.request(self.services.df, Search(description=template),
+                                     ontology=AGENT_MANAGEMENT)
+        if not outcome.ok or not isinstance(outcome.content, Result):
+            log.warning("DF search failed: %s %s", outcome.kind, outcome.reason)
+            return []
+        names = sorted({item.name for item in outcome.content.items if item.name})
+        return names[: self.max_agents] if self.max_agents else names
+
+    async def _announce(self, run: _Run) -> None:
+        """Workflow step 4: every render agent fetches the scene and profiles some tasks."""
+        deadline = time.monotonic() + NO_AGENT_PATIENCE_S
+        agents = await self._render_agents()
+        while not agents and time.monotonic() < deadline:
+            await asyncio.sleep(1.0)
+            agents = await self._render_agents()
+        if not agents:
+            raise WorkError("no render agent offers the render service at the DF")
+        run.announced.update(agents)
+        pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
+        shares = {a: tuple(t.task_id for t in pending[i::len(agents)]) for i, a in enumerate(agents)}
+        outcomes = await asyncio.gather(*(
+            self.request(agent, self._announcement(run, shares[agent]), ontology=RENDERING,
+                         timeout=ANNOUNCE_TIMEOUT_S) for agent in agents))
+        for agent, outcome in zip(agents, outcomes):
+            if outcome.ok and isinstance(outcome.content, ProfileReport):
+                run.agents.add(agent)
+                run.vcp[agent] = outcome.content.vcp
+                for cost in outcome.content.costs:
+                    run.progress.costs[cost.task_id] = cost.cost
+            else:
+                run.progress.events.append(f"{agent} did not take part: {outcome.kind} "
+                                           f"{outcome.reason}"[:300])
+        if not run.agents:
+            raise WorkError("no render agent could load the scene: " + "; ".join(
+                f"{a}: {o.kind} {o.reason}" for a, o in zip(agents, outcomes))[:3000])
+
+    def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
+        a = run.analysis
+        return WorkAnnouncement(
+            work_id=run.work.work_id, scene=run.work.scene, image_width=a.image_width,
+            image_height=a.image_height, baseline_spp=run.work.spp or a.baseline_spp,
+            baseline_max_depth=run.work.max_depth or a.baseline_max_depth,
+            optimisation=run.work.optimisation, tasks=a.tasks, profile=profile,
+            variant=run.work.variant)
+
+    # -- auctions ------------------------------------------------------------------------------
+
+    async def _auction_until_done(self, run: _Run) -> None:
+        progress = run.progress
+        rounds: set[asyncio.Task] = set()
+        last_liveness, alone_since = 0.0, None
+        while not progress.finished:
+            verdict = progress.failure()
+            if verdict is not None:
+                for task in rounds:
+                    task.cancel()
+                raise WorkError(verdict.message, task_id=verdict.task_id)
+            now = time.time()
+            for task_id in progress.overdue(now):
+                agent = progress.assigned[task_id].agent
+                await self._give_back(run, task_id, agent, Outcome.TIMED_OUT,
+                                      "no result before its deadline")
+            if time.monotonic() - last_liveness > LIVENESS_PERIOD_S:
+                last_liveness = time.monotonic()
+                await self._check_liveness(run)
+            idle = sorted(a for a in run.agents - progress.busy_agents() - run.bidding
+                          if progress.ledger.may_bid(a))
+            if idle and progress.open:
+                run.bidding.update(idle)
+                round_task = asyncio.ensure_future(self._round(run, idle))
+                rounds.add(round_task)
+                round_task.add_done_callback(rounds.discard)
+            usable = [a for a in run.agents if progress.ledger.may_bid(a)]
+            if not usable and progress.open:
+                alone_since = alone_since or time.monotonic()
+                if time.monotonic() - alone_since > NO_AGENT_PATIENCE_S:
+                    raise WorkError(f"{len(progress.open)} tasks open and no render agent left "
+                                    "that may bid", failures=())
+            else:
+                alone_since = None
+            run.changed.clear()
+            try:
+                await asyncio.wait_for(run.changed.wait(), timeout=0.5)
+            except TimeoutError:
+                pass
+
+    async def _round(self, run: _Run, idle: list[str]) -> None:
+        progress = run.progress
+        open_tasks = tuple(OpenTask(task_id=t, complexity=progress.complexity[t],
+                                    t_est=progress.costs.get(t)) for t in progress.open)
+        run.rounds += 1
+        try:
+            outcome = await self.contract_net(
+                idle, CallForBids(work_id=run.work.work_id, tasks=open_tasks[:256]),
+                ontology=RENDERING, deadline=BID_DEADLINE_S, result_timeout=RESULT_TIMEOUT_S,
+                evaluate=lambda proposals: self._evaluate(run, idle, proposals),
+                on_result=lambda incoming: self._on_result(run, incoming))
+        except Exception:  # noqa: BLE001 (a broken round must not stop the work)
+            log.exception("work=%s auction round failed", run.work.work_id)
+            run.bidding.difference_update(idle)
+            run.changed.set()
+            return
+        for agent in outcome.unfinished:
+            task_id = progress.task_of(agent)
+            if task_id:
+                await self._give_back(run, task_id, agent, Outcome.TIMED_OUT, "no result")
+        run.changed.set()
+
+    async def _evaluate(self, run: _Run, idle: list[str], proposals) -> dict[str, RenderTask]:
+        progress = run.progress
+        bids = []
+        for p in proposals:
+            if isinstance(p.content, Bid) and p.content.work_id == run.work.work_id:
+                bids.append(auction.Proposal(
+                    agent=p.sender, task_ids=tuple(c.task_id for c in p.content.choices),
+                    t_est={c.task_id: c.t_est for c in p.content.choices if c.t_est}))
+        result = auction.resolve(progress.auction_inputs(), bids, progress.ledger, progress.history)
+        awarded: dict[str, RenderTask] = {}
+        outlines = {t.task_id: t for t in run.analysis.tasks}
+        for award in result.awards:
+            bid = next(b for b in bids if b.agent == award.agent)
+            assigned = await self._bb(BbAssign(id_work=run.work.work_id, id_task=award.task_id,
+                                               agent=award.agent))
+            if not assigned.ok:
+                progress.events.append(f"{award.task_id}: the Blackboard refused to assign it "
+                                       f"to {award.agent}: {assigned.reason}"[:300])
+                continue
+            progress.award(award.task_id, award.agent, bid.t_est.get(award.task_id))
+            awarded[award.agent] = self._render_task(run, outlines[award.task_id])
+        run.bidding.difference_update(idle)
+        run.changed.set()
+        return awarded
+
+    def _render_task(self, run: _Run, outline) -> RenderTask:
+        a, work = run.analysis, run.work
+        attempt = run.progress.attempts.get(outline.task_id, 1)
+        seed = (hash((work.work_id, outline.task_id)) * 7919 + attempt) % (2**32)
+        return RenderTask(
+            work_id=work.work_id, task_id=outline.task_id, scene=work.scene,
+            image_width=a.image_width, image_height=a.image_height, rect=outline.rect,
+            complexity=outline.complexity, neighbour_difference=outline.neighbour_difference,
+            baseline_spp=work.spp or a.baseline_spp,
+            baseline_max_depth=work.max_depth or a.baseline_max_depth,
+            optimisation=work.optimisation, seed=seed, variant=work.variant)
+
+    async def _on_result(self, run: _Run, incoming: Incoming) -> None:
+        agent, progress = incoming.sender, run.progress
+        match incoming.content:
+            case TileResult() as tile if tile.work_id == run.work.work_id:
+                pixels, problem = await fetch_tile(self.blobs, tile)
+                if problem:
+                    await self._give_back(run, tile.task_id, agent, Outcome.FAILED, problem)
+                elif progress.finish(tile.task_id, agent, tile, tile.t_real):
+                    run.pixels[tile.task_id] = pixels
+                    log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,
+                             tile.task_id, agent, tile.t_real)
+            case TaskFailed() as failed if failed.work_id == run.work.work_id:
+                await self._give_back(run, failed.task_id, agent, Outcome.FAILED,
+                                      f"{failed.kind.value}: {failed.detail}"[:300])
+            case _:
+                task_id = progress.task_of(agent)
+                if task_id:
+                    await self._give_back(run, task_id, agent, Outcome.FAILED,
+                                          f"unreadable result: {incoming.message.performative}")
+        run.changed.set()
+
+    async def _give_back(self, run: _Run, task_id: str, agent: str, outcome: Outcome,
+                         reason: str) -> None:
+        if run.progress.give_back(task_id, agent, outcome, reason):
+            log.warning("work=%s task=%s %s on %s: %s", run.work.work_id, task_id,
+                        outcome.value, agent, reason)
+            verdict = run.progress.failure()
+            await self._bb(BbRelease(id_work=run.work.work_id, id_task=task_id,
+                                     reason=reason[:4000], give_up=verdict is not None))
+        if outcome is Outcome.VANISHED:
+            run.agents.discard(agent)
+        run.changed.set()
+
+    async def _check_liveness(self, run: _Run) -> None:
+        """Agents that left the DF (process died: the AMS saw it, or their lease expired) give
+        their task back; new agents that joined take part in the next rounds."""
+        present = set(await self._render_agents())
+        if not present and run.agents:
+            return  # the DF did not answer: no verdict from silence
+        for task_id, assignment in list(run.progress.assigned.items()):
+            if assignment.agent not in present:
+                await self._give_back(run, task_id, assignment.agent, Outcome.VANISHED,
+                                      "left the platform")
+        for agent in run.agents - present:
+            run.agents.discard(agent)
+        joined = present - run.agents - run.announced
+        run.announced.update(joined)
+        if joined:
+            await asyncio.gather(*(self._join(run, a) for a in sorted(joined)))
+
+    async def _join(self, run: _Run, agent: str) -> None:
+        outcome = await self.request(agent, self._announcement(run, ()), ontology=RENDERING,
+                                     timeout=ANNOUNCE_TIMEOUT_S)
+        if outcome.ok and isinstance(outcome.content, ProfileReport):
+            run.agents.add(agent)
+            run.vcp[agent] = outcome.content.vcp
+            run.progress.events.append(f"{agent} joined the work")

@@ -1,0 +1,61 @@
+"""The report of one work (workflow step 8): times per phase and per task, the settings each
+agent's rules chose, credits, and what was left out for this scene. JSON-friendly values only;
+the `magarro render` command adds the error against the reference and writes it next to the
+image."""
+
+from __future__ import annotations
+
+
+def _left_out(analysis, tiles) -> list[str]:
+    notes = list(analysis.left_out)
+    baseline_spp, baseline_depth = analysis.baseline_spp, analysis.baseline_max_depth
+    no_band = sum(1 for t in tiles if t.spec.band == 0)
+    if tiles and no_band:
+        notes.append(f"{no_band} of {len(tiles)} tasks rendered with no interpolation band "
+                     "(neighbours agree)")
+    shallow = sum(1 for t in tiles if 0 < t.spec.max_depth < baseline_depth)
+    if shallow:
+        notes.append(f"{shallow} tasks rendered with less depth than the baseline's "
+                     f"{baseline_depth} bounces")
+    fewer = [t for t in tiles if t.spec.spp < baseline_spp]
+    if fewer:
+        saved = sum((baseline_spp - t.spec.spp) * t.spec.rect.size for t in fewer)
+        total = baseline_spp * analysis.image_width * analysis.image_height
+        notes.append(f"{len(fewer)} tasks rendered with fewer samples than the baseline's "
+                     f"{baseline_spp} ({100 * saved / total:.0f}% of the baseline's samples)")
+    return notes
+
+
+def work_report(run, composition, *, seconds: float) -> dict:
+    analysis, progress = run.analysis, run.progress
+    outlines = {t.task_id: t for t in analysis.tasks}
+    tiles = [f.result for _, f in sorted(progress.done.items())]
+    per_task = []
+    for task_id, finished in sorted(progress.done.items(), key=lambda kv: kv[0].zfill(8)):
+        tile, outline = finished.result, outlines[task_id]
+        spec = tile.spec
+        per_task.append({
+            "task": task_id, "agent": finished.agent, "reused": finished.reused,
+            "rect": [spec.rect.x, spec.rect.y, spec.rect.width, spec.rect.height],
+            "C": round(outline.complexity, 4), "Nd": round(outline.neighbour_difference, 4),
+            "S": spec.rect.size, "Rl": tile.rl, "Ls": tile.ls, "Ibs": tile.ibs,
+            "max_depth": spec.max_depth, "spp": spec.spp, "band": spec.band, "seed": spec.seed,
+            "variant": spec.variant, "t_est": tile.t_est, "t_real": tile.t_real,
+            "attempts": progress.attempts.get(task_id, 0),
+        })
+    credits = {agent: {"credit": round(r.credit, 3), "finished": r.finished, "failed": r.failed,
+                       "timed_out": r.timed_out}
+               for agent, r in sorted(progress.ledger.records.items())}
+    return {
+        "work_id": run.work.work_id, "scene": run.work.scene_name,
+        "image": [analysis.image_width, analysis.image_height],
+        "level": run.work.level, "optimisation": run.work.optimisation.value,
+        "baseline": {"spp": run.work.spp or analysis.baseline_spp,
+                     "max_depth": run.work.max_depth or analysis.baseline_max_depth},
+        "tasks": len(analysis.tasks), "agents": sorted(run.agents), "vcp": run.vcp,
+        "auction_rounds": run.rounds, "phases_seconds": run.phases, "total_seconds": seconds,
+        "per_task": per_task, "credits": credits, "events": progress.events,
+        "left_out": _left_out(analysis, tiles),
+        "rejected_tiles": [{"task": r.task_id, "reason": r.reason} for r in composition.rejected],
+        "uncovered_pixels": composition.uncovered_pixels,
+    }
