@@ -33,12 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from magarro.rules.mamdani import CompiledRules, input_universe, output_universe
+from magarro.rules.mamdani import CompiledRules, best_labels, input_universe, output_universe
 from magarro.rules.rule_file import RuleSet, load_rule_set
 from magarro.rules.validation import validate
 
 DEFAULT_MIN_FIRING = 1e-6  # below this an output counts as not fired (skfuzzy's centroid collapses)
 DEFAULT_OUTPUT_RESOLUTION = 101  # evenly spaced points of each output universe, plus breakpoints
+_BATCH_CHUNK = 256  # rows per vectorised step: temporaries stay around 1 MB
 
 
 class InputError(ValueError):
@@ -87,6 +88,12 @@ class FuzzyEngine:
         self.min_firing = min_firing
         self._compiled = CompiledRules(rule_set, output_resolution=output_resolution)
         self._defaults = {v.name: v.term(v.default).shape.centroid() for v in rule_set.outputs}
+        self._default_values = np.array([self._defaults[v.name] for v in rule_set.outputs])
+        self._labels = [np.array(v.labels, dtype=object) for v in rule_set.outputs]
+        self._label_shapes = [(np.array([t.shape.points for t in v.terms], dtype=float),
+                               np.array([t.shape.centroid() for t in v.terms]))
+                              for v in rule_set.outputs]
+        self._rule_ids = [rule.id for rule in rule_set.rules]
         self._simulation = _build_simulation(rule_set, output_resolution)
         self._lock = threading.Lock()
 
@@ -108,30 +115,26 @@ class FuzzyEngine:
                 warnings.simplefilter("ignore", DeprecationWarning)
                 simulation.compute()
             computed = dict(simulation.output)
-        crisp = {}
-        for output, act in zip(self.rule_set.output_names, activations):
+        crisp = np.full((1, len(self.rule_set.outputs)), np.nan)
+        for j, (output, act) in enumerate(zip(self.rule_set.output_names, activations)):
             if act.max() >= self.min_firing:
                 if output not in computed:  # cannot happen for a validated set: say so loudly
                     raise RuntimeError(f"scikit-fuzzy gave no {output} although rules fired")
-                crisp[output] = float(computed[output])
-        return self._evaluation(values, clipped, firing[0], crisp)
+                crisp[0, j] = float(computed[output])
+        return self._assemble([(values, clipped)], firing, crisp)[0]
 
     def evaluate_many(self, rows: Sequence[Mapping[str, object]]) -> list[Evaluation]:
         """Evaluate many tasks at once (vectorised; same numbers as `evaluate`)."""
-        if not rows:
-            return []
         checked = [self._checked(row, where=f"row {k}: ") for k, row in enumerate(rows)]
-        values = np.array([v for v, _ in checked])
-        firing = self._compiled.firing(values)
-        activations = self._compiled.activations(firing)
-        centroids = self._compiled.centroids(activations)
         results = []
-        for k, (row_values, clipped) in enumerate(checked):
-            crisp = {name: float(centroid[k])
-                     for name, act, centroid in zip(self.rule_set.output_names, activations,
-                                                    centroids)
-                     if act[k].max() >= self.min_firing}
-            results.append(self._evaluation(row_values, clipped, firing[k], crisp))
+        for start in range(0, len(checked), _BATCH_CHUNK):  # bounded temporaries
+            chunk = checked[start:start + _BATCH_CHUNK]
+            firing = self._compiled.firing(np.array([v for v, _ in chunk]))
+            activations = self._compiled.activations(firing)
+            centroids = self._compiled.centroids(activations)
+            crisp = np.stack([np.where(act.max(axis=1) >= self.min_firing, centroid, np.nan)
+                              for act, centroid in zip(activations, centroids)], axis=1)
+            results += self._assemble(chunk, firing, crisp)
         return results
 
     def _checked(self, inputs: Mapping[str, object], *, where: str):
@@ -160,25 +163,27 @@ class FuzzyEngine:
             values.append(used)
         return np.array(values), tuple(clipped)
 
-    def _evaluation(self, values, clipped, firing, crisp) -> Evaluation:
-        defaulted = tuple(n for n in self.rule_set.output_names if n not in crisp)
-        outputs = tuple((n, crisp.get(n, self._defaults[n])) for n in self.rule_set.output_names)
-        order = sorted((i for i, f in enumerate(firing) if f >= self.min_firing),
-                       key=lambda i: (-firing[i], i))
-        return Evaluation(
-            rule_set=self.rule_set.name,
-            inputs=tuple(zip(self.rule_set.input_names, map(float, values))),
-            outputs=outputs,
-            labels=tuple((n, _best_label(self.rule_set, n, x)) for n, x in outputs),
-            fired=tuple((self.rule_set.rules[i].id, float(firing[i])) for i in order),
-            clipped=clipped, defaulted=defaulted)
-
-
-def _best_label(rule_set: RuleSet, output: str, value: float) -> str:
-    """The label with the highest degree at `value`; on a tie, the one whose centroid is nearer."""
-    terms = rule_set.variable(output).terms
-    return max(terms, key=lambda t: (round(t.shape.membership(value), 12),
-                                     -abs(t.shape.centroid() - value))).label
+    def _assemble(self, checked, firing: np.ndarray, crisp: np.ndarray) -> list[Evaluation]:
+        """Evaluations from firing degrees (N, R) and crisp outputs (N, O; NaN: none fired)."""
+        names = self.rule_set.output_names
+        defaulted = np.isnan(crisp)
+        crisp = np.where(defaulted, self._default_values[None, :], crisp)
+        labels = [self._labels[j][best_labels(crisp[:, j], *self._label_shapes[j])]
+                  for j in range(len(names))]
+        strong = firing >= self.min_firing
+        ids = self._rule_ids
+        results = []
+        for k, (values, clipped) in enumerate(checked):
+            order = sorted(np.flatnonzero(strong[k]).tolist(), key=lambda i: (-firing[k, i], i))
+            results.append(Evaluation(
+                rule_set=self.rule_set.name,
+                inputs=tuple(zip(self.rule_set.input_names, values.tolist())),
+                outputs=tuple(zip(names, crisp[k].tolist())),
+                labels=tuple((n, labels[j][k]) for j, n in enumerate(names)),
+                fired=tuple((ids[i], float(firing[k, i])) for i in order),
+                clipped=clipped,
+                defaulted=tuple(n for j, n in enumerate(names) if defaulted[k, j])))
+        return results
 
 
 def _build_simulation(rule_set: RuleSet, output_resolution: int):

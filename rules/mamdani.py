@@ -41,13 +41,26 @@ def output_universe(variable: Variable, resolution: int) -> np.ndarray:
 
 
 def trapezoids(x: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Degrees of x (any shape) in each trapezoid of points (T, 4): shape x.shape + (T,)."""
+    """Degrees of x (any shape) in each trapezoid of points (T, 4): shape x.shape + (T,).
+
+    Precondition (checked by validation): a vertical edge (a == b or c == d) lies only at an end
+    of the universe, and x lies inside it, so such an edge's side is simply 1.
+    """
     x = np.asarray(x, dtype=float)[..., None]
     a, b, c, d = (points[:, k] for k in range(4))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rising = np.where(b > a, (x - a) / np.where(b > a, b - a, 1.0), (x >= a) * 1.0)
-        falling = np.where(d > c, (d - x) / np.where(d > c, d - c, 1.0), (x <= d) * 1.0)
+    rise_k = np.divide(1.0, b - a, out=np.zeros_like(a), where=b > a)
+    fall_k = np.divide(1.0, d - c, out=np.zeros_like(d), where=d > c)
+    rising = (x - a) * rise_k + (b <= a)
+    falling = (d - x) * fall_k + (d <= c)
     return np.clip(np.minimum(rising, falling), 0.0, 1.0)
+
+
+def best_labels(x: np.ndarray, points: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of the term with the highest degree at each x (N,); ties go to the nearer centre."""
+    degrees = np.round(trapezoids(x, points), 12)
+    tie_break = -np.abs(centres[None, :] - np.asarray(x, dtype=float)[:, None]) * 1e-6
+    return np.argmax(degrees + np.where(degrees == degrees.max(axis=1, keepdims=True),
+                                        tie_break, -1.0), axis=1)
 
 
 @dataclass(frozen=True)
