@@ -1,0 +1,96 @@
+"""What a render agent renders for an awarded task: its fuzzy rules' choice, minus what the task
+does not need. Pure (the rule set's evaluation is pure computation); no SPADE, no Mitsuba.
+
+    plan = plan_tile(task, outline, expert, scene_sha256=..., variant=..., rr_depth=5)
+    plan.settings  -> magarro.render.tile.TileSettings (spp, max_depth, band, seed, rr_depth)
+    plan.spec      -> the tile-spec that lets anyone render the tile again
+    plan.left_out  -> what was left out, in words, for the report
+
+The rules read C = the task's complexity, Nd = its neighbour difference, S = its size in pixels
+and Op = the user's optimisation level (magarro.rules.expert), and lower the baseline's depth
+and samples and choose the band (magarro.rules.render_settings). Then, from the task's outline
+(the Analyst's importance pass, kept from the work-announcement):
+
+- a background-only task (every camera ray leaves the scene) is rendered with depth 1: a ray
+  that hits nothing gives the same value at any depth, so this loses nothing, at any level;
+- a task with no mirror or glass (specular fraction 0) needs no depth for delta paths: above
+  level VS its depth is capped at `DIFFUSE_DEPTH` (beyond it Mitsuba continues paths only by
+  Russian roulette); at VS nothing lossy is left out;
+- a task whose neighbours agree (neighbour difference 0) gets no band.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from magarro.ontology.rendering import Level, RenderTask, TaskOutline, TileSpec
+from magarro.render.tile import TileSettings
+from magarro.rules.expert import Expert, TaskSituation
+from magarro.rules.render_settings import Baseline
+
+DIFFUSE_DEPTH = 5          # camera ray + 4 diffuse bounces: Mitsuba's default rr_depth
+UNBOUNDED_DEPTH_AS = 16    # a baseline max_depth of -1 (unbounded) is read as this by the rules
+DEFAULT_VARIANT = "llvm_ad_rgb"
+
+
+@dataclass(frozen=True, kw_only=True)
+class TilePlan:
+    settings: TileSettings
+    spec: TileSpec
+    rl: Level | None
+    ls: Level | None
+    ibs: Level | None
+    fired_rules: tuple[str, ...]
+    left_out: tuple[str, ...]
+
+
+def _level(label: str) -> Level | None:
+    try:
+        return Level(label)
+    except ValueError:  # a rule file with other labels: the result carries none
+        return None
+
+
+def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
+              scene_sha256: str, variant: str, rr_depth: int = 5) -> TilePlan:
+    """The settings and spec of `task` (see module docstring). ValueError for a task the rules
+    cannot read (the engine refuses non-finite inputs)."""
+    depth_base = task.baseline_max_depth if task.baseline_max_depth > 0 else UNBOUNDED_DEPTH_AS
+    baseline = Baseline(max_depth=depth_base, spp=task.baseline_spp,
+                        rr_depth=max(1, min(rr_depth, depth_base)))
+    situation = TaskSituation(complexity=task.complexity,
+                              neighbour_difference=task.neighbour_difference,
+                              size_px=float(task.rect.size), optimisation=task.optimisation.value)
+    chosen = expert.choose(situation, baseline)
+    depth, band, left_out = chosen.max_depth, chosen.band_px, []
+    if task.baseline_max_depth == -1 and depth == depth_base:
+        depth = -1  # the rules kept the scene's own (unbounded) depth
+    if outline is not None and outline.background_only:
+        if depth != 1:
+            left_out.append(f"depth {depth} -> 1: the task sees only background")
+        depth = 1
+    elif (outline is not None and outline.specular_fraction == 0.0
+          and task.optimisation is not Level.VS and (depth == -1 or depth > DIFFUSE_DEPTH)):
+        left_out.append(f"depth {depth} -> {DIFFUSE_DEPTH}: no mirror or glass in the task")
+        depth = DIFFUSE_DEPTH
+    if task.neighbour_difference == 0.0 and band > 0:
+        left_out.append(f"band {band} -> 0: the neighbours agree")
+        band = 0
+    rr = max(1, min(baseline.rr_depth, depth)) if depth > 0 else baseline.rr_depth
+    settings = TileSettings(spp=chosen.spp, max_depth=depth, band=band, seed=task.seed,
+                            rr_depth=rr)
+    spec = TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
+                    image_height=task.image_height, rect=task.rect, band=band, spp=chosen.spp,
+                    max_depth=depth, seed=task.seed, variant=variant or DEFAULT_VARIANT)
+    labels = dict(chosen.evaluation.labels)
+    return TilePlan(settings=settings, spec=spec, rl=_level(labels.get("Rl", "")),
+                    ls=_level(labels.get("Ls", "")), ibs=_level(labels.get("Ibs", "")),
+                    fired_rules=chosen.fired_rules, left_out=tuple(left_out))
+
+
+def baseline_spec(task: RenderTask, *, scene_sha256: str, variant: str) -> TileSpec:
+    """The spec of `task` at its baseline settings (for a failure before any plan was made)."""
+    return TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
+                    image_height=task.image_height, rect=task.rect, spp=task.baseline_spp,
+                    max_depth=task.baseline_max_depth, seed=task.seed,
+                    variant=variant or DEFAULT_VARIANT)

@@ -1,0 +1,92 @@
+"""A render agent's choice for an awarded task: its rules' settings minus what the task does not
+need (pure: the shipped rule set, no Mitsuba)."""
+
+import pytest
+
+from magarro.agents.render_agent import expected_seconds
+from magarro.agents.tile_plan import DIFFUSE_DEPTH, plan_tile
+from magarro.ontology.rendering import Level, Rectangle, RenderTask, TaskOutline, check
+from magarro.rules.expert import Expert
+
+SHA = "ab" * 32
+
+
+@pytest.fixture(scope="module")
+def expert():
+    return Expert.from_file()
+
+
+def _task(*, c=0.5, nd=0.0, op=Level.VS, spp=64, depth=8, w=16, h=16):
+    return RenderTask(work_id="w1", task_id="t1", scene=_ref(), image_width=64, image_height=64,
+                      rect=Rectangle(x=16, y=16, width=w, height=h), complexity=c,
+                      neighbour_difference=nd, baseline_spp=spp, baseline_max_depth=depth,
+                      optimisation=op, seed=7)
+
+
+def _ref():
+    from magarro.ontology.rendering import BlobRef
+    return BlobRef(url="http://127.0.0.1:1/blobs/" + SHA, sha256=SHA, size=10)
+
+
+def _outline(**kw):
+    return TaskOutline(task_id="t1", rect=Rectangle(x=16, y=16, width=16, height=16),
+                       complexity=0.5, **kw)
+
+
+def test_plan_tile__level_vs__baseline_kept_and_spec_reproducible(expert):
+    task = _task(op=Level.VS)
+    plan = plan_tile(task, _outline(), expert, scene_sha256=SHA, variant="llvm_ad_rgb")
+    assert (plan.settings.spp, plan.settings.max_depth) == (64, 8)
+    spec = check(plan.spec)
+    assert (spec.spp, spec.max_depth, spec.seed, spec.band, spec.rect) == (
+        64, 8, 7, plan.settings.band, task.rect)
+    assert plan.rl is not None and plan.ls is not None and plan.ibs is not None
+
+
+def test_plan_tile__level_vb__fewer_samples_never_more_than_baseline(expert):
+    plan = plan_tile(_task(op=Level.VB, c=0.9, nd=0.9), _outline(), expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb")
+    assert 1 <= plan.settings.spp < 64 and 1 <= plan.settings.max_depth <= 8
+
+
+def test_plan_tile__background_only__depth_one_at_every_level(expert):
+    for op in Level:
+        plan = plan_tile(_task(op=op), _outline(background_only=True), expert,
+                         scene_sha256=SHA, variant="llvm_ad_rgb")
+        assert plan.settings.max_depth == 1 and plan.spec.max_depth == 1
+        assert plan.settings.rr_depth == 1
+        assert any("only background" in line for line in plan.left_out)
+
+
+def test_plan_tile__no_specular_above_vs__depth_capped(expert):
+    task = _task(op=Level.S, depth=32)
+    plan = plan_tile(task, _outline(specular_fraction=0.0), expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb")
+    assert plan.settings.max_depth <= DIFFUSE_DEPTH
+    vs = plan_tile(_task(op=Level.VS, depth=32), _outline(specular_fraction=0.0), expert,
+                   scene_sha256=SHA, variant="llvm_ad_rgb")
+    assert vs.settings.max_depth == 32 and vs.left_out == ()
+
+
+def test_plan_tile__neighbours_agree__no_band(expert):
+    plan = plan_tile(_task(op=Level.VB, nd=0.0), None, expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb")
+    assert plan.settings.band == 0 and plan.spec.band == 0
+
+
+def test_plan_tile__neighbours_differ__band_from_rules(expert):
+    plan = plan_tile(_task(op=Level.VB, nd=1.0), None, expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb")
+    assert plan.settings.band > 0 and plan.spec.tile.width > 16
+
+
+def test_plan_tile__unbounded_baseline_depth__kept_unbounded_at_vs(expert):
+    plan = plan_tile(_task(op=Level.VS, depth=-1), _outline(), expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb")
+    assert plan.settings.max_depth == -1
+
+
+def test_expected_seconds__scaled_by_samples_and_band_pixels():
+    # bid 2 s at 64 spp over 16x16; rendered 16 spp over 20x20
+    assert expected_seconds(2.0, baseline_spp=64, spp=16, rect_px=256, tile_px=400) == \
+        pytest.approx(2.0 * 0.25 * 400 / 256)
