@@ -297,6 +297,7 @@ class TileResult(_Value, tag="tile-result", kw_only=True):
     ls: Level | None = None
     ibs: Level | None = None
     nonfinite_pixels: Annotated[int, Meta(ge=0)] = 0
+    left_out: Annotated[tuple[Text, ...], Meta(max_length=8)] = ()  # e.g. "band 3 -> 0: ..."
 
 
 class FailureKind(StrEnum):
