@@ -15,9 +15,9 @@ import sys
 COMMAND_MODULES = (
     "magarro.platform.launcher",        # up, demo (platform demonstration)
     "magarro.platform.trace_commands",  # trace view | show | check
-    "magarro.render.commands",          # render --local
     "magarro.rules.commands",           # rules check | export-fcl
-    "magarro.agents.commands",          # render (through the agents), agent
+    "magarro.agents.commands",          # render (through the agents, or --local: magarro.render)
+    "magarro.agents.agent_command",     # agent (one render agent process)
 )
 
 

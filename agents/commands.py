@@ -1,0 +1,201 @@
+"""`magarro render SCENE -o OUT.png`: render through the agents (or `--local`, in this process).
+
+Through the agents it starts a render farm (`magarro.agents.farm`: embedded XMPP server, AMS,
+DF, Repository, Blackboard, Analyst, Master, and `--agents` render agent processes), or joins
+an existing platform (`--xmpp`), sends the work to the Master and waits, with a progress bar.
+Next to OUT.png it writes OUT.exr (linear), OUT.json (the report: phases, per task its agent,
+C, Nd, S, chosen Rl, Ls, Ibs, T_est and T_real, error against the reference next to the run
+time, what was left out), OUT.txt (the same, readable) and OUT.trace.jsonl (every ACL message).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+LEVELS = ("VS", "S", "N", "B", "VB")
+
+
+def register(subparsers) -> None:
+    from magarro.render.commands import add_local_arguments
+
+    parser = subparsers.add_parser(
+        "render", help="render a scene through the agents (or --local, in this process)")
+    add_local_arguments(parser)
+    parser.add_argument("--agents", type=int, default=2,
+                        help="render agent processes to start on this machine (default 2)")
+    parser.add_argument("--threads", type=int, help="CPU threads for all agents together")
+    parser.add_argument("--opt", choices=LEVELS, default="N", help="optimisation level")
+    parser.add_argument("--xmpp", metavar="HOST[:PORT]", help="use this existing XMPP server")
+    parser.add_argument("--password", help="password of the platform's agents on --xmpp")
+    parser.add_argument("--rules", type=Path, help="fuzzy rule file for the render agents")
+    parser.add_argument("--state", type=Path,
+                        help="folder of the Blackboard, Repository and Master state (a rerun "
+                             "with the same state and work renders nothing twice)")
+    parser.add_argument("--timeout", type=float, default=24 * 3600.0, help="seconds to wait")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.local:
+        from magarro.render.commands import run_local
+
+        return run_local(args)
+    from magarro.platform.launcher import _run_async
+
+    return _run_async(lambda: _render(args))
+
+
+def work_id_of(scene_sha256: str, args) -> str:
+    """The same scene and settings give the same work id: a rerun resumes (Blackboard)."""
+    key = json.dumps([scene_sha256, args.level, args.tasks, args.opt, args.spp, args.max_depth,
+                      args.variant], sort_keys=True)
+    return "w-" + hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+async def _render(args) -> int:
+    import asyncio
+
+    from magarro.agents.farm import RenderFarm
+    from magarro.agents.scene_package import ScenePackageError, pack_scene
+    from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
+    from magarro.render.scene import SceneError
+    from magarro.scenes import Baseline, BUILTINS
+
+    out = args.output if args.output.suffix.lower() == ".png" else args.output.with_suffix(".png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    try:
+        scene, baseline = _scene_and_baseline(args, BUILTINS, Baseline)
+        package = pack_scene(args.scene, width=args.width, height=args.height, baseline=baseline)
+    except (SceneError, ScenePackageError, ValueError, OSError) as error:
+        print(f"magarro render: {error}", file=sys.stderr)
+        return 1
+    async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
+                          password=args.password, rules=args.rules, variant=args.variant,
+                          state_dir=args.state) as farm:
+        ref = await farm.store(package)
+        work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
+                           scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
+                           optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
+                           variant=args.variant)
+        print(f"work {work.work_id}: {args.scene} at level {args.level}, --opt {args.opt}, "
+              f"{args.agents} agent processes; run folder {farm.info.run_dir}", flush=True)
+        outcome = await farm.render(work, timeout=args.timeout, on_progress=_progress_bar)
+        print(file=sys.stderr)
+        if not outcome.ok or not isinstance(outcome.content, WorkResult):
+            reason = outcome.content.reason if isinstance(outcome.content, WorkFailed) \
+                else f"{outcome.kind} {outcome.reason}"
+            print(f"magarro render: the work failed: {reason}", file=sys.stderr)
+            _copy_trace(farm.info.trace_path, out)
+            return 1
+        result: WorkResult = outcome.content
+        out.write_bytes(await farm.fetch(result.image_png))
+        out.with_suffix(".exr").write_bytes(await farm.fetch(result.image_exr))
+        report = json.loads(await farm.fetch(result.report))
+        trace_path = farm.info.trace_path
+    wall = time.perf_counter() - started
+    report["wall_seconds"] = wall
+    report["error"] = await asyncio.to_thread(_error_against_reference, args, out, scene)
+    _copy_trace(trace_path, out)
+    report["trace"] = str(out.with_suffix(".trace.jsonl"))
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2))
+    summary = summary_text(report)
+    out.with_suffix(".txt").write_text(summary)
+    print(summary)
+    return 0
+
+
+def _scene_and_baseline(args, builtins, Baseline):
+    """The scene (loaded here only for the reference) and the baseline the user asked for."""
+    if args.spp or args.max_depth:
+        from magarro.scenes import PAPER
+        return args.scene, Baseline(spp=args.spp or PAPER.spp,
+                                    max_depth=args.max_depth or PAPER.max_depth)
+    if str(args.scene) not in builtins and not Path(args.scene).is_file():
+        raise ValueError(f"{args.scene}: no such scene file (built-ins: {', '.join(builtins)})")
+    return args.scene, None
+
+
+def _error_against_reference(args, out: Path, scene) -> dict | None:
+    """relMSE, RMSE and FLIP of the image against --reference, or a cached reference render."""
+    if args.no_reference:
+        return None
+    import numpy as np
+
+    from magarro.render.image_io import read_exr
+    from magarro.render.metrics import error_report
+    from magarro.render.reference import reference_image
+    from magarro.render.scene import load_scene
+
+    image = read_exr(out.with_suffix(".exr"))
+    if args.reference:
+        reference = read_exr(args.reference) if args.reference.suffix.lower() == ".exr" \
+            else np.load(args.reference, allow_pickle=False)
+        note = str(args.reference)
+    else:
+        from magarro.scenes import Baseline
+        loaded = load_scene(scene, width=args.width, height=args.height, variant=args.variant)
+        if args.spp or args.max_depth:
+            loaded.baseline = Baseline(spp=args.spp or loaded.baseline.spp,
+                                       max_depth=args.max_depth or loaded.baseline.max_depth)
+        spp = args.reference_spp or 4 * loaded.baseline.spp
+        t0 = time.perf_counter()
+        reference, path, cached = reference_image(loaded, spp=spp, cache_dir=args.cache_dir)
+        note = f"{path} ({spp} spp, {'cached' if cached else f'rendered in {time.perf_counter() - t0:.1f}s'})"
+    if reference.shape[:2] != image.shape[:2]:
+        return {"reference": note, "problem": f"reference is {reference.shape[1]}x"
+                f"{reference.shape[0]}, the image {image.shape[1]}x{image.shape[0]}"}
+    return {"reference": note, **error_report(reference, image).as_dict()}
+
+
+def _copy_trace(trace_path: Path, out: Path) -> None:
+    if trace_path and Path(trace_path).is_file():
+        shutil.copyfile(trace_path, out.with_suffix(".trace.jsonl"))
+
+
+def _progress_bar(done: int, total: int, elapsed: float) -> None:
+    width = 30
+    filled = int(width * done / total) if total else 0
+    eta = f"ETA {elapsed * (total - done) / done:5.0f}s" if done else "ETA     ?"
+    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} tasks  {elapsed:5.0f}s  "
+          f"{eta}", end="", file=sys.stderr, flush=True)
+
+
+def summary_text(report: dict) -> str:
+    """The readable summary of a report."""
+    lines = [f"work {report['work_id']}: {report.get('scene')} {report['image'][0]}x"
+             f"{report['image'][1]}, level {report['level']}, --opt {report['optimisation']}, "
+             f"{report['tasks']} tasks on {len(report['agents'])} agents, "
+             f"{report['auction_rounds']} auction rounds"]
+    phases = ", ".join(f"{k} {v:.2f}s" for k, v in report["phases_seconds"].items())
+    lines.append(f"time: {report.get('wall_seconds', report['total_seconds']):.2f}s wall "
+                 f"({phases})")
+    error = report.get("error")
+    if error and "relmse" in error:
+        lines.append(f"error: relMSE {error['relmse']:.4g}  RMSE {error['rmse']:.4g}  "
+                     f"FLIP {error.get('flip', float('nan')):.4g}  against {error['reference']}")
+    elif error:
+        lines.append(f"error: not measured: {error.get('problem')}")
+    lines.append("task  agent                    C      Nd     S      Rl  Ls  Ibs  depth  spp  "
+                 "band  T_est    T_real")
+    for t in report["per_task"]:
+        t_est = f"{t['t_est']:.3f}" if t.get("t_est") else "-"
+        lines.append(f"{t['task']:>4}  {t['agent'].split('@')[0][:22]:<22}  {t['C']:.3f}  "
+                     f"{t['Nd']:.3f}  {t['S']:<6} {t['Rl'] or '-':<3} {t['Ls'] or '-':<3} "
+                     f"{t['Ibs'] or '-':<4} {t['max_depth']:<6} {t['spp']:<4} {t['band']:<5} "
+                     f"{t_est:<8} {t['t_real']:.3f}{'  (reused)' if t['reused'] else ''}")
+    for agent, record in report.get("credits", {}).items():
+        lines.append(f"credit {agent.split('@')[0]}: {record['credit']:+.2f} "
+                     f"({record['finished']} done, {record['failed']} failed, "
+                     f"{record['timed_out']} timed out)")
+    for note in report.get("left_out", []):
+        lines.append(f"left out: {note}")
+    for event in report.get("events", []):
+        lines.append(f"event: {event}")
+    return "\n".join(lines) + "\n"
