@@ -22,6 +22,7 @@ the work fails only once three different agents have failed one task.
 from __future__ import annotations
 
 import asyncio
+import hashlib
 import json
 import logging
 import time
@@ -348,7 +349,9 @@ class MasterAgent(FipaAgent):
     def _render_task(self, run: _Run, outline) -> RenderTask:
         a, work = run.analysis, run.work
         attempt = run.progress.attempts.get(outline.task_id, 1)
-        seed = (hash((work.work_id, outline.task_id)) * 7919 + attempt) % (2**32)
+        # Stable across processes and restarts (unlike hash()); a new seed per attempt.
+        digest = hashlib.sha256(f"{work.work_id}/{outline.task_id}/{attempt}".encode()).digest()
+        seed = int.from_bytes(digest[:4], "little")
         return RenderTask(
             work_id=work.work_id, task_id=outline.task_id, scene=work.scene,
             image_width=a.image_width, image_height=a.image_height, rect=outline.rect,
