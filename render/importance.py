@@ -1,11 +1,12 @@
 """The importance map: a grey-scale image whose value predicts what each pixel costs to render.
 
-How it is made (DESIGN section 6, measured here): counting bounces is nearly free but correlates
-only 0.65-0.72 with measured tile cost (it misses a dense mesh's intersection cost), while timing
-renders at about 1-2% of the samples predicts it closely. So the map is a *timed* pass: the image
-is cut into blocks, each block rendered as a film crop at a few samples and timed (after a warm-up
-render that absorbs kernel compilation), the fixed cost of a render call subtracted. Whatever
-makes a pixel expensive (path length, glass, mirrors, caustics, a dense BVH) shows in its time.
+Two ways to make it. "paths" (vectorised variants, the default): a few cheap paths per pixel,
+traced like the path tracer's, whose ray queries are counted, hits on a dense mesh weighted more
+(`path_cost`); deterministic for a seed, so the same scene gives the same partition, and one timed
+low-sample render turns the counts into seconds. "timed" (the scalar variant's): every block is
+rendered as a film crop at about 1% of the samples and timed; whatever makes a pixel expensive
+shows in its time, but on a loaded machine the timings of small blocks are noise (measured here
+under a load of 4 on 2 cores: two timed maps of one scene had rank correlation 0.06).
 One camera ray per pixel of a coarse grid also marks background and specular pixels, so a
 partition can say where depth or samples are not needed.
 """
@@ -20,6 +21,9 @@ import numpy as np
 
 from magarro.render.rect import Rect
 from magarro.render.scene import LoadedScene
+
+COMPILE_SUSPECT_SECONDS = 0.05
+MAX_LANES = 1 << 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,16 +69,66 @@ class ImportanceMap:
         return np.round(255 * np.clip(scaled, 0, 1)).astype(np.uint8)
 
 
-def importance_map(scene: LoadedScene, *, block: int | None = None, spp: int | None = None,
-                   max_depth: int | None = None, seed: int = 0, mask_pixels: int = 4096) -> ImportanceMap:
+def importance_map(scene: LoadedScene, *, method: str = "auto", spp: int | None = None,
+                   max_depth: int | None = None, seed: int = 0, block: int | None = None,
+                   max_lanes: int = MAX_LANES, mask_pixels: int = 4096) -> ImportanceMap:
+    """The cost prediction of `scene`: `method` "paths" (deterministic path statistics, the
+    default in vectorised variants) or "timed" (timed block renders, the scalar variant's).
+
+    "paths" traces `spp` (default 4) cheap paths per pixel (at a lower resolution when
+    width x height x spp exceeds `max_lanes`) and scales their cost to seconds with one timed
+    full-image render at 1 spp (run twice: the first may compile its kernel).
+    """
+    if method == "auto":
+        method = "timed" if scene.variant.startswith("scalar") else "paths"
+    if method == "paths":
+        return _paths_map(scene, spp=spp or 4, max_depth=max_depth, seed=seed, max_lanes=max_lanes,
+                          mask_pixels=mask_pixels)
+    if method != "timed":
+        raise ValueError(f"importance map method must be 'auto', 'paths' or 'timed', got {method!r}")
+    return timed_map(scene, block=block, spp=spp, max_depth=max_depth, seed=seed, mask_pixels=mask_pixels)
+
+
+def _paths_map(scene: LoadedScene, *, spp: int, max_depth: int | None, seed: int, max_lanes: int,
+               mask_pixels: int) -> ImportanceMap:
+    if spp < 1:
+        raise ValueError(f"importance map spp must be >= 1, got {spp}")
+    depth = max_depth or scene.baseline.max_depth
+    started = time.perf_counter()
+    scale = min(1.0, math.sqrt(max_lanes / (spp * scene.width * scene.height)))
+    w, h = max(1, round(scene.width * scale)), max(1, round(scene.height * scale))
+    low = scene.path_cost(w, h, spp=spp, max_depth=depth, seed=seed)
+    units = _upsample(low, scene.width, scene.height)
+    # Seconds per unit of path cost: one full-image render at 1 spp, timed (twice: the first may
+    # compile its kernel), less the fixed cost of a call, over the summed cost of one sample.
+    call = _call_seconds(scene, 1, depth, seed)
+    whole = Rect(0, 0, scene.width, scene.height)
+    _timed(scene, whole, 1, depth, seed)
+    spent = _timed(scene, whole, 1, depth, seed + 1)
+    per_unit = max(spent - call, 0.02 * spent) * scene.baseline.spp / max(float(units.sum()), 1e-12)
+    background, delta = _masks(scene, mask_pixels)
+    return ImportanceMap(cost=units * per_unit, background=background, delta=delta, block=1, spp=spp,
+                         baseline_spp=scene.baseline.spp, call_seconds=call,
+                         seconds=time.perf_counter() - started)
+
+
+def _upsample(low: np.ndarray, width: int, height: int) -> np.ndarray:
+    h, w = low.shape
+    rows = np.minimum((np.arange(height) + 0.5) * h / height, h - 1).astype(int)
+    cols = np.minimum((np.arange(width) + 0.5) * w / width, w - 1).astype(int)
+    return low[np.ix_(rows, cols)]
+
+
+def timed_map(scene: LoadedScene, *, block: int | None = None, spp: int | None = None,
+              max_depth: int | None = None, seed: int = 0, mask_pixels: int = 4096) -> ImportanceMap:
     """Time a few-sample render of every block of `scene` and return the cost prediction.
 
     `block` is the block side in pixels (default: about 12 blocks along the longer side, at
-    least 8 pixels); `spp` defaults to about 1.6% of the baseline's (at least 4); `max_depth` to
+    least 8 pixels); `spp` defaults to about 1% of the baseline's (at least 4); `max_depth` to
     the baseline's depth. A block's first render compiles its crop's kernel (170-280 ms, cached
-    on disk afterwards), so a cold cache makes the first map slow; the timed render is the second.
+    on disk afterwards), so a cold cache makes the first map slow; such blocks are timed twice.
     """
-    spp = spp or max(4, scene.baseline.spp // 64)   # about 1.6% of the baseline's samples
+    spp = spp or max(4, round(scene.baseline.spp / 100))   # about 1% of the baseline's samples
     if spp < 1:
         raise ValueError(f"importance map spp must be >= 1, got {spp}")
     width, height = scene.width, scene.height
@@ -85,19 +139,28 @@ def importance_map(scene: LoadedScene, *, block: int | None = None, spp: int | N
     started = time.perf_counter()
     call = _call_seconds(scene, spp, depth, seed)
     cost = np.zeros((height, width), dtype=np.float64)
+    per_pixel: list[float] = []                       # timed seconds per pixel so far
     for y in range(0, height, side):
         for x in range(0, width, side):
             rect = Rect(x, y, min(side, width - x), min(side, height - y))
-            scene.render(rect, spp=spp, max_depth=depth, seed=seed)        # compiles (or loads) the kernel
-            t0 = time.perf_counter()
-            scene.render(rect, spp=spp, max_depth=depth, seed=seed + 1)
-            spent = time.perf_counter() - t0
+            spent = _timed(scene, rect, spp, depth, seed)
+            # A new crop compiles its kernel (100-300 ms) unless the disk cache has it: a time
+            # far above the blocks' so far is compilation, so the block is timed again.
+            if not per_pixel or spent > max(COMPILE_SUSPECT_SECONDS, 4 * rect.area * float(np.median(per_pixel))):
+                spent = _timed(scene, rect, spp, depth, seed + 1)
+            per_pixel.append(spent / rect.area)
             work = max(spent - call, 0.02 * spent) * scene.baseline.spp / spp
             cost[rect.slices] = work / rect.area
     background, delta = _masks(scene, mask_pixels)
     return ImportanceMap(cost=cost, background=background, delta=delta, block=side, spp=spp,
                          baseline_spp=scene.baseline.spp, call_seconds=call,
                          seconds=time.perf_counter() - started)
+
+
+def _timed(scene: LoadedScene, rect: Rect, spp: int, depth: int, seed: int) -> float:
+    t0 = time.perf_counter()
+    scene.render(rect, spp=spp, max_depth=depth, seed=seed)
+    return time.perf_counter() - t0
 
 
 def uniform_map(width: int, height: int, *, value: float = 1e-6, baseline_spp: int = 16) -> ImportanceMap:
@@ -134,6 +197,4 @@ def _masks(scene: LoadedScene, pixels: int) -> tuple[np.ndarray, np.ndarray]:
     scale = min(1.0, math.sqrt(pixels / (scene.width * scene.height)))
     w, h = max(1, round(scene.width * scale)), max(1, round(scene.height * scale))
     masks = scene.surface_masks(w, h)
-    rows = np.minimum((np.arange(scene.height) + 0.5) * h / scene.height, h - 1).astype(int)
-    cols = np.minimum((np.arange(scene.width) + 0.5) * w / scene.width, w - 1).astype(int)
-    return masks.background[np.ix_(rows, cols)], masks.delta[np.ix_(rows, cols)]
+    return _upsample(masks.background, scene.width, scene.height), _upsample(masks.delta, scene.width, scene.height)

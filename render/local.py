@@ -30,7 +30,8 @@ class LocalOptions:
     band: int = 2
     seed: int = 0
     map_spp: int | None = None
-    map_block: int | None = None
+    map_block: int | None = None    # "timed" maps only
+    map_method: str = "auto"
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -51,7 +52,8 @@ def render_local(scene: LoadedScene, options: LocalOptions = LocalOptions(), *,
                  reference: np.ndarray | None = None) -> LocalResult:
     phases: dict[str, float] = {}
     t0 = time.perf_counter()
-    imap = importance_map(scene, spp=options.map_spp, block=options.map_block, seed=options.seed)
+    imap = importance_map(scene, method=options.map_method, spp=options.map_spp, block=options.map_block,
+                          seed=options.seed)
     phases["importance_map"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     parts = partition(imap, level=options.level, tasks=options.tasks, min_size=options.min_size)

@@ -3,8 +3,11 @@
 Level 1: recursive division of a zone in two while its complexity exceeds the maximum and both
 halves keep the minimum size. Level 2: neighbouring zones of similar complexity/size ratio are
 joined while the union stays a rectangle and within the maximum complexity. Level 3: zones are
-balanced to nearly equal complexity (predicted time): the most complex is cut at its cost median,
-then neighbours that fit together are joined. Tasks are rectangles covering the image exactly once.
+balanced to nearly equal complexity (predicted time, the paper's aim of "tasks that all require
+roughly the same rendering time"): the image is cut into `tasks` parts of equal cost by recursive
+cost-quantile bisection, so complex areas get more, smaller tasks. It is compared with balancing
+level 2's zones (each gets as many tasks as its complexity holds targets, cut into equal parts,
+cheap neighbours joined); the one with the lower slowest/mean ratio wins. Tasks are rectangles covering the image exactly once.
 
 Complexity is the importance map's predicted seconds at the baseline samples; the values the fuzzy
 rules read are normalised: `relative_complexity` (the task's complexity/size ratio over the
@@ -122,11 +125,18 @@ def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min
         if before > len(zones):
             notes.append(f"{before - len(zones)} splits of zones with similar complexity undone (level 2)")
     if level == 3:
-        target = total / tasks
-        zones = _balance(zones, costs, target * (1 + balance_tolerance), min_size)
+        candidates = [_balance(zones, costs, total / tasks, balance_tolerance, min_size),
+                      _equal_parts(whole, costs, tasks, min_size)]
+        zones = min(candidates, key=lambda zs: (_imbalance(zs, costs), len(zs)))
     found = _tasks(zones, costs, importance)
     return Partition(level=level, width=width, height=height, max_complexity=limit, min_size=min_size,
                      tasks=found, left_out=tuple(notes + _left_out(found)))
+
+
+def _imbalance(zones: list[Rect], costs: _Costs) -> float:
+    values = [costs.sum(z) for z in zones]
+    mean = sum(values) / len(values)
+    return max(values) / mean if mean > 0 else 1.0
 
 
 def _level1(whole: Rect, costs: _Costs, limit: float, min_size: int) -> list[Rect]:
@@ -181,25 +191,29 @@ def _join(zones: list[Rect], costs: _Costs, allowed) -> list[Rect]:
         zones.append(union)
 
 
-def _balance(zones: list[Rect], costs: _Costs, ceiling: float, min_size: int) -> list[Rect]:
-    zones = list(zones)
-    frozen: set[Rect] = set()
-    while True:
-        candidates = [z for z in zones if z not in frozen and costs.sum(z) > ceiling]
-        if not candidates:
-            break
-        zone = max(candidates, key=costs.sum)
-        halves = _median_halves(zone, costs, min_size)
-        if halves is None:
-            frozen.add(zone)
-            continue
-        zones.remove(zone)
-        zones.extend(halves)
-    return _join(zones, costs, lambda a, b, u: costs.sum(u) <= ceiling)
+def _balance(zones: list[Rect], costs: _Costs, target: float, tolerance: float, min_size: int) -> list[Rect]:
+    """Give each zone as many tasks as its complexity holds targets, cut it into that many parts
+    of equal cost (recursive cost-quantile bisection), then join neighbours that fit one target."""
+    parts: list[Rect] = []
+    for zone in zones:
+        share = costs.sum(zone) / target if target > 0 else 0.0
+        parts.extend(_equal_parts(zone, costs, max(1, int(np.ceil(share - tolerance))), min_size))
+    ceiling = target * (1 + tolerance)
+    return _join(parts, costs, lambda a, b, u: costs.sum(u) <= ceiling)
 
 
-def _median_halves(zone: Rect, costs: _Costs, min_size: int):
-    """Cut `zone` where half its cost lies on either side, along its longer side if possible."""
+def _equal_parts(zone: Rect, costs: _Costs, count: int, min_size: int) -> list[Rect]:
+    if count <= 1:
+        return [zone]
+    first = count // 2
+    halves = _quantile_halves(zone, costs, first / count, min_size)
+    if halves is None:
+        return [zone]
+    return _equal_parts(halves[0], costs, first, min_size) + _equal_parts(halves[1], costs, count - first, min_size)
+
+
+def _quantile_halves(zone: Rect, costs: _Costs, fraction: float, min_size: int):
+    """Cut `zone` where `fraction` of its cost lies before the cut, along its longer side if possible."""
     order = (True, False) if zone.w >= zone.h else (False, True)
     block = costs.cost[zone.slices]
     for split_x in order:
@@ -208,7 +222,10 @@ def _median_halves(zone: Rect, costs: _Costs, min_size: int):
         if length < 2 * min_size:
             continue
         cumulative = np.cumsum(profile)
-        cut = int(np.searchsorted(cumulative, cumulative[-1] / 2)) + 1 if cumulative[-1] > 0 else length // 2
+        if cumulative[-1] > 0:
+            cut = int(np.argmin(np.abs(cumulative - fraction * cumulative[-1]))) + 1
+        else:
+            cut = round(length * fraction)
         return _halves(zone, min_size, cut=cut, vertical=split_x)
     return None
 

@@ -1,0 +1,87 @@
+"""How well the importance map predicts render cost, and how well each level balances tasks.
+
+Prints, for the heterogeneous scene: the rank correlation (Spearman) between predicted and
+measured per-tile render time on a grid of equal tiles (goal >= 0.8); the slowest/mean task time
+at partitioning levels 1, 2, 3 for about 8, 16 and 64 tasks; and the importance map's time as a
+fraction of the full render's (goal <= 3%). Every render is warmed up once first (kernel
+compilation is cached, DESIGN section 6). Timings on a shared machine are noisy.
+
+    .venv/bin/python bench/partition_quality.py --width 160 --height 120 --spp 1024
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from scipy.stats import spearmanr
+
+from magarro.render.importance import importance_map
+from magarro.render.partition import partition
+from magarro.render.rect import Rect
+from magarro.render.scene import load_scene
+from magarro.scenes import Baseline
+
+
+def timed(scene, rect, spp, depth, seed, repeats=1):
+    """Seconds of the fastest of `repeats` renders, after one that compiles (or loads) the kernel."""
+    scene.render(rect, spp=spp, max_depth=depth, seed=seed)
+    best = float("inf")
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        scene.render(rect, spp=spp, max_depth=depth, seed=seed + 1 + i)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--width", type=int, default=160)
+    parser.add_argument("--height", type=int, default=120)
+    parser.add_argument("--spp", type=int, default=1024)
+    parser.add_argument("--repeats", type=int, default=2, help="measured times are the fastest of this many")
+    parser.add_argument("--depth", type=int, default=8)
+    parser.add_argument("--grid", type=int, default=8, help="tiles along x for the correlation grid")
+    args = parser.parse_args()
+    scene = load_scene("hetero", width=args.width, height=args.height,
+                       baseline=Baseline(spp=args.spp, max_depth=args.depth))
+    whole = Rect(0, 0, scene.width, scene.height)
+    full = timed(scene, whole, args.spp, args.depth, 1)
+    print(f"scene hetero {scene.width}x{scene.height}, {args.spp} spp, depth {args.depth}, variant {scene.variant}; "
+          f"full render {full:.2f} s")
+    maps = {}
+    for method in ("paths", "timed"):
+        first = importance_map(scene, method=method, seed=3)        # may compile kernels (or load them)
+        maps[method] = importance_map(scene, method=method, seed=7)
+        m = maps[method]
+        print(f"importance map [{method}] {m.seconds:.3f} s = {100 * m.seconds / full:.1f}% of the full render "
+              f"(goal <= 3%; {m.spp} spp; first map {first.seconds:.2f} s; rank correlation of two maps "
+              f"{spearmanr(first.cost.ravel(), m.cost.ravel()).statistic:.2f})")
+    imap = maps["paths"]
+
+    gx, gy = args.grid, max(1, round(args.grid * scene.height / scene.width))
+    xs = [round(i * scene.width / gx) for i in range(gx + 1)]
+    ys = [round(j * scene.height / gy) for j in range(gy + 1)]
+    rects = [Rect(xs[i], ys[j], xs[i + 1] - xs[i], ys[j + 1] - ys[j]) for j in range(gy) for i in range(gx)]
+    measured = [timed(scene, r, args.spp, args.depth, 11 + k, args.repeats) for k, r in enumerate(rects)]
+    again = [timed(scene, r, args.spp, args.depth, 31 + k, args.repeats) for k, r in enumerate(rects)]
+    print(f"machine noise: rank correlation of two measurements of the same {len(rects)} equal tiles "
+          f"{spearmanr(measured, again).statistic:.3f}; measured tile times span {max(measured) / min(measured):.1f}x")
+    for method, m in maps.items():
+        predicted = [m.predicted_seconds(r) for r in rects]
+        rho = spearmanr(predicted, measured).statistic
+        print(f"rank correlation predicted [{method}] vs measured per-tile time: {rho:.3f} (goal >= 0.8)")
+
+    print("slowest / mean task time (predicted imbalance in brackets)")
+    print("tasks  level 1        level 2        level 3")
+    for tasks in (8, 16, 64):
+        cells = []
+        for level in (1, 2, 3):
+            p = partition(imap, level=level, tasks=tasks, min_size=4)
+            times = [timed(scene, t.rect, args.spp, args.depth, 100 + t.id) for t in p.tasks]
+            cells.append(f"{max(times) / (sum(times) / len(times)):5.2f} ({p.imbalance:4.2f}) n={len(p.tasks):<3d}")
+        print(f"{tasks:5d}  " + "  ".join(cells))
+
+
+if __name__ == "__main__":
+    main()
