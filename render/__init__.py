@@ -1,1 +1,21 @@
-"""magarro.render"""
+"""magarro.render: the pixel side, pure functions over numpy and Mitsuba, no agent in them.
+
+Modules (import them directly; nothing is imported here, so `import magarro.render` stays cheap):
+
+- variant: `select_variant(requested=None)`: llvm_ad_rgb, scalar_rgb fallback, MAGARRO_VARIANT.
+- scene: `load_scene(name_or_xml, width=, height=, baseline=, variant=, options=)` ->
+  `LoadedScene` (digest, variant, width, height, baseline, lock-serialised `render(rect, ...)`).
+- importance: `importance_map(scene)` -> `ImportanceMap` (cost per pixel, background and
+  specular masks, `predicted_seconds(rect, spp=)`, `grey()`); `map_from_cost` for synthetic maps.
+- partition: `partition(imap, level=1|2|3, tasks=, min_size=)` -> `Partition` of `Task`s (size,
+  complexity, relative_complexity, neighbour_difference, background_only, specular_fraction,
+  uniform) and `left_out` notes.
+- tile: `TileSettings(spp, max_depth, band, seed)`, `render_tile(scene, rect, settings,
+  task_id=)` -> `TileResult` (pixels float32 linear, grown rect, seconds, `record()`),
+  `task_seed`, `pixels_to_npy` / `pixels_from_npy`.
+- interpolation_band: `compose(tiles, width, height)` -> `Composition` (image, rejected tiles,
+  uncovered pixels).
+- metrics: `relmse`, `rmse`, `flip`, `error_report`. reference: `reference_image` (cached).
+- image_io: `write_exr` / `read_exr` (drjit threads raised), `write_png` (sRGB).
+- local: `render_local(scene, LocalOptions(...), reference=)`; commands: `magarro render --local`.
+"""
