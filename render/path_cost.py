@@ -63,7 +63,6 @@ def path_cost(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth:
             active &= alive
         ray = si.spawn_ray(si.to_world(sample.wo))
         dr.eval(cost, throughput, active, ray)
-        sampler.advance() if hasattr(sampler, "advance") else None
         if not dr.any(active):
             break
     values = np.array(cost, dtype=np.float64)
