@@ -8,7 +8,8 @@ ports after a SIGKILL. So this module:
 - runs pyjabber in a child process of its own session (process group), on uvloop (a TLS
   handshake race hangs the stock loop under load), with a file database in a run folder, bound
   to loopback only (pyjabber would also bind the machine's LAN address), with the HTTP upload and
-  admin servers (fixed port 9090) left out;
+  admin server (fixed port 9090) never started, and no offline message store (a message to an
+  agent that is not connected is dropped, as with Prosody's mod_offline disabled here);
 - chooses free ports, or checks the one asked for, and says so clearly when it is taken;
 - waits until the server accepts connections, and reports the server's own last log lines when
   it exits instead;
@@ -316,16 +317,18 @@ def _serve_pyjabber(args: argparse.Namespace) -> int:
     from pyjabber.server_parameters import Parameters
 
     logger.remove()
-    logger.add(sys.stderr, level="WARNING",
+    logger.add(sys.stderr, level=os.environ.get("MAGARRO_PYJABBER_LOG", "WARNING"),
                format="{time:HH:mm:ss.SSS} pyjabber {level}: {message}")
-    plugins = [p for p in Parameters().plugins if p != "urn:xmpp:http:upload:0"]
-    items = {k: v for k, v in Parameters().items.items() if k != "upload.$"}
     params = Parameters(host=args.domain, client_port=args.client_port,
                         server_port=args.server_port, database_path=args.database,
-                        cert_path=args.certs, message_persistence=False,
-                        plugins=plugins, items=items)
+                        cert_path=args.certs, message_persistence=False)
     server = Server(params)
     server._public_ip = None  # loopback only: pyjabber also binds the LAN address otherwise
+    # The HTTP upload/admin server binds the fixed port 9090 on start: never started here. The
+    # upload plugin itself must stay configured: without it every client stream dies silently
+    # after resource binding (PluginManager builds HTTPFieldUpload(), a singleton that only
+    # Server.__init__ can first construct), and no stanza is ever routed.
+    server._http_server = None
 
     async def main() -> None:
         serving = asyncio.ensure_future(server.start())
