@@ -1,0 +1,123 @@
+"""The Directory Facilitator (yellow pages): an agent in its own right, reached only through ACL.
+
+Protocols: fipa-request (responder) with the fipa-agent-management ontology: `register`,
+`deregister`, `modify` (also renews the lease), `search` (with `search-constraints`, e.g.
+max-results); fipa-subscribe (responder): the `subscribe` content is a `search`, and every
+later registration, modification or removal of a matching entry is sent as an `inform` with a
+`df-notification`.
+
+State: the `YellowPages` table (magarro.platform.directory: all policy lives there, pure) and the
+open subscriptions. A sweeper removes entries whose lease ran out and notifies subscribers.
+
+Answers follow SC00023: `inform` `done` (with the entry as held, its granted lease and
+`lease-expires`), `inform` `result` for a search; `refuse` for unauthorised, missing-parameter,
+unrecognised-value, unsupported-function; `failure` for already-registered, not-registered,
+internal-error; in each case a `failure-reason` term.
+
+Only the agent itself (the request's sender) may modify or deregister its entry; the AMS is
+trusted to deregister the entries of agents that are gone. The sender is what the XMPP server
+says: Prosody stamps it, pyjabber does not check it (see magarro.platform.directory).
+"""
+
+from __future__ import annotations
+
+import time
+
+from spade.behaviour import PeriodicBehaviour
+
+from magarro.ontology.agent_management import (
+    ONTOLOGY_NAME, DfAgentDescription, DfNotification, Deregister, Done, Failed, FailureReason,
+    Modify, NotificationEvent, Register, Result, Search,
+)
+from magarro.platform.agent import FipaAgent, Subscription
+from magarro.platform.directory import DirectoryRefusal, YellowPages, bare, matches
+from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, refuse
+
+_REFUSALS = {FailureReason.UNAUTHORISED, FailureReason.MISSING_PARAMETER,
+             FailureReason.UNRECOGNISED_VALUE, FailureReason.UNSUPPORTED_FUNCTION}
+
+
+def answer_refusal(refusal: DirectoryRefusal) -> Reply:
+    """FIPA's split: refuse before acting (not allowed, malformed), failure when acting failed."""
+    content = Failed(reason=refusal.reason, detail=refusal.detail)
+    return refuse(content) if refusal.reason in _REFUSALS else failure(content)
+
+
+def unsupported(what: str) -> Reply:
+    return refuse(Failed(reason=FailureReason.UNSUPPORTED_FUNCTION, detail=what))
+
+
+class _LeaseSweeper(PeriodicBehaviour):
+    async def run(self) -> None:
+        await self.agent.expire_leases()
+
+
+class DfAgent(FipaAgent):
+    """The platform's DF. `trusted`: JIDs (the AMS) allowed to act on any entry."""
+
+    def __init__(self, jid: str, password: str, *, port: int = 5222, trusted=(),
+                 default_lease: float = 60.0, sweep_period: float = 0.25, **kwargs) -> None:
+        super().__init__(jid, password, port=port, **kwargs)
+        self.pages = YellowPages(trusted=frozenset(bare(j) for j in trusted),
+                                 default_lease=default_lease)
+        self.subscriptions: dict[tuple[str, str], tuple[Subscription, DfAgentDescription]] = {}
+        self.sweep_period = sweep_period
+
+    async def setup(self) -> None:
+        self.serve_requests(ONTOLOGY_NAME, self.on_request)
+        self.serve_subscriptions(ONTOLOGY_NAME, self.on_subscribe, self.on_cancel)
+        self.add_behaviour(_LeaseSweeper(period=self.sweep_period))
+
+    async def on_request(self, incoming: Incoming) -> Reply:
+        sender, now, wall = incoming.sender, time.monotonic(), time.time()
+        try:
+            match incoming.content:
+                case Register(description=DfAgentDescription() as d):
+                    self.pages, entry = self.pages.register(sender, d, now=now, wall_now=wall)
+                    await self._notify(NotificationEvent.REGISTERED, entry)
+                    return inform(Done(action="register", description=entry))
+                case Modify(description=DfAgentDescription() as d):
+                    self.pages, entry = self.pages.modify(sender, d, now=now, wall_now=wall)
+                    await self._notify(NotificationEvent.MODIFIED, entry)
+                    return inform(Done(action="modify", description=entry))
+                case Deregister(description=DfAgentDescription() as d):
+                    self.pages, entry = self.pages.deregister(sender, d)
+                    await self._notify(NotificationEvent.DEREGISTERED, entry)
+                    return inform(Done(action="deregister", description=entry))
+                case Search(description=DfAgentDescription() as template, constraints=c):
+                    return inform(Result(items=self.pages.search(template, c)))
+                case Register() | Modify() | Deregister() | Search():
+                    return refuse(Failed(reason=FailureReason.UNRECOGNISED_VALUE,
+                                         detail="the DF holds df-agent-descriptions"))
+                case _:
+                    return unsupported(f"the DF does not serve {type(incoming.content).__name__}"
+                                       " requests")
+        except DirectoryRefusal as refusal:
+            return answer_refusal(refusal)
+
+    async def on_subscribe(self, incoming: Incoming, subscription: Subscription) -> Reply:
+        match incoming.content:
+            case Search(description=DfAgentDescription() as template):
+                self.subscriptions[subscription.key] = (subscription, template)
+                return agree()
+            case _:
+                return refuse(Failed(reason=FailureReason.UNRECOGNISED_VALUE,
+                                     detail="subscribe with a search of a df-agent-description"))
+
+    async def on_cancel(self, subscription: Subscription) -> None:
+        self.subscriptions.pop(subscription.key, None)
+
+    async def _notify(self, event: NotificationEvent, entry: DfAgentDescription) -> None:
+        for key, (subscription, template) in list(self.subscriptions.items()):
+            if not subscription.active:
+                self.subscriptions.pop(key, None)
+            elif matches(template, entry):
+                await subscription.notify(DfNotification(event=event, description=entry))
+
+    async def expire_leases(self) -> None:
+        expired = self.pages.expired(time.monotonic())
+        if expired:
+            self.pages, removed = self.pages.without(expired)
+            for entry in removed:
+                self.log.info("lease expired: %s", entry.name)
+                await self._notify(NotificationEvent.DEREGISTERED, entry)

@@ -1,0 +1,263 @@
+"""`magarro up` and `magarro demo`, and `Platform`, the reusable way to start the platform.
+
+`Platform(...)` is an async context manager: it makes a run folder (under `runs/`), points the
+trace at `RUN/trace.jsonl` (`MAGARRO_TRACE`, inherited by every agent process started after it),
+starts the embedded XMPP server on loopback (or checks an existing one given by `xmpp=HOST[:PORT]`),
+then the AMS and the DF, and on leaving stops them and the server, within a few seconds:
+
+    async with Platform() as up:
+        print(up.endpoint, up.ams, up.df, up.trace_path)
+
+The MAgarRO render command starts the platform the same way and adds its own services to the
+AMS's platform description (`extra_services`).
+
+Errors are `PlatformError`, one clear line each: a port in use, a server that does not answer,
+a wrong password.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import signal
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from magarro.platform.xmpp_server import (
+    DEFAULT_DOMAIN, EmbeddedServer, ServerError, XmppEndpoint, wait_until_answering,
+)
+
+DEFAULT_XMPP_PORT = 5222
+
+
+class PlatformError(RuntimeError):
+    """The platform cannot start as asked; the message is one line for the user."""
+
+
+def parse_xmpp_address(text: str) -> tuple[str, int]:
+    """`HOST[:PORT]` -> (host, port); the host is also the JID domain."""
+    host, _, port = text.strip().rpartition(":") if ":" in text else (text.strip(), "", "")
+    if not host:
+        raise PlatformError(f"--xmpp {text!r}: expected HOST or HOST:PORT")
+    if not port:
+        return host, DEFAULT_XMPP_PORT
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise PlatformError(f"--xmpp {text!r}: the port must be a number from 1 to 65535")
+    return host, int(port)
+
+
+def new_run_dir(root: Path | str = "runs", prefix: str = "run") -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = Path(root) / f"{prefix}-{stamp}-{uuid.uuid4().hex[:6]}"
+    path.mkdir(parents=True, exist_ok=False)
+    return path.resolve()
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class PlatformInfo:
+    """What a started platform offers: where to connect and whom to ask."""
+
+    endpoint: XmppEndpoint
+    ams: str
+    df: str
+    run_dir: Path
+    trace_path: Path
+    name: str
+
+
+@dataclass(kw_only=True)
+class Platform:
+    """The FIPA platform of one run: XMPP server (own or existing), AMS and DF.
+
+    `xmpp`: `HOST[:PORT]` of an existing server (then `password` is the AMS's and DF's);
+    otherwise the embedded server starts on loopback, on `port` (0: a free one).
+    `ams_name`/`df_name`: local parts of their JIDs (tests sharing a server use unique ones).
+    `heartbeat_timeout`: an agent not heard from for this long is gone (pyjabber never tells).
+    """
+
+    run_dir: Path | str | None = None
+    runs_root: Path | str = "runs"
+    xmpp: str | None = None
+    password: str | None = None
+    port: int = 0
+    domain: str = DEFAULT_DOMAIN
+    ams_name: str = "ams"
+    df_name: str = "df"
+    name: str = "magarro"
+    heartbeat_timeout: float = 10.0
+    default_lease: float = 60.0
+    extra_services: tuple = ()
+    _server: EmbeddedServer | None = field(default=None, init=False)
+    _agents: list = field(default_factory=list, init=False)
+    info: PlatformInfo | None = field(default=None, init=False)
+
+    async def __aenter__(self) -> PlatformInfo:
+        try:
+            return await self._start()
+        except BaseException:
+            await self._stop()
+            raise
+
+    async def __aexit__(self, *exc) -> None:
+        await self._stop()
+
+    async def _start(self) -> PlatformInfo:
+        run_dir = Path(self.run_dir).resolve() if self.run_dir else new_run_dir(self.runs_root)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        trace_path = run_dir / "trace.jsonl"
+        os.environ["MAGARRO_TRACE"] = str(trace_path)
+        if self.xmpp:
+            host, port = parse_xmpp_address(self.xmpp)
+            try:
+                await asyncio.to_thread(wait_until_answering, host, port, 3.0)
+            except ServerError as error:
+                raise PlatformError(str(error)) from None
+            endpoint = XmppEndpoint(domain=host, port=port, kind="external")
+        else:
+            self._server = EmbeddedServer(run_dir, domain=self.domain, port=self.port)
+            try:
+                endpoint = await asyncio.to_thread(self._server.start)
+            except ServerError as error:
+                self._server = None
+                raise PlatformError(str(error)) from None
+        ams_jid, df_jid = endpoint.jid(self.ams_name), endpoint.jid(self.df_name)
+        await self._start_services(endpoint, ams_jid, df_jid)
+        self.info = PlatformInfo(endpoint=endpoint, ams=ams_jid, df=df_jid, run_dir=run_dir,
+                                 trace_path=trace_path, name=self.name)
+        return self.info
+
+    def _password(self, jid: str) -> str:
+        return self.password if self.password is not None else XmppEndpoint.password_for(jid)
+
+    async def _start_services(self, endpoint: XmppEndpoint, ams_jid: str, df_jid: str) -> None:
+        from magarro.platform.ams import AmsAgent
+        from magarro.platform.df import DfAgent
+        from magarro.ontology.agent_management import ApService
+
+        services = (ApService(name="df", type="fipa-df", addresses=(df_jid,)),
+                    ApService(name="ams", type="fipa-ams", addresses=(ams_jid,)),
+                    *self.extra_services)
+        df = DfAgent(df_jid, self._password(df_jid), port=endpoint.port, trusted=(ams_jid,),
+                     default_lease=self.default_lease)
+        ams = AmsAgent(ams_jid, self._password(ams_jid), port=endpoint.port, df=df_jid,
+                       platform_name=self.name, services=services,
+                       heartbeat_timeout=self.heartbeat_timeout)
+        for agent in (df, ams):
+            await start_agent(agent, endpoint)
+            self._agents.append(agent)
+
+    async def _stop(self) -> None:
+        for agent in reversed(self._agents):
+            try:
+                await asyncio.wait_for(agent.stop(), 3.0)
+            except Exception:  # noqa: BLE001 (stopping: go on with the rest)
+                pass
+        self._agents.clear()
+        if self._server is not None:
+            server, self._server = self._server, None
+            await asyncio.to_thread(server.stop)
+
+
+async def start_agent(agent, endpoint: XmppEndpoint, timeout: float = 15.0) -> None:
+    """Starts a SPADE agent, turning SPADE's failures into one-line PlatformErrors."""
+    from spade.agent import AuthenticationFailure, DisconnectedException
+
+    try:
+        await asyncio.wait_for(agent.start(auto_register=True), timeout)
+    except AuthenticationFailure:
+        raise PlatformError(f"wrong password for {agent.jid} on {endpoint.domain}:"
+                            f"{endpoint.port} (the server refused to authenticate it)") from None
+    except DisconnectedException:
+        raise PlatformError(f"the XMPP server at {endpoint.domain}:{endpoint.port} closed the "
+                            f"connection of {agent.jid}") from None
+    except asyncio.TimeoutError:
+        raise PlatformError(f"{agent.jid} could not connect to {endpoint.domain}:"
+                            f"{endpoint.port} within {timeout:g} s") from None
+
+
+# ------------------------------------------------------------------------------------------------
+# Commands.
+
+def register(subparsers) -> None:
+    up = subparsers.add_parser("up", help="start the FIPA platform: XMPP server, AMS and DF")
+    _platform_options(up)
+    up.set_defaults(run=run_up)
+    demo = subparsers.add_parser("demo", help="platform demonstration: AMS, DF, contract net")
+    _platform_options(demo)
+    demo.set_defaults(run=run_demo)
+
+
+def _platform_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--xmpp", metavar="HOST[:PORT]",
+                        help="use this existing XMPP server instead of the embedded one")
+    parser.add_argument("--password", help="password of the AMS and DF on --xmpp")
+    parser.add_argument("--port", type=int, default=0,
+                        help="client port of the embedded server (default: a free one)")
+    parser.add_argument("--runs", default="runs", help="folder of run folders (default: runs)")
+    parser.add_argument("--ams-name", default="ams", help="local part of the AMS's JID")
+    parser.add_argument("--df-name", default="df", help="local part of the DF's JID")
+    parser.add_argument("--heartbeat-timeout", type=float, default=10.0,
+                        help="seconds of silence after which an agent is gone (default 10)")
+
+
+def _platform_from(args) -> Platform:
+    if args.port and not 0 < args.port < 65536:
+        raise PlatformError(f"--port {args.port}: expected 1 to 65535, or 0 for a free port")
+    if args.heartbeat_timeout <= 0:
+        raise PlatformError("--heartbeat-timeout must be positive")
+    return Platform(xmpp=args.xmpp, password=args.password, port=args.port,
+                    runs_root=args.runs, ams_name=args.ams_name, df_name=args.df_name,
+                    heartbeat_timeout=args.heartbeat_timeout)
+
+
+def _run_async(main) -> int:
+    """Runs `main()` on uvloop, with SIGINT/SIGTERM cancelling it; PlatformError -> exit 2."""
+    import uvloop
+
+    async def guarded() -> int:
+        task = asyncio.current_task()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, task.cancel)
+        try:
+            return await main()
+        except asyncio.CancelledError:
+            return 0
+
+    try:
+        return uvloop.run(guarded())
+    except PlatformError as error:
+        print(f"magarro: {error}", file=sys.stderr)
+        return 2
+
+
+def run_up(args) -> int:
+    async def main() -> int:
+        platform = _platform_from(args)
+        async with platform as up:
+            print(f"platform up: xmpp={up.endpoint.domain}:{up.endpoint.port} ams={up.ams} "
+                  f"df={up.df} run={up.run_dir} trace={up.trace_path}", flush=True)
+            try:
+                await asyncio.Event().wait()
+            finally:
+                print("platform stopping", flush=True)
+        return 0
+
+    return _run_async(main)
+
+
+def run_demo(args) -> int:
+    from magarro.platform.demo import demonstrate
+
+    async def main() -> int:
+        async with _platform_from(args) as up:
+            print(f"platform up: ams={up.ams} df={up.df} run={up.run_dir}", flush=True)
+            await demonstrate(up)
+        print(f"demo done; trace: {up.trace_path}", flush=True)
+        return 0
+
+    return _run_async(main)
