@@ -96,7 +96,7 @@ class RenderFarm:
         password = lambda jid: self.password or XmppEndpoint.password_for(jid)  # noqa: E731
         port = endpoint.port
         self.repository = RepositoryAgent(jids["repository"], password(jids["repository"]),
-                                          root=state / "blobs", port=0, **_xmpp(port))
+                                          root=state / "blobs", **_xmpp(port))
         await start_agent(self.repository, endpoint)
         self.services.append(self.repository)
         blackboard = BlackboardAgent(jids["blackboard"], password(jids["blackboard"]),

@@ -18,14 +18,14 @@ from magarro.platform.interaction import Incoming, Reply, inform, refuse
 
 
 class RepositoryAgent(FipaAgent):
-    """`RepositoryAgent(jid, password, root=folder, host="127.0.0.1", port=0)`; `base_url` is
+    """`RepositoryAgent(jid, password, root=folder, host="127.0.0.1", http_port=0)`; `base_url` is
     set once the agent has started."""
 
     def __init__(self, jid: str, password: str, *, root: Path, host: str = "127.0.0.1",
-                 port: int = 0, max_blob_bytes: int = DEFAULT_MAX_BLOB_BYTES, **kwargs) -> None:
+                 http_port: int = 0, max_blob_bytes: int = DEFAULT_MAX_BLOB_BYTES, **kwargs) -> None:
         super().__init__(jid, password, **kwargs)
         self.store = BlobStore(Path(root), max_blob_bytes=max_blob_bytes)
-        self.server = BlobServer(self.store, host=host, port=port)
+        self.server = BlobServer(self.store, host=host, port=http_port)
         self.max_blob_bytes = max_blob_bytes
         self.base_url = ""
 
