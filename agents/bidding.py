@@ -28,13 +28,10 @@ PROFILE_FRACTION = 0.05   # the paper: profiling traces about 5% of the final ra
 CALL_OVERHEAD_S = 0.004
 
 
-class Refusal(str):
-    """Why an agent does not bid (the refuse's content, a short line)."""
-
-
-BUSY = Refusal("busy: rendering a task or holding an unanswered proposal")
-NOT_LOADED = Refusal("scene not loaded: this agent has not profiled the work")
-NO_TASK = Refusal("no open task in the call for bids")
+# Why an agent does not bid (the refuse's reason, a short line).
+BUSY = "busy: rendering a task or holding an unanswered proposal"
+NOT_LOADED = "scene not loaded: this agent has not profiled the work"
+NO_TASK = "no open task in the call for bids"
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -42,7 +39,7 @@ class BidDecision:
     """Either `bid` (propose) or `refusal` (refuse), never both."""
 
     bid: Bid | None = None
-    refusal: Refusal | None = None
+    refusal: str | None = None
 
 
 def task_cost(task: OpenTask, *, own_costs: Mapping[str, float],

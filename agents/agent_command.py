@@ -1,0 +1,135 @@
+"""`magarro agent`: one Render agent in this process, until its XMPP connection ends.
+
+    magarro agent --xmpp HOST:PORT --ams ams@HOST --name render-1 [--password P]
+                  [--threads N] [--rules FILE] [--variant V] [--cache-dir DIR] [--lease S]
+
+It sets drjit's thread count, loads its rule file, benchmarks itself on first start (cached by
+variant and threads under the cache folder) for its initial V_cp, connects (in-band
+registration), joins the platform (AMS, DF) and serves until it is stopped (SIGINT/SIGTERM: exit
+0) or its connection to the XMPP server drops (exit 3, so that a supervisor restarts it). A
+platform that does not let it join exits 2 with one line saying why.
+
+SPADE connects to the JID's domain as the TCP host: `--domain` (default: the host of --xmpp)
+must resolve to the server from this machine. The default password is the platform's
+convention for in-band registration (`pw-<name>`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import signal
+import sys
+from pathlib import Path
+
+EXIT_JOIN_FAILED = 2
+EXIT_DISCONNECTED = 3
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("agent", help="run one render agent (until disconnected)",
+                                   description=__doc__.splitlines()[0])
+    parser.add_argument("--xmpp", required=True, metavar="HOST[:PORT]",
+                        help="the XMPP server (the host is the JID domain unless --domain)")
+    parser.add_argument("--domain", help="JID domain (default: the host of --xmpp)")
+    parser.add_argument("--ams", help="the AMS's JID (default: ams@DOMAIN)")
+    parser.add_argument("--name", default="render-1", help="local part of this agent's JID")
+    parser.add_argument("--password", help="XMPP password (default: pw-NAME)")
+    parser.add_argument("--threads", type=int, default=os.cpu_count() or 1,
+                        help="render threads (drjit thread count; default: all cores)")
+    parser.add_argument("--rules", type=Path, help="fuzzy rule file (default: the shipped "
+                                                    "path-tracing set)")
+    parser.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb if usable)")
+    parser.add_argument("--cache-dir", type=Path, help="benchmark cache and scene folder "
+                                                       "(default: $MAGARRO_CACHE_DIR or "
+                                                       "TMP/magarro-cache)")
+    parser.add_argument("--lease", type=float, default=60.0, help="DF lease in seconds "
+                                                                  "(renewed at half of it)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from magarro.platform.launcher import PlatformError, parse_xmpp_address
+
+    if args.threads < 1:
+        print("magarro agent: --threads must be at least 1", file=sys.stderr)
+        return EXIT_JOIN_FAILED
+    try:
+        host, port = parse_xmpp_address(args.xmpp)
+    except PlatformError as error:
+        print(f"magarro agent: {error}", file=sys.stderr)
+        return EXIT_JOIN_FAILED
+    try:
+        import uvloop  # the TLS handshake race of the standard loop (DESIGN section 3)
+        runner = uvloop.run
+    except ImportError:
+        runner = asyncio.run
+    return runner(_serve(args, args.domain or host, port))
+
+
+async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
+    import drjit as dr
+
+    from magarro.agents.benchmark import benchmark, default_cache_dir
+    from magarro.agents.membership import MembershipError
+    from magarro.agents.render_agent import RenderAgent
+    from magarro.platform.launcher import PlatformError, start_agent
+    from magarro.platform.xmpp_server import XmppEndpoint
+    from magarro.render.variant import VariantError, select_variant
+    from magarro.rules.expert import Expert
+
+    def fail(line: str) -> int:
+        print(f"magarro agent {args.name}: {line}", file=sys.stderr, flush=True)
+        return EXIT_JOIN_FAILED
+
+    dr.set_thread_count(args.threads)
+    cache_dir = args.cache_dir or default_cache_dir()
+    try:
+        variant = select_variant(args.variant)
+        expert = await asyncio.to_thread(Expert.from_file, args.rules)
+        bench = await asyncio.to_thread(benchmark, variant=variant, threads=args.threads,
+                                        cache_dir=cache_dir)
+    except (VariantError, ValueError, OSError) as error:
+        return fail(str(error))
+    jid = f"{args.name}@{domain}"
+    agent = RenderAgent(jid, args.password or XmppEndpoint.password_for(jid),
+                        port=port, ams=args.ams or f"ams@{domain}", vcp=bench.vcp,
+                        expert=expert, work_dir=cache_dir / "agents" / args.name,
+                        lease=args.lease, threads=args.threads)
+    endpoint = XmppEndpoint(domain=domain, port=port)
+    try:
+        await start_agent(agent, endpoint)
+    except PlatformError as error:
+        return fail(str(error))
+    try:
+        try:
+            await asyncio.wait_for(asyncio.shield(agent.joined), 30.0)
+        except (MembershipError, asyncio.TimeoutError) as error:
+            return fail(f"could not join the platform: {error or 'no answer in 30 s'}")
+        print(f"render agent {jid} up: V_cp {bench.vcp:.3f} ({'cached' if bench.cached else 'measured'}"
+              f" benchmark {bench.seconds:.3f} s, {variant}, {args.threads} threads), rules "
+              f"{expert.name}", flush=True)
+        return await _until_stopped_or_disconnected(agent)
+    finally:
+        try:
+            await asyncio.wait_for(agent.stop(), 5.0)
+        except Exception:  # noqa: BLE001 (leaving anyway)
+            pass
+
+
+async def _until_stopped_or_disconnected(agent) -> int:
+    loop = asyncio.get_running_loop()
+    stopped = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stopped.set)
+    disconnected = asyncio.ensure_future(agent.client.disconnected_event.wait())
+    stop = asyncio.ensure_future(stopped.wait())
+    done, pending = await asyncio.wait({disconnected, stop}, return_when=asyncio.FIRST_COMPLETED)
+    for task in pending:
+        task.cancel()
+    if disconnected in done:
+        print(f"render agent {agent.address}: XMPP connection lost; exiting", file=sys.stderr,
+              flush=True)
+        return EXIT_DISCONNECTED
+    return 0

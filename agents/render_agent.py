@@ -1,0 +1,433 @@
+"""The Render agent: profiles, bids for and renders the tasks of a work (paper, "Render agents").
+
+Role (workflow steps 1, 5 and 6 of DESIGN section 5):
+
+- joins the platform (`magarro.agents.membership`): AMS register and get-description, a `render`
+  service at the DF (protocols fipa-contract-net and fipa-request, ontology magarro-rendering)
+  with a lease renewed at half its length, which is also its heartbeat to the AMS;
+- fipa-request responder, `work-announcement`: agree at once, then fetch the scene from the
+  Repository (digest checked), load it in a worker thread, profile each task it is asked to
+  with about 5% of the baseline samples, write each cost (reference seconds) to the Blackboard
+  (`bb-write-estimate`) and inform a `profile-report`; failure with a magarro-error whose
+  reason starts with the failure kind (`digest-mismatch: ...`, `scene-unavailable: ...`);
+- fipa-contract-net responder: a `call-for-bids` gets refuse (busy, scene not loaded) or a
+  `bid` for up to 3 tasks, most complex first (`magarro.agents.bidding`); accept-proposal with a
+  `render-task`: choose Rl, Ls, Ibs with the agent's fuzzy rules minus what the task does not
+  need (`magarro.agents.tile_plan`), render the tile grown by its band in a worker thread,
+  store its `.npy` pixels in the Repository, write T_real (with the result) to the Blackboard,
+  adapt V_cp, inform a `tile-result`; any error is a failure with a `task-failed`, and a tile
+  with NaN or Inf is never shipped (kind nonfinite-pixels). reject-proposal: nothing to do.
+
+The T_est of a tile-result is this agent's estimate for what it rendered: the bid's estimate
+(at the baseline settings) scaled by the samples and pixels actually rendered; V_cp adapts on
+T_real against it (`magarro.agents.adaptation`, log space, k = 0.1).
+
+State owned: V_cp; the loaded scenes (by blob SHA-256, the last `MAX_SCENES`); the works it
+profiled (announcement, own costs); at most one task rendering, or one unanswered proposal,
+at a time (then cfps are refused).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import aiohttp
+from spade.behaviour import OneShotBehaviour, PeriodicBehaviour
+
+from magarro.agents.adaptation import update_vcp
+from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost, task_cost
+from magarro.agents.blob_store import BlobClient, BlobError, BlobFault
+from magarro.agents.membership import Membership, MembershipError
+from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_tile
+from magarro.ontology.agent_management import ServiceDescription
+from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
+from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
+from magarro.ontology.rendering import (
+    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, ProfileReport, RenderTask,
+    TaskCost, TaskFailed, TileResult, WorkAnnouncement,
+)
+from magarro.platform.agent import FipaAgent
+from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, propose, refuse
+from magarro.platform.protocols import contract_net, request
+
+MAX_SCENES = 2
+MAX_WORKS = 16
+PENDING_GRACE = 10.0   # seconds after a cfp's reply-by that an unanswered proposal still binds
+SERVICE_TYPE = "render"
+
+
+class RenderFailure(Exception):
+    def __init__(self, kind: FailureKind, detail: str) -> None:
+        super().__init__(f"{kind.value}: {detail}")
+        self.kind = kind
+        self.detail = detail[:4000]
+
+
+@dataclass
+class WorkState:
+    announcement: WorkAnnouncement
+    costs: dict[str, float] = field(default_factory=dict)   # own profiled costs (reference s)
+    bids: dict[str, float] = field(default_factory=dict)    # T_est this agent bid, by task
+
+    @property
+    def scene_sha256(self) -> str:
+        return self.announcement.scene.sha256
+
+
+def _kind_of(error: BlobError) -> FailureKind:
+    if error.fault in (BlobFault.DIGEST_MISMATCH, BlobFault.SIZE_MISMATCH):
+        return FailureKind.DIGEST_MISMATCH
+    return FailureKind.SCENE_UNAVAILABLE
+
+
+def expected_seconds(t_est: float, *, baseline_spp: int, spp: int, rect_px: int,
+                     tile_px: int) -> float:
+    """The bid's T_est (baseline samples over the task's rectangle) scaled to what was rendered:
+    the chosen samples over the rectangle grown by its band."""
+    return t_est * (spp / baseline_spp) * (tile_px / max(rect_px, 1))
+
+
+class _Join(OneShotBehaviour):
+    async def run(self) -> None:
+        agent: RenderAgent = self.agent
+        try:
+            await agent.membership.join()
+        except (MembershipError, Exception) as error:  # noqa: BLE001 (told to whoever waits)
+            agent.log.error("could not join the platform: %s", error)
+            if not agent.joined.done():
+                agent.joined.set_exception(
+                    error if isinstance(error, MembershipError) else MembershipError(str(error)))
+            return
+        agent.log.info("joined the platform: df=%s services=%s", agent.membership.df,
+                       [s.type for s in agent.membership.description.services])
+        if not agent.joined.done():
+            agent.joined.set_result(agent.membership.description)
+
+
+class _Renew(PeriodicBehaviour):
+    async def run(self) -> None:
+        agent: RenderAgent = self.agent
+        if not agent.joined.done() or agent.joined.exception() is not None:
+            return
+        try:
+            await agent.membership.renew()
+        except MembershipError as error:
+            agent.log.warning("lease renewal: %s", error)
+
+
+class RenderAgent(FipaAgent):
+    """`RenderAgent(jid, password, ams="ams@host", vcp=..., expert=Expert.from_file(),
+    work_dir=folder)`; `await agent.joined` after `start()` (the platform description, or the
+    MembershipError that kept it out)."""
+
+    def __init__(self, jid: str, password: str, *, ams: str, vcp: float, expert,
+                 work_dir: Path, lease: float = 60.0, threads: int | None = None,
+                 **kwargs) -> None:
+        super().__init__(jid, password, **kwargs)
+        self.vcp = float(vcp)
+        self.expert = expert
+        self.work_dir = Path(work_dir)
+        self.lease = lease
+        self.threads = threads
+        self.membership = Membership(self, ams=ams, lease=lease, service=ServiceDescription(
+            name=f"render-{self.jid.user}", type=SERVICE_TYPE,
+            protocols=(contract_net.NAME, request.NAME), ontologies=(RENDERING,)))
+        self.scenes: OrderedDict[str, object] = OrderedDict()   # blob sha256 -> LoadedScene
+        self.works: OrderedDict[str, WorkState] = OrderedDict()
+        self.rendering: tuple[str, str] | None = None           # (work, task) being rendered
+        self.pending_until = 0.0                                 # monotonic end of a proposal
+        self.completed: list[TileResult] = []
+        self._loading: dict[str, asyncio.Task] = {}
+        self._http: aiohttp.ClientSession | None = None
+        self._blobs: BlobClient | None = None
+        self._repository_url: str | None = None
+        self.joined: asyncio.Future = asyncio.get_event_loop().create_future()
+        self.log = logging.getLogger(f"magarro.agent.{self.jid.user}")
+
+    # -- wiring -----------------------------------------------------------------------------
+
+    async def setup(self) -> None:
+        self._http = aiohttp.ClientSession(timeout=aiohttp.ClientTimeout(total=120))
+        self._blobs = BlobClient(self._http)
+        self.serve_requests(RENDERING, self._on_request)
+        self.serve_contract_net(RENDERING, self._on_cfp, self._on_accept, self._on_reject)
+        self.add_behaviour(_Join())
+        self.add_behaviour(_Renew(period=max(self.lease / 2, 0.5)))
+
+    async def stop(self) -> None:
+        await super().stop()
+        if self._http is not None:
+            await self._http.close()
+            self._http = None
+
+    @property
+    def busy(self) -> bool:
+        return self.rendering is not None or time.monotonic() < self.pending_until
+
+    # -- work-announcement: fetch, load, profile ------------------------------------------------
+
+    async def _on_request(self, incoming: Incoming) -> Reply:
+        match incoming.content:
+            case WorkAnnouncement() as announcement:
+                return agree(then=lambda: self._take_work(announcement))
+            case other:
+                return refuse(error_content(f"{type(other).__name__} is not a "
+                                            "work-announcement"), ontology=ERROR_ONTOLOGY)
+
+    async def _take_work(self, announcement: WorkAnnouncement) -> Reply:
+        try:
+            scene = await self._scene(announcement.scene)
+            if (scene.width, scene.height) != (announcement.image_width,
+                                               announcement.image_height):
+                raise RenderFailure(FailureKind.SCENE_UNAVAILABLE, f"the scene renders "
+                                    f"{scene.width}x{scene.height}, the work is "
+                                    f"{announcement.image_width}x{announcement.image_height}")
+        except RenderFailure as error:
+            self.log.warning("work %s: %s", announcement.work_id, error)
+            return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
+        work = WorkState(announcement)
+        self.works[announcement.work_id] = work
+        while len(self.works) > MAX_WORKS:
+            self.works.popitem(last=False)
+        tasks = {t.task_id: t for t in announcement.tasks}
+        spp = profile_spp(announcement.baseline_spp)
+        costs = []
+        for n, task_id in enumerate(announcement.profile):
+            outline = tasks.get(task_id)
+            if outline is None:
+                self.log.warning("work %s: asked to profile unknown task %s",
+                                 announcement.work_id, task_id)
+                continue
+            try:
+                seconds = await asyncio.to_thread(self._profile, scene, outline.rect, spp,
+                                                  announcement.baseline_max_depth, n)
+            except Exception as error:  # noqa: BLE001 (a Mitsuba error fails the profiling)
+                detail = f"{FailureKind.RENDER_ERROR.value}: profiling task {task_id}: {error}"
+                return failure(error_content(detail), ontology=ERROR_ONTOLOGY)
+            cost = profiled_cost(seconds, spp=spp, baseline_spp=announcement.baseline_spp,
+                                 vcp=self.vcp)
+            work.costs[task_id] = cost
+            costs.append(TaskCost(task_id=task_id, cost=min(cost, 1e7),
+                                  profile_seconds=max(seconds, 1e-9), profile_spp=spp))
+        await self._write_estimates(announcement.work_id, costs)
+        return inform(ProfileReport(work_id=announcement.work_id, costs=tuple(costs),
+                                    vcp=self.vcp))
+
+    @staticmethod
+    def _profile(scene, rect, spp: int, max_depth: int, n: int) -> float:
+        """Seconds of one profiling render (the first compiles the crop's kernel: not timed)."""
+        from magarro.render.rect import Rect
+
+        crop = Rect(rect.x, rect.y, rect.width, rect.height)
+        scene.render(crop, spp=spp, max_depth=max_depth, seed=2 * n)
+        started = time.perf_counter()
+        scene.render(crop, spp=spp, max_depth=max_depth, seed=2 * n + 1)
+        return time.perf_counter() - started
+
+    async def _scene(self, ref: BlobRef):
+        """The loaded scene of blob `ref` (fetched, checked and loaded once; RenderFailure)."""
+        if ref.sha256 in self.scenes:
+            self.scenes.move_to_end(ref.sha256)
+            return self.scenes[ref.sha256]
+        loading = self._loading.get(ref.sha256)
+        if loading is None:
+            loading = asyncio.ensure_future(self._load(ref))
+            self._loading[ref.sha256] = loading
+            loading.add_done_callback(lambda _: self._loading.pop(ref.sha256, None))
+        return await asyncio.shield(loading)
+
+    async def _load(self, ref: BlobRef):
+        from magarro.agents.scene_package import ScenePackageError, unpack_scene
+        from magarro.render.scene import SceneError
+
+        try:
+            data = await self._blobs.fetch(ref)
+        except BlobError as error:
+            raise RenderFailure(_kind_of(error), error.detail) from None
+        try:
+            scene = await asyncio.to_thread(unpack_scene, data, self.work_dir / "scenes" /
+                                            ref.sha256)
+        except (ScenePackageError, SceneError) as error:
+            raise RenderFailure(FailureKind.SCENE_UNAVAILABLE, f"blob {ref.sha256[:12]} is not "
+                                f"a loadable scene: {error}") from None
+        self.scenes[ref.sha256] = scene
+        while len(self.scenes) > MAX_SCENES:
+            self.scenes.popitem(last=False)
+        self.log.info("scene %s loaded: %s", ref.sha256[:12], scene)
+        return scene
+
+    async def _write_estimates(self, work_id: str, costs: list[TaskCost]) -> None:
+        try:
+            blackboard = await self.membership.address_of("blackboard")
+        except MembershipError as error:
+            blackboard, reason = None, str(error)
+        else:
+            reason = "the platform names no blackboard"
+        if blackboard is None:
+            self.log.warning("work %s: estimates not written: %s", work_id, reason)
+            return
+        for cost in costs:
+            outcome = await self.request(blackboard, BbWriteEstimate(
+                id_work=work_id, id_task=cost.task_id, t_est=cost.cost), ontology=BLACKBOARD)
+            if not outcome.ok:
+                self.log.warning("work %s task %s: bb-write-estimate %s: %s", work_id,
+                                 cost.task_id, outcome.kind, outcome.reason or outcome.content)
+
+    # -- contract net: bid, render ------------------------------------------------------------
+
+    async def _on_cfp(self, incoming: Incoming) -> Reply:
+        cfp = incoming.content
+        if not isinstance(cfp, CallForBids):
+            return refuse(error_content(f"{type(cfp).__name__} is not a call-for-bids"),
+                          ontology=ERROR_ONTOLOGY)
+        loaded = {w for w, s in self.works.items() if s.scene_sha256 in self.scenes}
+        work = self.works.get(cfp.work_id)
+        analyst = {t.task_id: t.cost for t in work.announcement.tasks} if work else {}
+        decision = decide_bid(cfp, busy=self.busy, loaded_works=loaded, vcp=self.vcp,
+                              own_costs=work.costs if work else {}, analyst_costs=analyst)
+        if decision.bid is None:
+            return refuse(error_content(decision.refusal), ontology=ERROR_ONTOLOGY)
+        for choice in decision.bid.choices:
+            if choice.t_est is not None:
+                work.bids[choice.task_id] = choice.t_est
+        reply_by = incoming.message.reply_by
+        left = (reply_by - datetime.now(timezone.utc)).total_seconds() if reply_by else 0.0
+        self.pending_until = time.monotonic() + max(left, 0.0) + PENDING_GRACE
+        return propose(decision.bid)
+
+    async def _on_reject(self, incoming: Incoming) -> None:
+        self.pending_until = 0.0
+
+    async def _on_accept(self, incoming: Incoming) -> Reply:
+        task = incoming.content
+        self.pending_until = 0.0
+        if not isinstance(task, RenderTask):
+            return failure(error_content(f"{FailureKind.INTERNAL_ERROR.value}: accept-proposal "
+                                         f"carries a {type(task).__name__}, not a render-task"),
+                           ontology=ERROR_ONTOLOGY)
+        if self.rendering is not None:
+            return self._failed(task, None, FailureKind.INTERNAL_ERROR,
+                                f"already rendering task {self.rendering[1]} of work "
+                                f"{self.rendering[0]}")
+        self.rendering = (task.work_id, task.task_id)
+        try:
+            return await self._render(task)
+        finally:
+            self.rendering = None
+
+    def _failed(self, task: RenderTask, plan: TilePlan | None, kind: FailureKind,
+                detail: str) -> Reply:
+        spec = plan.spec if plan else baseline_spec(task, scene_sha256=task.scene.sha256,
+                                                    variant=self._variant())
+        self.log.warning("work %s task %s failed: %s: %s", task.work_id, task.task_id,
+                         kind.value, detail)
+        return failure(TaskFailed(work_id=task.work_id, task_id=task.task_id, spec=spec,
+                                  kind=kind, detail=detail[:4000]))
+
+    def _variant(self) -> str:
+        scene = next(reversed(self.scenes.values()), None)
+        return scene.variant if scene is not None else ""
+
+    async def _render(self, task: RenderTask) -> Reply:
+        from magarro.render.rect import Rect
+        from magarro.render.tile import pixels_to_npy, render_tile
+
+        plan = None
+        try:
+            scene = await self._scene(task.scene)
+            work = self.works.get(task.work_id)
+            outline = None
+            if work is not None:
+                outline = next((t for t in work.announcement.tasks
+                                if t.task_id == task.task_id), None)
+            plan = plan_tile(task, outline, self.expert, scene_sha256=task.scene.sha256,
+                             variant=scene.variant, rr_depth=scene.baseline.rr_depth)
+            rect = Rect(task.rect.x, task.rect.y, task.rect.width, task.rect.height)
+            try:
+                tile = await asyncio.to_thread(render_tile, scene, rect, plan.settings)
+            except Exception as error:  # noqa: BLE001 (Mitsuba raises RuntimeError and others)
+                raise RenderFailure(FailureKind.RENDER_ERROR, f"{type(error).__name__}: "
+                                    f"{error}") from None
+            if tile.nonfinite:
+                raise RenderFailure(FailureKind.NONFINITE_PIXELS, f"{tile.nonfinite} of "
+                                    f"{tile.grown.area} pixels are NaN or Inf; not shipped")
+            data = await asyncio.to_thread(pixels_to_npy, tile.pixels)
+            ref = await self._store(data)
+        except RenderFailure as error:
+            return self._failed(task, plan, error.kind, error.detail)
+        except ValueError as error:  # rules refusing the task's inputs
+            return self._failed(task, plan, FailureKind.INTERNAL_ERROR, str(error))
+        t_real = max(tile.seconds, 1e-6)
+        t_est = self._estimate(task, work, plan, tile.grown.area)
+        result = TileResult(work_id=task.work_id, task_id=task.task_id, spec=plan.spec,
+                            tile=ref, t_real=t_real, t_est=t_est, rl=plan.rl, ls=plan.ls,
+                            ibs=plan.ibs, nonfinite_pixels=0,
+                            left_out=plan.left_out)
+        await self._write_real(result)
+        if t_est is not None:
+            before, self.vcp = self.vcp, update_vcp(self.vcp, t_est=t_est, t_real=t_real)
+            self.log.info("work %s task %s: T_est %.4f s T_real %.4f s: V_cp %.4f -> %.4f",
+                          task.work_id, task.task_id, t_est, t_real, before, self.vcp)
+        self.completed.append(result)
+        del self.completed[:-64]
+        return inform(result)
+
+    def _estimate(self, task: RenderTask, work: WorkState | None, plan: TilePlan,
+                  tile_px: int) -> float | None:
+        bid = work.bids.get(task.task_id) if work else None
+        if bid is None and work is not None:
+            cost = work.costs.get(task.task_id)
+            bid = cost / self.vcp if cost else None
+        if bid is None:
+            return None
+        seconds = expected_seconds(bid, baseline_spp=task.baseline_spp, spp=plan.settings.spp,
+                                   rect_px=task.rect.size, tile_px=tile_px)
+        return min(max(seconds, 1e-9), 1e7)
+
+    async def _store(self, data: bytes) -> BlobRef:
+        url = await self._repository()
+        try:
+            return await self._blobs.upload(url, data)
+        except BlobError as error:
+            self._repository_url = None  # ask again next time: the Repository may have moved
+            raise RenderFailure(FailureKind.STORE_FAILED, error.detail) from None
+
+    async def _repository(self) -> str:
+        if self._repository_url:
+            return self._repository_url
+        from magarro.ontology.rendering import RepositoryInfo, RepositoryQuery
+
+        try:
+            address = await self.membership.address_of("repository")
+        except MembershipError as error:
+            raise RenderFailure(FailureKind.STORE_FAILED, str(error)) from None
+        if address is None:
+            raise RenderFailure(FailureKind.STORE_FAILED, "the platform names no repository")
+        outcome = await self.query(address, RepositoryQuery(), ontology=RENDERING)
+        if not outcome.ok or not isinstance(outcome.content, RepositoryInfo):
+            raise RenderFailure(FailureKind.STORE_FAILED, f"repository {address} answered "
+                                f"{outcome.kind} {outcome.reason}".strip())
+        self._repository_url = outcome.content.base_url
+        return self._repository_url
+
+    async def _write_real(self, result: TileResult) -> None:
+        try:
+            blackboard = await self.membership.address_of("blackboard")
+        except MembershipError as error:
+            self.log.warning("T_real of %s not written: %s", result.task_id, error)
+            return
+        if blackboard is None:
+            self.log.warning("T_real of %s not written: no blackboard", result.task_id)
+            return
+        outcome = await self.request(blackboard, BbWriteReal(
+            id_work=result.work_id, id_task=result.task_id, t_real=result.t_real,
+            result=result), ontology=BLACKBOARD)
+        if not outcome.ok:
+            self.log.warning("work %s task %s: bb-write-real %s: %s", result.work_id,
+                             result.task_id, outcome.kind, outcome.reason or outcome.content)

@@ -1,0 +1,280 @@
+"""The Render agent in one process with a real embedded XMPP server, a real Blackboard, a real
+Model Repository and real Mitsuba; the Master is scripted (a plain FipaAgent of the test).
+
+AMS and DF: helper B's agents (magarro.platform.ams / df) when they exist, otherwise a stand-in
+FipaAgent that plays both (register, modify, get-description), so the agent's joining is real
+ACL either way.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+
+import aiohttp
+import numpy as np
+import pytest
+import pytest_asyncio
+
+from magarro.agents.blackboard import BlackboardAgent
+from magarro.agents.blob_store import BlobClient
+from magarro.agents.render_agent import RenderAgent
+from magarro.agents.repository import RepositoryAgent
+from magarro.agents.scene_package import pack_scene
+from magarro.ontology.agent_management import (
+    AGENT_MANAGEMENT, ApDescription, ApService, Done, GetDescription, Modify, Register,
+)
+from magarro.ontology.blackboard import (
+    ONTOLOGY_NAME as BB, BbAssign, BbCreateWork, BbQuery, BbTask, TaskState,
+)
+from magarro.ontology.errors import ERROR_ONTOLOGY
+from magarro.ontology.rendering import (
+    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, Level, OpenTask,
+    ProfileReport, Rectangle, RenderTask, TaskFailed, TaskOutline, TileResult,
+    WorkAnnouncement,
+)
+from magarro.platform.agent import FipaAgent
+from magarro.platform.interaction import inform
+from magarro.render.tile import pixels_from_npy
+from magarro.rules.expert import Expert
+from magarro.scenes import Baseline
+
+pytestmark = pytest.mark.timeout(60)
+
+W = H = 16
+RECTS = {"t1": Rectangle(x=0, y=0, width=8, height=16), "t2": Rectangle(x=8, y=0, width=8,
+                                                                       height=16)}
+
+
+class StandInDirectory(FipaAgent):
+    """AMS and DF in one agent: agrees to every register and modify, describes the platform."""
+
+    def __init__(self, jid, password, *, services, **kwargs):
+        super().__init__(jid, password, **kwargs)
+        self.services = services
+        self.registered: list[str] = []
+
+    async def setup(self):
+        self.serve_requests(AGENT_MANAGEMENT.name, self._on_request)
+
+    async def _on_request(self, incoming):
+        match incoming.content:
+            case Register(description=d) | Modify(description=d):
+                self.registered.append(f"{type(incoming.content).__name__}:{type(d).__name__}")
+                return inform(Done(action=type(incoming.content).__name__.lower(),
+                                   description=d))
+            case GetDescription():
+                return inform(ApDescription(name="test", services=self.services))
+
+
+async def _start(agent, endpoint):
+    await asyncio.wait_for(agent.start(auto_register=True), 15)
+    return agent
+
+
+def _directory_agents(endpoint, services):
+    try:
+        from magarro.platform.ams import AmsAgent
+        from magarro.platform.df import DfAgent
+    except ModuleNotFoundError:
+        jid = endpoint.unique_jid("ams")
+        stand_in = StandInDirectory(jid, endpoint.password_for(jid), port=endpoint.port,
+                                    services=(ApService(name="df", type="df", addresses=(jid,)),
+                                              *services))
+        return jid, [stand_in]
+    ams_jid, df_jid = endpoint.unique_jid("ams"), endpoint.unique_jid("df")
+    df = DfAgent(df_jid, endpoint.password_for(df_jid), port=endpoint.port, trusted=(ams_jid,))
+    ams = AmsAgent(ams_jid, endpoint.password_for(ams_jid), port=endpoint.port, df=df_jid,
+                   platform_name="test",
+                   services=(ApService(name="df", type="fipa-df", addresses=(df_jid,)),
+                             *services))
+    return ams_jid, [df, ams]
+
+
+@pytest_asyncio.fixture(scope="module", loop_scope="session")
+async def platform(embedded_xmpp, tmp_path_factory):
+    ep, tmp = embedded_xmpp, tmp_path_factory.mktemp("render-agent")
+    jids = {name: ep.unique_jid(name) for name in ("bb", "repo", "master", "render")}
+    master = FipaAgent(jids["master"], ep.password_for(jids["master"]), port=ep.port)
+    blackboard = BlackboardAgent(jids["bb"], ep.password_for(jids["bb"]), port=ep.port,
+                                 db_path=tmp / "bb.sqlite", masters=(jids["master"],))
+    repository = RepositoryAgent(jids["repo"], ep.password_for(jids["repo"]), port=ep.port,
+                                 root=tmp / "blobs")
+    services = (ApService(name="blackboard", type="blackboard", addresses=(jids["bb"],)),
+                ApService(name="repository", type="repository", addresses=(jids["repo"],)),
+                ApService(name="master", type="master", addresses=(jids["master"],)))
+    ams, directory = _directory_agents(ep, services)
+    started = []
+    for agent in (*directory, blackboard, repository, master):
+        started.append(await _start(agent, ep))
+    expert = await asyncio.to_thread(Expert.from_file)
+    render = RenderAgent(jids["render"], ep.password_for(jids["render"]), port=ep.port, ams=ams,
+                         vcp=1.0, expert=expert, work_dir=tmp / "work", lease=4.0)
+    started.append(await _start(render, ep))
+    await asyncio.wait_for(asyncio.shield(render.joined), 15)
+    session = aiohttp.ClientSession()
+    client = BlobClient(session)
+    scene = await client.upload(repository.base_url, pack_scene(
+        "cornell", width=W, height=H, baseline=Baseline(spp=2, max_depth=8)))
+    yield {"master": master, "render": render, "bb": jids["bb"], "scene": scene,
+           "blobs": client, "repo_url": repository.base_url, "directory": directory,
+           "blob_root": tmp / "blobs"}
+    await session.close()
+    for agent in reversed(started):
+        await agent.stop()
+
+
+def _announcement(work_id, scene, *, spp=2, profile=("t1", "t2")):
+    return WorkAnnouncement(
+        work_id=work_id, scene=scene, image_width=W, image_height=H, baseline_spp=spp,
+        baseline_max_depth=8, optimisation=Level.VS, profile=profile,
+        tasks=tuple(TaskOutline(task_id=t, rect=r, complexity=0.3 + 0.4 * (t == "t2"),
+                                neighbour_difference=0.5) for t, r in RECTS.items()))
+
+
+def _render_task(work_id, task_id, scene, *, spp=2):
+    return RenderTask(work_id=work_id, task_id=task_id, scene=scene, image_width=W,
+                      image_height=H, rect=RECTS[task_id], complexity=0.7,
+                      neighbour_difference=0.5, baseline_spp=spp, baseline_max_depth=8,
+                      optimisation=Level.VS, seed=11)
+
+
+async def _create_work(p, work_id):
+    outcome = await p["master"].request(p["bb"], BbCreateWork(id_work=work_id, tasks=tuple(
+        BbTask(id_task=t, size=r.size, complexity=0.5) for t, r in RECTS.items())),
+        ontology=BB)
+    assert outcome.ok, outcome
+
+
+async def _announce(p, work_id, **kwargs):
+    await _create_work(p, work_id)
+    return await p["master"].request(p["render"].address, _announcement(
+        work_id, p["scene"], **kwargs), ontology=RENDERING, timeout=30)
+
+
+async def _auction(p, work_id, task_id, *, spp=2):
+    """cfp -> propose -> accept(render-task) -> inform; the task assigned on the Blackboard."""
+    master, render = p["master"], p["render"]
+
+    async def evaluate(proposals):
+        await master.request(p["bb"], BbAssign(id_work=work_id, id_task=task_id,
+                                               agent=render.address), ontology=BB)
+        return {q.sender: _render_task(work_id, task_id, p["scene"], spp=spp)
+                for q in proposals}
+
+    cfp = CallForBids(work_id=work_id, tasks=tuple(
+        OpenTask(task_id=t, complexity=0.3 + 0.4 * (t == "t2")) for t in RECTS))
+    return await master.contract_net([render.address], cfp, ontology=RENDERING,
+                                     evaluate=evaluate, deadline=5, result_timeout=30)
+
+
+async def test_render_agent__joins_platform__registered_at_ams_and_df(platform):
+    # AMS register, get-description, DF register (and renewals, lease 4 s)
+    description = platform["render"].membership.description
+    assert description.address_of("blackboard") == platform["bb"]
+    assert platform["render"].membership.df is not None
+    if isinstance(platform["directory"][0], StandInDirectory):
+        seen = platform["directory"][0].registered
+        assert "Register:AmsAgentDescription" in seen and "Register:DfAgentDescription" in seen
+
+
+async def test_render_agent__announce_auction_render__tile_in_repository(platform):
+    # request(work-announcement) -> agree, inform(profile-report);
+    # cfp -> propose(bid t2, t1) -> accept(render-task t1) -> inform(tile-result)
+    outcome = await _announce(platform, "w-flow")
+    assert outcome.ok and outcome.agreed, outcome
+    report = outcome.content
+    assert isinstance(report, ProfileReport) and {c.task_id for c in report.costs} == set(RECTS)
+    assert all(c.cost > 0 and c.profile_spp == 1 for c in report.costs)
+    rows = (await platform["master"].query(platform["bb"], BbQuery(id_work="w-flow"),
+                                           ontology=BB)).content.rows
+    assert all(row.t_est is not None for row in rows)
+
+    result = await _auction(platform, "w-flow", "t1")
+    proposal = result.proposals[platform["render"].address].content
+    assert [c.task_id for c in proposal.choices] == ["t2", "t1"]   # most complex first
+    tile = result.results[platform["render"].address].content
+    assert isinstance(tile, TileResult) and tile.task_id == "t1" and tile.nonfinite_pixels == 0
+    assert tile.rl is not None and tile.t_real > 0 and tile.t_est is not None
+    pixels = pixels_from_npy(await platform["blobs"].fetch(tile.tile),
+                             shape=(tile.spec.tile.height, tile.spec.tile.width, 3))
+    assert np.isfinite(pixels).all() and pixels.mean() > 0
+    assert tile.spec.scene_sha256 == platform["scene"].sha256 and tile.spec.seed == 11
+    row = (await platform["master"].query(platform["bb"], BbQuery(id_work="w-flow",
+                                                                  id_task="t1"),
+                                          ontology=BB)).content.rows[0]
+    assert row.state == TaskState.DONE and row.t_real == pytest.approx(tile.t_real)
+
+
+async def test_render_agent__cfp_while_rendering__refused(platform):
+    # accept(render-task, 8192 spp) ... cfp -> refuse(busy) ... inform(tile-result)
+    await _announce(platform, "w-busy", profile=())
+    rendering = asyncio.ensure_future(_auction(platform, "w-busy", "t2", spp=8192))
+    for _ in range(400):
+        if platform["render"].rendering is not None:
+            break
+        await asyncio.sleep(0.01)
+    assert platform["render"].rendering == ("w-busy", "t2")
+    second = await platform["master"].contract_net(
+        [platform["render"].address], CallForBids(work_id="w-busy", tasks=(
+            OpenTask(task_id="t1", complexity=0.5),)), ontology=RENDERING,
+        evaluate=lambda proposals: (), deadline=5)
+    assert second.refused == (platform["render"].address,)
+    first = await rendering
+    assert platform["render"].address in first.results
+
+
+async def test_render_agent__cfp_for_unknown_work__refused(platform):
+    # cfp(work never announced) -> refuse(scene not loaded)
+    outcome = await platform["master"].contract_net(
+        [platform["render"].address], CallForBids(work_id="w-unknown", tasks=(
+            OpenTask(task_id="t1", complexity=0.5),)), ontology=RENDERING,
+        evaluate=lambda proposals: (), deadline=5)
+    assert outcome.refused == (platform["render"].address,)
+
+
+@pytest.mark.parametrize("broken, kind", [("digest", FailureKind.DIGEST_MISMATCH),
+                                          ("not-a-scene", FailureKind.SCENE_UNAVAILABLE)])
+async def test_render_agent__broken_scene_blob__failure_with_kind(platform, broken, kind):
+    # request(work-announcement, broken blob) -> agree, failure(kind: ...)
+    garbage = await platform["blobs"].upload(platform["repo_url"], b"not a tar archive")
+    if broken == "digest":
+        scene = BlobRef(url=garbage.url, sha256=hashlib.sha256(b"other").hexdigest(),
+                        size=garbage.size)
+    else:
+        scene = garbage
+    await _create_work(platform, f"w-{broken}")
+    outcome = await platform["master"].request(
+        platform["render"].address, _announcement(f"w-{broken}", scene), ontology=RENDERING,
+        timeout=20)
+    assert outcome.kind == "failed" and outcome.agreed
+    assert outcome.message.ontology == ERROR_ONTOLOGY
+    assert outcome.reason.startswith(kind.value), outcome.reason
+
+
+class _NanScene:
+    """A loaded scene whose renders are NaN (a broken tile), to check nothing NaN is shipped."""
+
+    width, height, variant, digest = W, H, "llvm_ad_rgb", "0" * 64
+
+    class baseline:  # noqa: N801 (shaped like magarro.scenes.Baseline)
+        rr_depth = 5
+
+    def render(self, rect, *, spp, max_depth, seed, rr_depth=None):
+        return np.full((rect.h, rect.w, 3), np.nan, dtype=np.float32)
+
+
+async def test_render_agent__nan_tile__failure_nonfinite_not_shipped(platform):
+    # accept(render-task) -> failure(task-failed nonfinite-pixels), no blob stored
+    render = platform["render"]
+    fake = BlobRef(url=f"{platform['repo_url']}/blobs/{'e' * 64}", sha256="e" * 64, size=1)
+    render.scenes[fake.sha256] = _NanScene()
+    task = _render_task("w-nan", "t1", fake)
+    blobs_before = sorted(platform["blob_root"].rglob("*"))
+    reply = await render._on_accept(type("In", (), {"content": task})())
+    assert isinstance(reply.content, TaskFailed)
+    assert reply.content.kind is FailureKind.NONFINITE_PIXELS
+    assert reply.content.spec.rect == RECTS["t1"] and "NaN or Inf" in reply.content.detail
+    assert sorted(platform["blob_root"].rglob("*")) == blobs_before
+    assert render.rendering is None
+    del render.scenes[fake.sha256]
