@@ -63,16 +63,26 @@ def _compose_and_write(tiles, width: int, height: int):
         return composition, exr.read_bytes(), png.read_bytes()
 
 
+def rebased(ref: BlobRef, repository_url: str) -> BlobRef:
+    """`ref` served by the Repository at `repository_url`: blobs are named by digest, so a tile
+    stored by an earlier run (whose server had another port) is fetched from today's."""
+    return BlobRef(url=f"{repository_url.rstrip('/')}/blobs/{ref.sha256}", sha256=ref.sha256,
+                   size=ref.size)
+
+
 async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysis, progress,
                        pixels: dict) -> tuple[BlobRef, BlobRef, object]:
     """Blend every done task's tile; upload EXR and PNG. Tiles reused from an earlier run are
     fetched (and checked) here."""
+    import msgspec
+
     tiles = []
     for task_id, finished in sorted(progress.done.items()):
         tile = finished.result
         data = pixels.get(task_id)
         if data is None:
-            data, problem = await fetch_tile(blobs, tile)
+            moved = msgspec.structs.replace(tile, tile=rebased(tile.tile, repository_url))
+            data, problem = await fetch_tile(blobs, moved)
             if problem:
                 raise ValueError(f"reused {problem}")
         tiles.append(_render_tile(tile, data))

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from magarro.agents.commands import work_id_of
@@ -108,6 +109,8 @@ async def test_render__farm_stopped_mid_work_and_restarted__finished_tasks_not_r
         rendering.cancel()
     assert done, "no task finished before the first run ended"
     async with RenderFarm(agents=2, threads=2, runs_root=tmp_path, state_dir=state) as farm:
+        again = await _work(farm, "hetero", tasks=6, spp=128)   # the scene stored anew
+        work = msgspec.structs.replace(work, scene=again.scene)
         report = await _report(farm, await farm.render(work, timeout=240))
     reused = {t["task"] for t in report["per_task"] if t["reused"]}
     assert set(done) <= reused
