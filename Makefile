@@ -8,8 +8,11 @@ APT_TEST:= libllvm19 prosody chromium
 
 .PHONY: demo test test-fast system-run system-test clean
 
+# The main job: the built-in heterogeneous scene rendered through two render-agent processes
+# over the embedded XMPP server; image, report and ACL trace under runs/demo/.
 demo: system-run $(STAMP)
-	$(VENV)/bin/magarro demo
+	$(VENV)/bin/magarro render hetero -o runs/demo/hetero.png --agents 2 --width 160 --height 120 \
+	  --spp 64 --max-depth 8 --tasks 16 --level 3 --opt N
 
 test: system-test $(STAMP)
 	$(PY) -m pytest -q
