@@ -334,13 +334,18 @@ class MasterAgent(FipaAgent):
         outlines = {t.task_id: t for t in run.analysis.tasks}
         for award in result.awards:
             bid = next(b for b in bids if b.agent == award.agent)
+            if award.task_id not in progress.open:  # taken by a round that ran meanwhile
+                continue
+            # Awarded here before the Blackboard is asked, so that a concurrent round (another
+            # group of idle agents) does not award the same task while we wait.
+            progress.award(award.task_id, award.agent, bid.t_est.get(award.task_id))
             assigned = await self._bb(BbAssign(id_work=run.work.work_id, id_task=award.task_id,
                                                agent=award.agent))
             if not assigned.ok:
+                progress.withdraw(award.task_id, award.agent)
                 progress.events.append(f"{award.task_id}: the Blackboard refused to assign it "
-                                       f"to {award.agent}: {assigned.reason}"[:300])
+                                       f"to {award.agent}: {assigned.kind} {assigned.content}"[:300])
                 continue
-            progress.award(award.task_id, award.agent, bid.t_est.get(award.task_id))
             awarded[award.agent] = self._render_task(run, outlines[award.task_id])
         run.bidding.difference_update(idle)
         run.changed.set()

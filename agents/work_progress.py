@@ -106,6 +106,13 @@ class WorkProgress:
         self.assigned[task_id] = Assignment(agent, t_est, now, now + budget)
         self.attempts[task_id] = self.attempts.get(task_id, 0) + 1
 
+    def withdraw(self, task_id: str, agent: str) -> None:
+        """Undo an award that never reached the agent (the Blackboard refused it): no penalty."""
+        assignment = self.assigned.get(task_id)
+        if assignment is not None and assignment.agent == agent:
+            del self.assigned[task_id]
+            self.attempts[task_id] -= 1
+
     def finish(self, task_id: str, agent: str, result: object, t_real: float) -> bool:
         """The agent's result for the task; False (and nothing changes) unless the task is
         assigned to that agent right now."""

@@ -60,3 +60,10 @@ def test_work_progress__reused_task__not_open_and_counts_as_done():
     assert "t2" not in p.open and p.done["t2"].reused
     with pytest.raises(ValueError, match="not open"):
         p.award("t2", "a", t_est=1.0)
+
+
+def test_work_progress__award_withdrawn__task_open_again_without_penalty():
+    p = progress()
+    p.award("t1", "a", t_est=1.0)
+    p.withdraw("t1", "a")
+    assert "t1" in p.open and p.attempts["t1"] == 0 and p.ledger.credit("a") == 0
