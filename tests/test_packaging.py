@@ -42,3 +42,9 @@ def test_every_source_folder__is_listed_as_a_package_in_pyproject():
             relative = path.parent.relative_to(ROOT / folder)
             name = ".".join([package, *relative.parts]) if relative.parts else package
             assert name in packages, f"{path} lies in {name}, which pyproject.toml does not list"
+
+
+def test_test_modules__have_unique_basenames():
+    # pytest's default import mode puts each test folder on sys.path: equal names collide
+    names = [p.name for p in (ROOT / "tests").rglob("test_*.py")]
+    assert sorted({n for n in names if names.count(n) > 1}) == []
