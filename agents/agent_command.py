@@ -72,7 +72,7 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
     import drjit as dr
 
     from magarro.agents.benchmark import benchmark, default_cache_dir
-    from magarro.agents.membership import MembershipError
+    from magarro.platform.membership import MembershipError
     from magarro.agents.render_agent import RenderAgent
     from magarro.platform.launcher import PlatformError, start_agent
     from magarro.platform.xmpp_server import XmppEndpoint

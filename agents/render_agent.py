@@ -2,9 +2,11 @@
 
 Role (workflow steps 1, 5 and 6 of DESIGN section 5):
 
-- joins the platform (`magarro.agents.membership`): AMS register and get-description, a `render`
-  service at the DF (protocols fipa-contract-net and fipa-request, ontology magarro-rendering)
-  with a lease renewed at half its length, which is also its heartbeat to the AMS;
+- joins the platform (`magarro.platform.membership.join`): AMS get-description and register,
+  directed presence to the AMS, a `render` service at the DF (protocols fipa-contract-net and
+  fipa-request, ontology magarro-rendering) with a lease renewed at half its length, and a
+  heartbeat (AMS modify) every `heartbeat` seconds; the Blackboard and the Repository are found
+  in the AMS's platform description (asked again when it does not name them yet);
 - fipa-request responder, `work-announcement`: agree at once, then fetch the scene from the
   Repository (digest checked), load it in a worker thread, profile each task it is asked to
   with about 5% of the baseline samples, write each cost (reference seconds) to the Blackboard
@@ -38,14 +40,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import aiohttp
-from spade.behaviour import OneShotBehaviour, PeriodicBehaviour
+from spade.behaviour import OneShotBehaviour
 
 from magarro.agents.adaptation import update_vcp
 from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost, task_cost
 from magarro.agents.blob_store import BlobClient, BlobError, BlobFault
-from magarro.agents.membership import Membership, MembershipError
 from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_tile
-from magarro.ontology.agent_management import ServiceDescription
+from magarro.ontology.agent_management import ApDescription, GetDescription, ServiceDescription
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
@@ -53,6 +54,7 @@ from magarro.ontology.rendering import (
     TaskCost, TaskFailed, TileResult, WorkAnnouncement,
 )
 from magarro.platform.agent import FipaAgent
+from magarro.platform.membership import Membership, MembershipError, ask, join
 from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, propose, refuse
 from magarro.platform.protocols import contract_net, request
 
@@ -60,6 +62,7 @@ MAX_SCENES = 2
 MAX_WORKS = 16
 PENDING_GRACE = 10.0   # seconds after a cfp's reply-by that an unanswered proposal still binds
 SERVICE_TYPE = "render"
+REFRESH_AFTER = 2.0    # seconds: a platform description younger than this is not asked again
 
 
 class RenderFailure(Exception):
@@ -97,28 +100,19 @@ class _Join(OneShotBehaviour):
     async def run(self) -> None:
         agent: RenderAgent = self.agent
         try:
-            await agent.membership.join()
-        except (MembershipError, Exception) as error:  # noqa: BLE001 (told to whoever waits)
+            agent.membership = await join(agent, agent.ams, services=(agent.service,),
+                                          lease=agent.lease, heartbeat=agent.heartbeat)
+        except Exception as error:  # noqa: BLE001 (told to whoever waits on `joined`)
             agent.log.error("could not join the platform: %s", error)
             if not agent.joined.done():
                 agent.joined.set_exception(
                     error if isinstance(error, MembershipError) else MembershipError(str(error)))
             return
+        agent.described_at = time.monotonic()
         agent.log.info("joined the platform: df=%s services=%s", agent.membership.df,
-                       [s.type for s in agent.membership.description.services])
+                       [s.type for s in agent.membership.platform.services])
         if not agent.joined.done():
-            agent.joined.set_result(agent.membership.description)
-
-
-class _Renew(PeriodicBehaviour):
-    async def run(self) -> None:
-        agent: RenderAgent = self.agent
-        if not agent.joined.done() or agent.joined.exception() is not None:
-            return
-        try:
-            await agent.membership.renew()
-        except MembershipError as error:
-            agent.log.warning("lease renewal: %s", error)
+            agent.joined.set_result(agent.membership.platform)
 
 
 class RenderAgent(FipaAgent):
@@ -127,17 +121,21 @@ class RenderAgent(FipaAgent):
     MembershipError that kept it out)."""
 
     def __init__(self, jid: str, password: str, *, ams: str, vcp: float, expert,
-                 work_dir: Path, lease: float = 60.0, threads: int | None = None,
-                 **kwargs) -> None:
+                 work_dir: Path, lease: float = 60.0, heartbeat: float = 2.0,
+                 threads: int | None = None, **kwargs) -> None:
         super().__init__(jid, password, **kwargs)
         self.vcp = float(vcp)
         self.expert = expert
         self.work_dir = Path(work_dir)
         self.lease = lease
         self.threads = threads
-        self.membership = Membership(self, ams=ams, lease=lease, service=ServiceDescription(
-            name=f"render-{self.jid.user}", type=SERVICE_TYPE,
-            protocols=(contract_net.NAME, request.NAME), ontologies=(RENDERING,)))
+        self.ams = ams
+        self.heartbeat = heartbeat
+        self.service = ServiceDescription(name=f"render-{self.jid.user}", type=SERVICE_TYPE,
+                                          protocols=(contract_net.NAME, request.NAME),
+                                          ontologies=(RENDERING,))
+        self.membership: Membership | None = None
+        self.described_at = float("-inf")
         self.scenes: OrderedDict[str, object] = OrderedDict()   # blob sha256 -> LoadedScene
         self.works: OrderedDict[str, WorkState] = OrderedDict()
         self.rendering: tuple[str, str] | None = None           # (work, task) being rendered
@@ -158,13 +156,26 @@ class RenderAgent(FipaAgent):
         self.serve_requests(RENDERING, self._on_request)
         self.serve_contract_net(RENDERING, self._on_cfp, self._on_accept, self._on_reject)
         self.add_behaviour(_Join())
-        self.add_behaviour(_Renew(period=max(self.lease / 2, 0.5)))
 
     async def stop(self) -> None:
         await super().stop()
         if self._http is not None:
             await self._http.close()
             self._http = None
+
+    async def address_of(self, service_type: str) -> str | None:
+        """A platform service's address from the AMS's description, asked again (at most every
+        `REFRESH_AFTER` s) when it does not name the service: one that started after us."""
+        if self.membership is None:
+            raise MembershipError("not joined to the platform")
+        address = self.membership.platform.address_of(service_type)
+        if address is None and time.monotonic() - self.described_at > REFRESH_AFTER:
+            self.described_at = time.monotonic()
+            description = await ask(self, self.ams, GetDescription())
+            if isinstance(description, ApDescription):
+                self.membership.platform = description
+                address = description.address_of(service_type)
+        return address
 
     @property
     def busy(self) -> bool:
@@ -264,7 +275,7 @@ class RenderAgent(FipaAgent):
 
     async def _write_estimates(self, work_id: str, costs: list[TaskCost]) -> None:
         try:
-            blackboard = await self.membership.address_of("blackboard")
+            blackboard = await self.address_of("blackboard")
         except MembershipError as error:
             blackboard, reason = None, str(error)
         else:
@@ -404,7 +415,7 @@ class RenderAgent(FipaAgent):
         from magarro.ontology.rendering import RepositoryInfo, RepositoryQuery
 
         try:
-            address = await self.membership.address_of("repository")
+            address = await self.address_of("repository")
         except MembershipError as error:
             raise RenderFailure(FailureKind.STORE_FAILED, str(error)) from None
         if address is None:
@@ -418,7 +429,7 @@ class RenderAgent(FipaAgent):
 
     async def _write_real(self, result: TileResult) -> None:
         try:
-            blackboard = await self.membership.address_of("blackboard")
+            blackboard = await self.address_of("blackboard")
         except MembershipError as error:
             self.log.warning("T_real of %s not written: %s", result.task_id, error)
             return

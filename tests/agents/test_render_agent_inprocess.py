@@ -1,10 +1,6 @@
-"""The Render agent in one process with a real embedded XMPP server, a real Blackboard, a real
-Model Repository and real Mitsuba; the Master is scripted (a plain FipaAgent of the test).
-
-AMS and DF: helper B's agents (magarro.platform.ams / df) when they exist, otherwise a stand-in
-FipaAgent that plays both (register, modify, get-description), so the agent's joining is real
-ACL either way.
-"""
+"""The Render agent in one process with a real embedded XMPP server, real AMS, DF, Blackboard
+and Model Repository agents and real Mitsuba; the Master is scripted (a plain FipaAgent of the
+test)."""
 
 from __future__ import annotations
 
@@ -22,7 +18,7 @@ from magarro.agents.render_agent import RenderAgent
 from magarro.agents.repository import RepositoryAgent
 from magarro.agents.scene_package import pack_scene
 from magarro.ontology.agent_management import (
-    AGENT_MANAGEMENT, ApDescription, ApService, Done, GetDescription, Modify, Register,
+    DfAgentDescription, ServiceDescription, ApService,
 )
 from magarro.ontology.blackboard import (
     ONTOLOGY_NAME as BB, BbAssign, BbCreateWork, BbQuery, BbTask, TaskState,
@@ -34,7 +30,9 @@ from magarro.ontology.rendering import (
     WorkAnnouncement,
 )
 from magarro.platform.agent import FipaAgent
-from magarro.platform.interaction import inform
+from magarro.platform.ams import AmsAgent
+from magarro.platform.df import DfAgent
+from magarro.platform.membership import search_df
 from magarro.render.tile import pixels_from_npy
 from magarro.rules.expert import Expert
 from magarro.scenes import Baseline
@@ -46,46 +44,16 @@ RECTS = {"t1": Rectangle(x=0, y=0, width=8, height=16), "t2": Rectangle(x=8, y=0
                                                                        height=16)}
 
 
-class StandInDirectory(FipaAgent):
-    """AMS and DF in one agent: agrees to every register and modify, describes the platform."""
-
-    def __init__(self, jid, password, *, services, **kwargs):
-        super().__init__(jid, password, **kwargs)
-        self.services = services
-        self.registered: list[str] = []
-
-    async def setup(self):
-        self.serve_requests(AGENT_MANAGEMENT.name, self._on_request)
-
-    async def _on_request(self, incoming):
-        match incoming.content:
-            case Register(description=d) | Modify(description=d):
-                self.registered.append(f"{type(incoming.content).__name__}:{type(d).__name__}")
-                return inform(Done(action=type(incoming.content).__name__.lower(),
-                                   description=d))
-            case GetDescription():
-                return inform(ApDescription(name="test", services=self.services))
-
-
 async def _start(agent, endpoint):
     await asyncio.wait_for(agent.start(auto_register=True), 15)
     return agent
 
 
 def _directory_agents(endpoint, services):
-    try:
-        from magarro.platform.ams import AmsAgent
-        from magarro.platform.df import DfAgent
-    except ModuleNotFoundError:
-        jid = endpoint.unique_jid("ams")
-        stand_in = StandInDirectory(jid, endpoint.password_for(jid), port=endpoint.port,
-                                    services=(ApService(name="df", type="df", addresses=(jid,)),
-                                              *services))
-        return jid, [stand_in]
     ams_jid, df_jid = endpoint.unique_jid("ams"), endpoint.unique_jid("df")
     df = DfAgent(df_jid, endpoint.password_for(df_jid), port=endpoint.port, trusted=(ams_jid,))
     ams = AmsAgent(ams_jid, endpoint.password_for(ams_jid), port=endpoint.port, df=df_jid,
-                   platform_name="test",
+                   platform_name="test", heartbeat_timeout=5.0,
                    services=(ApService(name="df", type="fipa-df", addresses=(df_jid,)),
                              *services))
     return ams_jid, [df, ams]
@@ -118,7 +86,7 @@ async def platform(embedded_xmpp, tmp_path_factory):
         "cornell", width=W, height=H, baseline=Baseline(spp=2, max_depth=8)))
     yield {"master": master, "render": render, "bb": jids["bb"], "scene": scene,
            "blobs": client, "repo_url": repository.base_url, "directory": directory,
-           "blob_root": tmp / "blobs"}
+           "blob_root": tmp / "blobs", "df": directory[0].address}
     await session.close()
     for agent in reversed(started):
         await agent.stop()
@@ -168,14 +136,17 @@ async def _auction(p, work_id, task_id, *, spp=2):
                                      evaluate=evaluate, deadline=5, result_timeout=30)
 
 
-async def test_render_agent__joins_platform__registered_at_ams_and_df(platform):
-    # AMS register, get-description, DF register (and renewals, lease 4 s)
-    description = platform["render"].membership.description
-    assert description.address_of("blackboard") == platform["bb"]
-    assert platform["render"].membership.df is not None
-    if isinstance(platform["directory"][0], StandInDirectory):
-        seen = platform["directory"][0].registered
-        assert "Register:AmsAgentDescription" in seen and "Register:DfAgentDescription" in seen
+async def test_render_agent__joins_platform__render_service_at_df_outlives_lease(platform):
+    # AMS get-description, register; DF register (lease 4 s), heartbeats and DF modify renew it
+    render = platform["render"]
+    assert render.membership.platform.address_of("blackboard") == platform["bb"]
+    await asyncio.sleep(5.0)  # longer than the lease and than the AMS's heartbeat timeout
+    found = await search_df(platform["master"], platform["df"], DfAgentDescription(
+        services=(ServiceDescription(type="render"),)))
+    assert [entry.name for entry in found] == [render.address]
+    service = found[0].services[0]
+    assert set(service.protocols) == {"fipa-contract-net", "fipa-request"}
+    assert service.ontologies == ("magarro-rendering",)
 
 
 async def test_render_agent__announce_auction_render__tile_in_repository(platform):
