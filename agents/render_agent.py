@@ -140,7 +140,6 @@ class RenderAgent(FipaAgent):
         self.works: OrderedDict[str, WorkState] = OrderedDict()
         self.rendering: tuple[str, str] | None = None           # (work, task) being rendered
         self.pending_until = 0.0                                 # monotonic end of a proposal
-        self.completed: list[TileResult] = []
         self._loading: dict[str, asyncio.Task] = {}
         self._http: aiohttp.ClientSession | None = None
         self._blobs: BlobClient | None = None
@@ -151,13 +150,22 @@ class RenderAgent(FipaAgent):
     # -- wiring -----------------------------------------------------------------------------
 
     async def setup(self) -> None:
-        self._http = aiohttp.ClientSession(timeout=aiohttp.ClientTimeout(total=120))
+        # No total limit (a scene with its meshes may be large); a stalled read fails.
+        self._http = aiohttp.ClientSession(timeout=aiohttp.ClientTimeout(
+            total=None, sock_connect=10, sock_read=60))
         self._blobs = BlobClient(self._http)
         self.serve_requests(RENDERING, self._on_request)
         self.serve_contract_net(RENDERING, self._on_cfp, self._on_accept, self._on_reject)
         self.add_behaviour(_Join())
 
     async def stop(self) -> None:
+        """Leaves the platform (DF and AMS deregister, when they answer), then disconnects."""
+        if self.membership is not None and self.is_alive():
+            membership, self.membership = self.membership, None
+            try:
+                await asyncio.wait_for(membership.leave(), 3.0)
+            except (MembershipError, asyncio.TimeoutError) as error:
+                self.log.info("leaving the platform: %s", error)
         await super().stop()
         if self._http is not None:
             await self._http.close()
@@ -385,8 +393,6 @@ class RenderAgent(FipaAgent):
             before, self.vcp = self.vcp, update_vcp(self.vcp, t_est=t_est, t_real=t_real)
             self.log.info("work %s task %s: T_est %.4f s T_real %.4f s: V_cp %.4f -> %.4f",
                           task.work_id, task.task_id, t_est, t_real, before, self.vcp)
-        self.completed.append(result)
-        del self.completed[:-64]
         return inform(result)
 
     def _estimate(self, task: RenderTask, work: WorkState | None, plan: TilePlan,
