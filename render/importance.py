@@ -97,7 +97,7 @@ def _paths_map(scene: LoadedScene, *, spp: int, max_depth: int | None, seed: int
     started = time.perf_counter()
     scale = min(1.0, math.sqrt(max_lanes / (spp * scene.width * scene.height)))
     w, h = max(1, round(scene.width * scale)), max(1, round(scene.height * scale))
-    low = scene.path_cost(w, h, spp=spp, max_depth=depth, seed=seed)
+    low = scene.path_counts(w, h, spp=spp, max_depth=depth, seed=seed).cost()
     units = _upsample(low, scene.width, scene.height)
     # Seconds per unit of path cost: one full-image render at 1 spp, timed (twice: the first may
     # compile its kernel), less the fixed cost of a call, over the summed cost of one sample.

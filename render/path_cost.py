@@ -2,9 +2,10 @@
 
 Each sample's path is traced the way Mitsuba's path tracer goes (BSDF sampling, Russian
 roulette from `rr_depth` with the same survival rule, at most `max_depth` vertices), and its cost
-is the sum over its ray queries: 1 per intersection, `SHADOW_RAY` per shadow ray (emitter sampling
-at every non-specular vertex), and an extra `log2(faces) / DENSE_MESH_DIVISOR` for hitting a
-mesh, whose BVH is deeper (DESIGN section 6: counting bounces alone misses a dense mesh).
+is a weighted sum over its ray queries (`CostWeights`): 1 per surface hit, `MISS` per ray that
+leaves the scene, `SHADOW_RAY` per shadow ray (emitter sampling at every non-specular vertex),
+and `DENSE_MESH x log2(faces) / 16` more for a hit on a mesh of 1000 faces or more, whose BVH is
+deeper (DESIGN section 6: counting bounces alone misses a dense mesh).
 Glass and mirrors keep paths alive, background pixels stop after one query.
 
 Works in the vectorised variants (llvm, cuda), one evaluated step per bounce.
@@ -13,17 +14,48 @@ Works in the vectorised variants (llvm, cuda), one evaluated step per bounce.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-SHADOW_RAY = 0.5
+# Relative costs fitted here (non-negative least squares of measured 16x16 tile times at 256 spp
+# of `hetero` 96x80 and `cornell` 64x64 on the counts): a missed ray ~0, a shadow ray ~0.18 of a
+# hit with shading, a hit on the 100k-face mesh ~8 more. Rounded, a little towards the mean.
+SHADOW_RAY = 0.25
+MISS = 0.1
+DENSE_MESH = 6.0
 DENSE_MESH_DIVISOR = 16.0
 DENSE_MESH_FACES = 1000
 
 
-def path_cost(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth: int, rr_depth: int,
-              seed: int = 0) -> np.ndarray:
-    """Mean cost per sample of every pixel of a `width` x `height` grid over the image."""
+@dataclass(frozen=True, eq=False)
+class PathCounts:
+    """Mean ray queries per sample of each pixel, by kind: missed rays, surface hits, shadow rays
+    (emitter sampling at non-specular vertices) and hits on dense meshes weighted log2(faces)/16."""
+
+    misses: np.ndarray
+    hits: np.ndarray
+    shadows: np.ndarray
+    dense: np.ndarray
+
+    def cost(self, weights: "CostWeights | None" = None) -> np.ndarray:
+        w = weights or CostWeights()
+        return w.miss * self.misses + w.hit * self.hits + w.shadow * self.shadows + w.dense * self.dense
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Relative cost of each kind of ray query (a hit, with its shading, is 1)."""
+
+    miss: float = MISS
+    hit: float = 1.0
+    shadow: float = SHADOW_RAY
+    dense: float = DENSE_MESH
+
+
+def path_counts(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth: int, rr_depth: int,
+                seed: int = 0) -> PathCounts:
+    """Ray-query counts per sample of every pixel of a `width` x `height` grid over the image."""
     import drjit as dr
     import mitsuba as mi
 
@@ -37,22 +69,24 @@ def path_cost(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth:
     ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(mi.Float(u), mi.Float(v)), mi.Point2f(0.5, 0.5))
     dense = [(mi.ShapePtr(shape), math.log2(shape.face_count()) / DENSE_MESH_DIVISOR)
              for shape in mi_scene.shapes() if shape.is_mesh() and shape.face_count() >= DENSE_MESH_FACES]
-    cost = mi.Float(0.0) * mi.Float(np.zeros(n))
+    zeros = np.zeros(n)
+    misses, hits, shadows, dense_hits = (mi.Float(zeros) for _ in range(4))
     throughput = mi.Spectrum(1.0)
     active = mi.Bool(np.ones(n, dtype=bool))
     context = mi.BSDFContext()
     depth_limit = max_depth if max_depth > 0 else 64
     for depth in range(depth_limit):
         si = mi_scene.ray_intersect(ray, active)
-        cost += dr.select(active, 1.0, 0.0)
         hit = active & si.is_valid()
+        misses += dr.select(active & ~hit, 1.0, 0.0)
+        hits += dr.select(hit, 1.0, 0.0)
         for pointer, extra in dense:
-            cost += dr.select(hit & (si.shape == pointer), extra, 0.0)
+            dense_hits += dr.select(hit & (si.shape == pointer), extra, 0.0)
         if depth + 1 >= depth_limit:
             break
         bsdf = si.bsdf(ray)
         smooth = mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-        cost += dr.select(hit & smooth, SHADOW_RAY, 0.0)
+        shadows += dr.select(hit & smooth, 1.0, 0.0)
         sample, weight = bsdf.sample(context, si, sampler.next_1d(hit), sampler.next_2d(hit), hit)
         throughput *= weight
         active = hit & (sample.pdf > 0) & (dr.max(throughput) > 0)
@@ -62,8 +96,9 @@ def path_cost(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth:
             throughput = dr.select(alive, throughput / survive, throughput)
             active &= alive
         ray = si.spawn_ray(si.to_world(sample.wo))
-        dr.eval(cost, throughput, active, ray)
+        dr.eval(misses, hits, shadows, dense_hits, throughput, active, ray)
         if not dr.any(active):
             break
-    values = np.array(cost, dtype=np.float64)
-    return values.reshape(height * width, spp).mean(axis=1).reshape(height, width)
+    parts = [np.array(a, dtype=np.float64).reshape(height * width, spp).mean(axis=1).reshape(height, width)
+             for a in (misses, hits, shadows, dense_hits)]
+    return PathCounts(*parts)

@@ -121,16 +121,16 @@ class LoadedScene:
                 delta = np.array(delta_j, dtype=bool)
         return SurfaceMasks(background.reshape(height, width), delta.reshape(height, width))
 
-    def path_cost(self, width: int, height: int, *, spp: int, max_depth: int, seed: int = 0) -> np.ndarray:
-        """Mean ray-query cost per sample of each pixel of a `width` x `height` grid (see path_cost)."""
-        from magarro.render.path_cost import path_cost
+    def path_counts(self, width: int, height: int, *, spp: int, max_depth: int, seed: int = 0):
+        """Ray-query counts per sample of each pixel of a `width` x `height` grid (see path_cost)."""
+        from magarro.render.path_cost import path_counts
 
         if self.variant.startswith("scalar"):
             raise SceneError(f"{self.name}: path statistics need a vectorised variant, not {self.variant}")
         with self._lock:
             self._set_crop(Rect(0, 0, self.width, self.height))
-            return path_cost(self._scene, self._sensor, width, height, spp=spp, max_depth=max_depth,
-                             rr_depth=self.baseline.rr_depth, seed=seed)
+            return path_counts(self._scene, self._sensor, width, height, spp=spp, max_depth=max_depth,
+                               rr_depth=self.baseline.rr_depth, seed=seed)
 
     def _hit_scalar(self, u: float, v: float) -> tuple[bool, bool]:
         import mitsuba as mi

@@ -34,10 +34,10 @@ def test_builders__keyword_only_and_paper_baseline():
         builder("teapot")
 
 
-def test_hetero__cost_per_pixel__varies_more_than_5x_in_path_units():
+def test_hetero__cost_per_pixel__varies_more_than_10x_in_path_units():
     scene = load_scene("hetero", width=32, height=24)
-    cost = scene.path_cost(32, 24, spp=4, max_depth=8)
-    assert cost.max() / cost.min() > 5
+    cost = scene.path_counts(32, 24, spp=4, max_depth=8).cost()
+    assert cost.max() / cost.min() > 10
 
 
 def test_all_background_scene__black_image_and_background_only_tasks(tmp_path):
