@@ -46,12 +46,19 @@ def register(subparsers) -> None:
                                                        "TMP/magarro-cache)")
     parser.add_argument("--lease", type=float, default=60.0, help="DF lease in seconds "
                                                                   "(renewed at half of it)")
+    parser.add_argument("--log-level", default="warning",
+                        choices=("debug", "info", "warning", "error"),
+                        help="info logs one line per conversation state change")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from magarro.platform.launcher import PlatformError, parse_xmpp_address
 
+    import logging
+
+    logging.basicConfig(level=getattr(args, "log_level", "warning").upper(),
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if args.threads < 1:
         print("magarro agent: --threads must be at least 1", file=sys.stderr)
         return EXIT_JOIN_FAILED
