@@ -372,7 +372,7 @@ class MasterAgent(FipaAgent):
                 pixels, problem = await fetch_tile(self.blobs, tile)
                 if problem:
                     await self._give_back(run, tile.task_id, agent, Outcome.FAILED, problem)
-                elif progress.finish(tile.task_id, agent, tile, tile.t_real):
+                elif progress.finish(tile.task_id, agent, tile, tile.t_real, tile.t_est):
                     run.pixels[tile.task_id] = pixels
                     log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,
                              tile.task_id, agent, tile.t_real)

@@ -113,16 +113,19 @@ class WorkProgress:
             del self.assigned[task_id]
             self.attempts[task_id] -= 1
 
-    def finish(self, task_id: str, agent: str, result: object, t_real: float) -> bool:
+    def finish(self, task_id: str, agent: str, result: object, t_real: float,
+               t_est: float | None = None) -> bool:
         """The agent's result for the task; False (and nothing changes) unless the task is
-        assigned to that agent right now."""
+        assigned to that agent right now. `t_est`: the agent's estimate for what it actually
+        rendered (its rules may have cut samples), credited against `t_real` instead of the
+        bid's estimate at the baseline settings."""
         assignment = self.assigned.get(task_id)
         if assignment is None or assignment.agent != agent:
             self.events.append(f"{task_id}: result from {agent} ignored (not assigned to it)")
             return False
         del self.assigned[task_id]
-        t_est = assignment.t_est or t_real
-        self.done[task_id] = Finished(agent, result, assignment.t_est, t_real)
+        t_est = t_est or assignment.t_est or t_real
+        self.done[task_id] = Finished(agent, result, t_est, t_real)
         self.ledger = credits.apply(self.ledger, TaskOutcome.finished(agent, t_est=t_est,
                                                                       t_real=t_real))
         return True

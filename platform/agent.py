@@ -675,7 +675,9 @@ class FipaAgent(Agent):
                 reply = await handler(incoming)
         except Exception as error:  # noqa: BLE001 (a handler bug becomes a FIPA failure)
             self.log.exception("handler of %s failed", msg.performative)
-            reply = Reply(P.FAILURE, error_content(f"internal error: {error}"), ERROR_ONTOLOGY)
+            # After a cfp the table allows no failure: the responder refuses instead.
+            answer = P.REFUSE if msg.performative is P.CFP else P.FAILURE
+            reply = Reply(answer, error_content(f"internal error: {error}"), ERROR_ONTOLOGY)
         while reply is not None:
             await self._reply_in(responder, msg, reply.performative, reply.content,
                                  reply.ontology)
