@@ -134,6 +134,33 @@ async def test_contract_net__propose_then_fail__failure_reported(pair):
     assert resp.address in outcome.failures and not outcome.results
 
 
+async def test_contract_net__accept_with_own_content__responder_gets_it_result_reported_early(pair):
+    # cfp -> propose -> accept(Ask 42, chosen by the initiator) -> inform; on_result sees it
+    init, resp, _ = pair
+    resp.serve_contract_net("test-agent", lambda i: _value(propose(Answer(n=7))),
+                            lambda i: _value(inform(Answer(n=i.content.n + 1))))
+    seen = []
+    outcome = await init.contract_net([resp.address], Ask(n=1), ontology="test-agent",
+                                      evaluate=lambda ps: {p.sender: Ask(n=42) for p in ps},
+                                      on_result=seen.append, deadline=3, result_timeout=3)
+    assert outcome.results[resp.address].content == Answer(n=43)
+    assert [i.content for i in seen] == [Answer(n=43)]
+
+
+async def test_contract_net__cfp_handler_raises__refused_not_out_of_sequence(pair):
+    # cfp -> (handler bug) -> refuse: failure is not a legal answer to a cfp
+    init, resp, _ = pair
+
+    async def broken(incoming):
+        raise RuntimeError("bug in the bidder")
+
+    resp.serve_contract_net("test-agent", broken, lambda i: _value(inform(Answer(n=8))))
+    outcome = await init.contract_net([resp.address], Ask(n=1), ontology="test-agent",
+                                      evaluate=lambda ps: [p.sender for p in ps],
+                                      deadline=3, result_timeout=3)
+    assert outcome.refused == (resp.address,) and not outcome.silent
+
+
 async def test_iterated_contract_net__two_rounds(pair):
     init, resp, _ = pair
     resp.serve_contract_net("test-agent", lambda i: _value(propose(Answer(n=i.content.n))),
