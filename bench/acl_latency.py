@@ -3,11 +3,13 @@
     .venv/bin/python bench/acl_latency.py [--exchanges 1000] [--servers embedded,prosody]
 
 For each server: starts it on loopback (own process group, free port), starts a responder
-agent in a second OS process that answers every fipa-request with an inform (the platform's
-codec both ways, full JIDs so that SPADE cannot hand the object over in-process), then sends
+agent in a second OS process that answers every fipa-request with an inform, then sends
 `--exchanges` requests one after the other from this process and times each round trip
-(send -> inform with matching in-reply-to received). Prints median, p99 and round trips per
-second. The goal on the embedded server: median under 5 ms.
+(request sent -> inform received). Two paths: `fipa`, the platform's own agents
+(`FipaAgent.request` against `serve_requests`: protocol tables, ontology encoding and decoding,
+one conversation behaviour per request; trace recording off), and `codec`, bare SPADE
+behaviours with the codec only. Prints median, p99, round trips and messages (2 per round
+trip) per second. The goal on the embedded server: median under 5 ms.
 """
 
 from __future__ import annotations
@@ -81,9 +83,28 @@ def _agent_class():
     return BenchAgent, Responder, Initiator
 
 
-async def _responder(jid: str, port: int) -> None:
-    BenchAgent, Responder, _ = _agent_class()
-    agent = BenchAgent(jid, "pw-bench", port, Responder())
+def _fipa_responder(jid: str, port: int):
+    from magarro.platform.agent import FipaAgent
+    from magarro.platform.demo import DEMO, SquareTask, Squared
+    from magarro.platform.interaction import inform
+
+    agent = FipaAgent(jid, "pw-bench", port=port, recorder=None)
+    agent.recorder = None  # measure messaging, not the trace file
+
+    async def answer(incoming):
+        n = incoming.content.number if isinstance(incoming.content, SquareTask) else 0
+        return inform(Squared(number=n, square=n * n))
+
+    agent.serve_requests(DEMO.name, answer)
+    return agent
+
+
+async def _responder(jid: str, port: int, path: str) -> None:
+    if path == "fipa":
+        agent = _fipa_responder(jid, port)
+    else:
+        BenchAgent, Responder, _ = _agent_class()
+        agent = BenchAgent(jid, "pw-bench", port, Responder())
     await agent.start(auto_register=True)
     print("ready", agent.client.boundjid.full, flush=True)
     stop = asyncio.Event()
@@ -93,17 +114,43 @@ async def _responder(jid: str, port: int) -> None:
     await agent.stop()
 
 
-async def _initiator(endpoint, exchanges: int, warmup: int) -> list[float]:
+async def _fipa_round_trips(endpoint, to: str, exchanges: int, warmup: int) -> list[float]:
+    from magarro.platform.agent import FipaAgent
+    from magarro.platform.demo import DEMO, SquareTask
+
+    agent = FipaAgent(endpoint.unique_jid("bench-initiator"), "pw-bench", port=endpoint.port)
+    agent.recorder = None
+    await agent.start(auto_register=True)
+
+    async def one(n: int) -> float:
+        started = time.perf_counter()
+        outcome = await agent.request(to, SquareTask(number=n), ontology=DEMO.name, timeout=5)
+        elapsed = time.perf_counter() - started
+        if not outcome.ok:
+            raise RuntimeError(f"request {n}: {outcome.kind}")
+        return elapsed
+
+    try:
+        for i in range(warmup):
+            await one(-i)
+        return [await one(i) for i in range(exchanges)]
+    finally:
+        await agent.stop()
+
+
+async def _initiator(endpoint, exchanges: int, warmup: int, path: str) -> list[float]:
     BenchAgent, _, Initiator = _agent_class()
     responder_jid = endpoint.unique_jid("bench-responder")
     child = subprocess.Popen(
         [sys.executable, __file__, "--role", "responder", "--jid", responder_jid,
-         "--port", str(endpoint.port)], stdout=subprocess.PIPE, text=True,
+         "--port", str(endpoint.port), "--path", path], stdout=subprocess.PIPE, text=True,
         start_new_session=True)
     try:
         line = await asyncio.to_thread(child.stdout.readline)
         if not line.startswith("ready"):
             raise RuntimeError("the responder process did not start")
+        if path == "fipa":
+            return await _fipa_round_trips(endpoint, responder_jid, exchanges, warmup)
         behaviour = Initiator()
         jid = endpoint.unique_jid("bench-initiator")
         agent = BenchAgent(jid, "pw-bench", endpoint.port, behaviour)
@@ -124,7 +171,7 @@ async def _initiator(endpoint, exchanges: int, warmup: int) -> list[float]:
             os.killpg(child.pid, signal.SIGKILL)
 
 
-def _measure(kind: str, exchanges: int, warmup: int) -> dict:
+def _measure(kind: str, path: str, exchanges: int, warmup: int) -> dict:
     from magarro.platform.xmpp_server import EmbeddedServer, ProsodyServer
 
     cls = EmbeddedServer if kind == "embedded" else ProsodyServer
@@ -134,12 +181,12 @@ def _measure(kind: str, exchanges: int, warmup: int) -> dict:
         try:
             import uvloop
             started = time.perf_counter()
-            times = uvloop.run(_initiator(endpoint, exchanges, warmup))
+            times = uvloop.run(_initiator(endpoint, exchanges, warmup, path))
             wall = time.perf_counter() - started
         finally:
             server.stop()
     ms = sorted(t * 1000 for t in times)
-    return {"server": kind, "n": len(ms), "median_ms": statistics.median(ms),
+    return {"server": kind, "path": path, "n": len(ms), "median_ms": statistics.median(ms),
             "p99_ms": ms[min(len(ms) - 1, int(0.99 * len(ms)))], "max_ms": ms[-1],
             "per_s": len(ms) / sum(times), "wall_s": wall}
 
@@ -149,13 +196,18 @@ def main() -> int:
     parser.add_argument("--exchanges", type=int, default=1000)
     parser.add_argument("--warmup", type=int, default=50)
     parser.add_argument("--servers", default="embedded,prosody")
+    parser.add_argument("--paths", default="fipa,codec",
+                        help="fipa: FipaAgent.request and serve_requests (protocol table, "
+                             "ontology decoding, one behaviour per conversation); codec: the "
+                             "bare codec on SPADE behaviours")
+    parser.add_argument("--path", default="fipa", help=argparse.SUPPRESS)
     parser.add_argument("--role", default="bench", help=argparse.SUPPRESS)
     parser.add_argument("--jid", help=argparse.SUPPRESS)
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.role == "responder":
         import uvloop
-        uvloop.run(_responder(args.jid, args.port))
+        uvloop.run(_responder(args.jid, args.port, args.path))
         return 0
     if args.exchanges < 1:
         parser.error("--exchanges must be at least 1")
@@ -163,12 +215,18 @@ def main() -> int:
     for kind in [s.strip() for s in args.servers.split(",") if s.strip()]:
         if kind not in ("embedded", "prosody"):
             parser.error(f"unknown server {kind!r} (embedded, prosody)")
-        rows.append(_measure(kind, args.exchanges, args.warmup))
-    print(f"{'server':<10} {'exchanges':>9} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} "
-          f"{'round trips/s':>14}")
+        for path in [p.strip() for p in args.paths.split(",") if p.strip()]:
+            if path not in ("fipa", "codec"):
+                parser.error(f"unknown path {path!r} (fipa, codec)")
+            rows.append(_measure(kind, path, args.exchanges, args.warmup))
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"{os.cpu_count()} CPUs, load average {load} (the numbers are only as quiet as this)")
+    print(f"{'server':<10} {'path':<6} {'exchanges':>9} {'median ms':>10} {'p99 ms':>8} "
+          f"{'max ms':>8} {'round trips/s':>14} {'messages/s':>11}")
     for row in rows:
-        print(f"{row['server']:<10} {row['n']:>9} {row['median_ms']:>10.2f} {row['p99_ms']:>8.2f} "
-              f"{row['max_ms']:>8.2f} {row['per_s']:>14.0f}")
+        print(f"{row['server']:<10} {row['path']:<6} {row['n']:>9} {row['median_ms']:>10.2f} "
+              f"{row['p99_ms']:>8.2f} {row['max_ms']:>8.2f} {row['per_s']:>14.0f} "
+              f"{2 * row['per_s']:>11.0f}")
     return 0
 
 
