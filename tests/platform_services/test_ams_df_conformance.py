@@ -149,6 +149,8 @@ async def test_member_process__killed_with_sigkill__gone_from_ams_and_df(platfor
     assert isinstance(outcome.content, Result)
     assert [e.state for e in outcome.content.items] == [AgentState.GONE]
     assert elapsed < HEARTBEAT_TIMEOUT + 3
+    if platform.endpoint.kind == "prosody":  # presence, not the heartbeat, told the AMS
+        assert elapsed < HEARTBEAT_TIMEOUT / 2
 
 
 async def test_df__malformed_content__not_understood_names_the_problem(platform, client):
