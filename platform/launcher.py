@@ -109,7 +109,10 @@ class Platform:
         run_dir = Path(self.run_dir).resolve() if self.run_dir else new_run_dir(self.runs_root)
         run_dir.mkdir(parents=True, exist_ok=True)
         trace_path = run_dir / "trace.jsonl"
-        os.environ["MAGARRO_TRACE"] = str(trace_path)
+        os.environ["MAGARRO_TRACE"] = str(trace_path)  # inherited by agent processes
+        from magarro.platform.tracing import TraceRecorder
+        with TraceRecorder(trace_path) as recorder:
+            recorder.run(run_dir.name, self.name)
         if self.xmpp:
             host, port = parse_xmpp_address(self.xmpp)
             try:

@@ -121,6 +121,13 @@ def _tail(path: Path, lines: int = 5) -> str:
     return " | ".join(line.strip() for line in text[-lines:])
 
 
+def _kill_group(pgid: int) -> None:
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 class _ChildServer:
     """A server process in its own session, stopped by process group."""
 
@@ -169,8 +176,8 @@ class _ChildServer:
         while time.monotonic() < deadline:
             code = self.process.poll()
             if code is not None:
-                self.process = None
-                self._kill_group_leftovers()
+                pgid, self.process = self.process.pid, None
+                _kill_group(pgid)  # forked workers may outlive the leader
                 raise ServerError(f"{self.name} exited with status {code} while starting "
                                   f"(port {self.port}): {_tail(self.log_path)}")
             if self._ready():
@@ -179,9 +186,6 @@ class _ChildServer:
         self.stop()
         raise ServerError(f"{self.name} did not accept connections on port {self.port} within "
                           f"{START_TIMEOUT_S:g} s; see {self.log_path}")
-
-    def _kill_group_leftovers(self) -> None:
-        pass
 
     def stop(self) -> None:
         """Stop the server and every process of its group within a few seconds."""
@@ -197,11 +201,7 @@ class _ChildServer:
             process.wait(timeout=STOP_GRACE_S)
         except subprocess.TimeoutExpired:
             pass
-        # Forked workers may outlive the leader: the group goes, whatever is left of it.
-        try:
-            os.killpg(pgid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+        _kill_group(pgid)  # forked workers may outlive the leader: whatever is left goes
         try:
             process.wait(timeout=STOP_GRACE_S)
         except subprocess.TimeoutExpired:
@@ -294,7 +294,7 @@ https_ports = {{ }}
 component_ports = {{ }}
 network_settings = {{ nagle = false }}
 modules_enabled = {{ "roster", "saslauth", "tls", "disco", "ping", "register", "presence", "posix" }}
-modules_disabled = {{ "s2s", "offline", "c2s_limits" }}
+modules_disabled = {{ "s2s", "offline" }}
 allow_registration = true
 authentication = "internal_hashed"
 storage = "internal"
