@@ -38,6 +38,8 @@ def register(subparsers) -> None:
                         help="folder of the Blackboard, Repository and Master state (a rerun "
                              "with the same state and work renders nothing twice)")
     parser.add_argument("--timeout", type=float, default=24 * 3600.0, help="seconds to wait")
+    parser.add_argument("--live", action="store_true",
+                        help="serve the live ACL trace viewer on a loopback port while it runs")
     parser.set_defaults(run=run)
 
 
@@ -78,7 +80,7 @@ async def _render(args) -> int:
         return 1
     async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
                           password=args.password, rules=args.rules, variant=args.variant,
-                          state_dir=args.state) as farm:
+                          state_dir=args.state, live_view=args.live) as farm:
         ref = await farm.store(package)
         work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
@@ -86,6 +88,8 @@ async def _render(args) -> int:
                            variant=args.variant)
         print(f"work {work.work_id}: {args.scene} at level {args.level}, --opt {args.opt}, "
               f"{args.agents} agent processes; run folder {farm.info.run_dir}", flush=True)
+        if farm.live is not None:
+            print(f"live trace viewer: {farm.live.url}", flush=True)
         outcome = await farm.render(work, timeout=args.timeout, on_progress=_progress_bar)
         print(file=sys.stderr)
         if not outcome.ok or not isinstance(outcome.content, WorkResult):

@@ -54,7 +54,8 @@ class RenderFarm:
     state_dir: Path | None = None       # Blackboard, Repository and Master state (kept across runs)
     rules: Path | None = None
     variant: str | None = None
-    agent_log: bool = False
+    live_view: bool = False             # serve the live trace viewer on a loopback port
+    live: object = field(default=None, init=False)
     platform: Platform | None = field(default=None, init=False)
     info: object = field(default=None, init=False)
     services: list = field(default_factory=list, init=False)
@@ -89,6 +90,9 @@ class RenderFarm:
                                  for kind, jid in jids.items()))
         self.info = await self.platform.__aenter__()
         endpoint: XmppEndpoint = self.info.endpoint
+        if self.live_view:
+            from magarro.platform.trace_live import serve_live
+            self.live = await serve_live(self.info.trace_path, title="MAgarRO render")
         state = Path(self.state_dir or self.info.run_dir / "state")
         state.mkdir(parents=True, exist_ok=True)
         self.session = aiohttp.ClientSession()
@@ -159,6 +163,8 @@ class RenderFarm:
         self.services.clear()
         if self.session is not None:
             await self.session.close()
+        if self.live is not None:
+            await self.live.close()
         if self.platform is not None:
             await self.platform.__aexit__(None, None, None)
 
