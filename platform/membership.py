@@ -9,7 +9,8 @@
 AMS directed presence (so that the server tells the AMS when the agent's session ends), registers
 the agent's services with the DF under a lease, and starts a heartbeat that renews both: a
 `modify` to the AMS every `heartbeat` seconds and a `modify` to the DF at half the lease.
-An agent whose process dies stops renewing, and the platform drops it within seconds.
+An agent whose process dies stops renewing, and the platform drops it within seconds; an agent
+that was dropped while alive (paused past the timeout) registers again at its next heartbeat.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from spade.behaviour import PeriodicBehaviour
 
 from magarro.ontology.agent_management import (
     AGENT_MANAGEMENT, AgentState, AmsAgentDescription, ApDescription, DfAgentDescription,
-    Deregister, Done, GetDescription, Modify, Register, Result, Search, SearchConstraints,
+    Deregister, Done, FailureReason, GetDescription, Modify, Register, Result, Search, SearchConstraints,
     ServiceDescription,
 )
 from magarro.platform.agent import FipaAgent
@@ -37,6 +38,11 @@ def _explain(what: str, outcome) -> str:
     detail = getattr(outcome.content, "detail", "") or getattr(outcome.content, "reason", "")
     reason = getattr(outcome.content, "reason", "")
     return f"{what}: {outcome.kind}" + (f" ({reason}: {detail})" if detail else "")
+
+
+def _not_registered(outcome) -> bool:
+    return outcome.kind == "failed" and \
+        getattr(outcome.content, "reason", None) is FailureReason.NOT_REGISTERED
 
 
 async def ask(agent: FipaAgent, to: str, action, *, timeout: float = 5.0):
@@ -83,12 +89,27 @@ class Membership:
     _behaviour: _Heartbeat | None = None
 
     async def renew(self) -> None:
-        await ask(self.agent, self.ams, Modify(description=AmsAgentDescription(
-            name=self.agent.address, state=AgentState.ACTIVE)))
+        """One heartbeat. An agent the platform dropped meanwhile (marked gone after a pause,
+        lease run out) registers again instead of failing for ever."""
+        me = AmsAgentDescription(name=self.agent.address, state=AgentState.ACTIVE)
+        outcome = await self.agent.request(self.ams, Modify(description=me), ontology=ONTOLOGY)
+        if _not_registered(outcome):
+            self.agent.log.warning("the AMS had dropped %s: registering again", me.name)
+            await ask(self.agent, self.ams, Register(description=AmsAgentDescription(
+                name=self.agent.address)))
+        elif not outcome.ok:
+            raise MembershipError(_explain(f"modify at {self.ams}", outcome))
         self._beats += 1
         if self.entry is not None and self._beats * self.heartbeat >= self.lease / 2:
             self._beats = 0
-            await ask(self.agent, self.df, Modify(description=self.entry))
+            outcome = await self.agent.request(self.df, Modify(description=self.entry),
+                                               ontology=ONTOLOGY)
+            if _not_registered(outcome):
+                self.agent.log.warning("the DF had dropped %s: registering again", me.name)
+                done = await ask(self.agent, self.df, Register(description=self.entry))
+                self.entry = done.description if isinstance(done, Done) else self.entry
+            elif not outcome.ok:
+                raise MembershipError(_explain(f"modify at {self.df}", outcome))
 
     async def leave(self) -> None:
         if self._behaviour is not None:

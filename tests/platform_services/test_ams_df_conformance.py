@@ -159,3 +159,26 @@ async def test_df__malformed_content__not_understood_names_the_problem(platform,
     outcome = await a.request(platform.df, '{"@type":"register"}', ontology=ONTOLOGY)
     assert outcome.kind == "not-understood"
     assert "description" in outcome.reason
+
+
+async def test_member__dropped_by_the_platform_while_alive__registers_again_on_heartbeat(
+        platform, client):
+    # a joins (lease 0.6 s, heartbeat 0.3 s); its DF entry is removed behind its membership's
+    # back (as when the AMS marks a paused agent gone); its next DF renewal fails
+    # not-registered and it registers again
+    from magarro.platform.membership import join
+
+    kind = f"again-{time.monotonic_ns()}"
+    a = await client("a")
+    membership = await join(a, platform.ams, services=(ServiceDescription(type=kind),),
+                            lease=0.6, heartbeat=0.3)
+    template = DfAgentDescription(services=(ServiceDescription(type=kind),))
+    observer = await client("observer")
+    assert (await a.request(platform.df, Deregister(description=DfAgentDescription(
+        name=a.address)), ontology=ONTOLOGY)).ok  # its own entry, gone
+
+    async def back():
+        return [e.name for e in await search_df(observer, platform.df, template)]
+
+    assert await _eventually(back, timeout=3) == [a.address]
+    await membership.leave()
