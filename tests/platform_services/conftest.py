@@ -47,6 +47,9 @@ class Process:
         raise AssertionError(f"no line {prefix!r} from {self.popen.args[:4]}; stderr: "
                              f"{self.popen.stderr.read()[-1500:]}")
 
+    def send(self, sig: int) -> None:
+        os.killpg(self.popen.pid, sig)
+
     def kill(self, sig: int = signal.SIGKILL) -> None:
         try:
             os.killpg(self.popen.pid, sig)

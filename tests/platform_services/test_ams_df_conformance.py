@@ -182,3 +182,27 @@ async def test_member__dropped_by_the_platform_while_alive__registers_again_on_h
 
     assert await _eventually(back, timeout=3) == [a.address]
     await membership.leave()
+
+
+async def test_member_process__sigstop_then_sigcont__gone_then_back(platform, client,
+                                                                    start_member):
+    # SIGSTOP: presence stays available on both servers, only the heartbeat's silence tells
+    # -> AMS: gone, DF: entry removed; SIGCONT: the next heartbeat registers it again
+    import signal
+
+    kind = f"stop-{time.monotonic_ns()}"
+    jid, member = start_member(type=kind, lease=2.0)
+    observer = await client("observer")
+    template = DfAgentDescription(services=(ServiceDescription(type=kind),))
+
+    async def names():
+        return [e.name for e in await search_df(observer, platform.df, template)]
+
+    member.send(signal.SIGSTOP)
+    assert await _eventually(lambda: _negate(names), timeout=HEARTBEAT_TIMEOUT + 3)
+    member.send(signal.SIGCONT)
+    assert await _eventually(names, timeout=5) == [jid]
+
+
+async def _negate(predicate):
+    return not await predicate()
