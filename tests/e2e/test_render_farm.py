@@ -135,3 +135,26 @@ def test_work_id__same_scene_and_settings__same_id():
     assert work_id_of("ab" * 32, Args) == work_id_of("ab" * 32, Args)
     Args.opt = "VB"
     assert work_id_of("ab" * 32, Args) != work_id_of("cd" * 32, Args)
+
+
+def test_render__opt_vs__matches_single_process_mitsuba_within_noise(tmp_path):
+    # --opt VS keeps the scene's settings: relMSE vs a 512-spp reference within 1.1x of a
+    # plain Mitsuba render's (median of three seeds) at the same samples and depth
+    import numpy as np
+
+    from magarro.render.metrics import relmse
+    from magarro.render.scene import load_scene
+    from magarro.scenes import Baseline
+
+    scene = load_scene("cornell", width=48, height=48, baseline=Baseline(spp=16, max_depth=8))
+    reference = scene.render(spp=512, max_depth=8, seed=99)
+    np.save(tmp_path / "ref.npy", reference)
+    plain = sorted(relmse(reference, scene.render(spp=16, max_depth=8, seed=s)) for s in (1, 2, 3))
+    out = tmp_path / "vs.png"
+    run = magarro("render", "cornell", "-o", str(out), "--agents", "2", "--width", "48",
+                  "--height", "48", "--spp", "16", "--max-depth", "8", "--tasks", "6",
+                  "--opt", "VS", "--reference", str(tmp_path / "ref.npy"), cwd=tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert all(t["spp"] == 16 and t["max_depth"] == 8 for t in report["per_task"])
+    assert report["error"]["relmse"] <= 1.1 * plain[1], (report["error"], plain)
