@@ -17,7 +17,8 @@ import pytest
 from magarro.platform.agent import FipaAgent
 
 HERE = Path(__file__).parent
-HEARTBEAT_TIMEOUT = 1.5  # the platform process's: an agent silent this long is gone
+HEARTBEAT_TIMEOUT = 1.5  # the platform process's: an agent silent this long is gone (the
+# conformance tests repeat it: test modules do not import conftest)
 
 
 class Process:

@@ -18,10 +18,10 @@ from magarro.ontology.agent_management import (
 )
 from magarro.platform.acl import AclMessage, Performative
 from magarro.platform.membership import search_df
-from tests.platform_services.conftest import HEARTBEAT_TIMEOUT
 
 pytestmark = pytest.mark.slow
 ONTOLOGY = AGENT_MANAGEMENT.name
+HEARTBEAT_TIMEOUT = 1.5  # the platform process's (conftest.py)
 
 
 def _offer(name: str, type: str, lease: float | None = None) -> DfAgentDescription:

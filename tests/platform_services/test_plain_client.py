@@ -9,7 +9,7 @@ import uuid
 
 import pytest
 
-from tests.platform_services.plain_client import PlainAclClient, content_of
+from plain_client import PlainAclClient, content_of  # this folder (pytest prepends it)
 
 pytestmark = pytest.mark.slow
 
