@@ -260,7 +260,8 @@ def run_demo(args) -> int:
         async with _platform_from(args) as up:
             print(f"platform up: ams={up.ams} df={up.df} run={up.run_dir}", flush=True)
             await demonstrate(up)
-        print(f"demo done; trace: {up.trace_path}", flush=True)
+        print(f"demo done; trace: {up.trace_path}\n"
+              f"  see it: magarro trace show {up.trace_path}", flush=True)
         return 0
 
     return _run_async(main)
