@@ -1,0 +1,179 @@
+"""Real runs through the agents: one RenderFarm per agent count, many works, and their traces.
+
+`run_sweep` starts `RenderFarm(agents=n)` (embedded XMPP server, AMS, DF, Repository,
+Blackboard, Analyst, Master in this process; n render agent processes with cores/n drjit threads
+each), renders one warm-up work (kernels compile, the agents benchmark themselves), then each
+configuration `repeats` times, interleaved, each with a fresh work id (nothing reused). Per run
+it keeps the Master's report, the error of the composed image against the reference, and the
+slice of the ACL trace between request and result.
+
+`trace_overheads` (pure) reads one work's trace records and report: messages sent, per task the
+auction gap (an agent's accept-proposal received minus its previous tile-result sent, or the
+work's first cfp for its first task) and the in-agent time beyond rendering (tile-result sent
+minus accept-proposal received minus T_real: fuzzy rules, tile upload, Blackboard write).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import statistics
+import tempfile
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+TASK_ID = re.compile(r'"task-id":"([^"]+)"')
+WORK_ID = re.compile(r'"work-id":"([^"]+)"')
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config:
+    level: int
+    opt: str
+
+    @property
+    def key(self) -> str:
+        return f"L{self.level}-{self.opt}"
+
+
+def trace_overheads(records: list[dict], report: dict) -> dict:
+    """Message counts and per-task auction/agent overheads of one work (see module doc)."""
+    work_id = report["work_id"]
+    t_real = {t["task"]: t["t_real"] for t in report["per_task"] if not t.get("reused")}
+    sends = [r for r in records if r.get("event") == "send"]
+    mine = [r for r in records if (WORK_ID.search(r.get("content", "")) or [None, None])[1] == work_id]
+    cfps = sorted(r["t"] for r in mine if r["event"] == "send" and r["performative"] == "cfp")
+    accepts: dict[str, list[tuple[float, str]]] = {}
+    results: dict[str, list[tuple[float, str]]] = {}
+    for r in mine:
+        if r.get("protocol") != "fipa-contract-net":
+            continue
+        task = TASK_ID.search(r.get("content", ""))
+        if not task:
+            continue
+        if r["event"] == "recv" and r["performative"] == "accept-proposal":
+            accepts.setdefault(r["agent"], []).append((r["t"], task[1]))
+        elif r["event"] == "send" and r["performative"] == "inform":
+            results.setdefault(r["agent"], []).append((r["t"], task[1]))
+    gaps, extra = [], []
+    for agent, acc in accepts.items():
+        acc.sort()
+        res = sorted(results.get(agent, []))
+        done_at = {task: t for t, task in res}
+        previous = cfps[0] if cfps else None
+        for t, task in acc:
+            if previous is not None:
+                gaps.append(t - previous)
+            if task in done_at and task in t_real:
+                extra.append(done_at[task] - t - t_real[task])
+            previous = done_at.get(task, previous)
+    tasks = max(1, len(report["per_task"]))
+    return {
+        "messages": len(sends), "messages_per_task": len(sends) / tasks,
+        "by_protocol": _count(sends, "protocol"),
+        "auction_gap_s": _stats(gaps), "agent_extra_s": _stats(extra),
+        "auction_gap_total_s": sum(gaps), "agent_extra_total_s": sum(extra),
+    }
+
+
+def _count(records, field) -> dict:
+    out: dict[str, int] = {}
+    for r in records:
+        out[r.get(field) or "-"] = out.get(r.get(field) or "-", 0) + 1
+    return out
+
+
+def _stats(values: list[float]) -> dict:
+    if not values:
+        return {"n": 0, "median": None, "mean": None, "max": None}
+    return {"n": len(values), "median": statistics.median(values), "mean": statistics.fmean(values),
+            "max": max(values)}
+
+
+def _read_trace(path: Path, offset: int) -> tuple[list[dict], int]:
+    if not path or not Path(path).is_file():
+        return [], offset
+    with open(path, "rb") as f:
+        f.seek(offset)
+        data = f.read()
+    end = data.rfind(b"\n") + 1
+    records = []
+    for line in data[:end].splitlines():
+        try:
+            records.append(json.loads(line))
+        except ValueError:
+            continue
+    return records, offset + end
+
+
+async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: int, height: int, spp: int,
+                     max_depth: int, tasks: int, repeats: int, reference, runs_root: Path, log,
+                     warmup: bool = True) -> list[dict]:
+    from magarro.agents.farm import RenderFarm
+    from magarro.agents.scene_package import pack_scene
+    from magarro.ontology.rendering import Level, WorkRequest, WorkResult
+    from magarro.render.image_io import read_exr
+    from magarro.render.metrics import error_report
+    from magarro.scenes import Baseline
+
+    out: list[dict] = []
+    cold: list[dict] = []
+    started = time.perf_counter()
+    async with RenderFarm(agents=agents, runs_root=runs_root) as farm:
+        startup = time.perf_counter() - started
+        log(f"  farm with {agents} agent processes up in {startup:.1f}s (run folder {farm.info.run_dir})")
+        blob = await farm.store(pack_scene(scene, width=width, height=height,
+                                           baseline=Baseline(spp=spp, max_depth=max_depth)))
+        offset = 0
+        # warm-up: one pass over the configurations, timed but not counted (each new crop
+        # compiles a kernel once per process, then drjit's disk cache serves it)
+        plan = [(None, c) for c in configs] * warmup + [(r, c) for r in range(repeats) for c in configs]
+        for repeat, config in plan:
+            work = WorkRequest(work_id=f"bench-{uuid.uuid4().hex[:12]}", scene=blob, scene_name=scene,
+                               level=config.level, tasks=tasks, optimisation=Level(config.opt), spp=spp,
+                               max_depth=max_depth)
+            t0 = time.perf_counter()
+            outcome = await farm.render(work, timeout=900)
+            seconds = time.perf_counter() - t0
+            if not outcome.ok or not isinstance(outcome.content, WorkResult):
+                raise RuntimeError(f"work {work.work_id} ({config.key}, {agents} agents) failed: "
+                                   f"{outcome.kind} {getattr(outcome.content, 'reason', outcome.reason)}")
+            result = outcome.content
+            report = json.loads(await farm.fetch(result.report))
+            await asyncio.sleep(0.3)        # let the last trace records land
+            records, offset = _read_trace(farm.info.trace_path, offset)
+            if repeat is None:
+                log(f"  warm-up {config.key}: {seconds:.1f}s (not counted)")
+                cold.append({"agents": agents, "config": config.key, "seconds": seconds})
+                continue
+            error = None
+            if reference is not None:
+                with tempfile.TemporaryDirectory() as tmp:
+                    path = Path(tmp) / "image.exr"
+                    path.write_bytes(await farm.fetch(result.image_exr))
+                    image = read_exr(path)
+                error = (await asyncio.to_thread(error_report, reference, image)).as_dict()
+            row = {"agents": agents, "config": config.key, "level": config.level, "opt": config.opt,
+                   "repeat": repeat, "seconds": seconds, "master_seconds": report["total_seconds"],
+                   "phases": report["phases_seconds"], "error": error, "farm_startup_s": startup,
+                   "per_task": [{k: t[k] for k in ("task", "agent", "t_est", "t_real", "spp", "max_depth",
+                                                   "band", "rect", "C")} for t in report["per_task"]],
+                   "auction_rounds": report["auction_rounds"], "trace": trace_overheads(records, report),
+                   "cold_seconds": next((c["seconds"] for c in cold if c["config"] == config.key), None)}
+            out.append(row)
+            err = f", relMSE {error['relmse']:.4g} FLIP {error['flip']:.4g}" if error else ""
+            log(f"  {agents} agents {config.key} #{repeat}: {seconds:.2f}s "
+                f"(rendering {report['phases_seconds'].get('rendering', 0):.2f}s){err}")
+    return out
+
+
+def run_sweep(agent_counts, configs, **kwargs) -> list[dict]:
+    import uvloop
+
+    rows = []
+    for n in agent_counts:
+        rows += uvloop.run(_sweep_one(n, configs, **kwargs))
+    return rows

@@ -1,0 +1,207 @@
+"""Tables and plots of bench/paper_tables.py's results (pure, but for the matplotlib plots).
+
+Simulated columns (more agents than this machine has cores) take the 2-agent runs' measured
+T_real per task, schedule them with `scaling_sim.simulate` on N agents, and add the other phases
+as measured at 2 agents; their error is the 2-agent error (same per-task settings). They are
+always printed under a `sim` heading.
+"""
+
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+
+from scaling_sim import Overheads, SimAgent, SimTask, simulate
+
+OPTS = ("VS", "S", "N", "B", "VB")
+SIM_AGENTS = (4, 8)
+
+
+def _fmt(value, spec=".3g"):
+    return "-" if value is None else format(value, spec)
+
+
+def simulated_seconds(results: dict, config: str, agents: int) -> float | None:
+    rows = [r for r in results["runs"] if r["agents"] == 2 and r["config"] == config]
+    if not rows:
+        return None
+    o = results["overheads_model"]
+    overheads = Overheads(dispatch_s=o["dispatch_s"], report_s=o["report_s"])
+    out = []
+    for r in rows:
+        tasks = [SimTask(id=t["task"], cost=t["t_real"], estimate=t["t_est"] or t["C"]) for t in r["per_task"]]
+        rendering = simulate(tasks, [SimAgent(name=f"a{i}") for i in range(agents)], overheads=overheads).makespan
+        other = r["master_seconds"] - r["phases"].get("rendering", 0.0)
+        out.append(other + rendering)
+    return statistics.median(out)
+
+
+def paper_table(results: dict, configs: list[str], label: str) -> list[str]:
+    cells = results["cells"]
+    head = f"{label:<8}" + "".join(f"| {n} agent{'s' if n > 1 else ''} (real)          " for n in (1, 2)) + \
+        "".join(f"| {n} agents (sim) " for n in SIM_AGENTS)
+    lines = [head, f"{'':<8}" + "| time s  relMSE   FLIP   " * 2 + "| time s         " * len(SIM_AGENTS)]
+    for key in configs:
+        line = f"{key:<8}"
+        for n in (1, 2):
+            c = cells.get(f"{n}:{key}")
+            line += "| -                       " if c is None else \
+                f"| {_fmt(c['seconds'], '6.2f')}  {_fmt(c['relmse'], '.4f')}  {_fmt(c['flip'], '.4f')} "
+        for n in SIM_AGENTS:
+            line += f"| {_fmt(simulated_seconds(results, key, n), '6.2f')}         "
+        lines.append(line)
+    p = next(c for c in results["plain_curve"] if c["spp"] == results["scene"]["spp"])
+    lines.append(f"plain Mitsuba, unoptimised ({p['spp']} spp, full image, one process, all threads): "
+                 f"{p['seconds']:.2f}s  relMSE {p['relmse']:.4f}  FLIP {p['flip']:.4f}")
+    return lines
+
+
+def equal_time_rows(table: dict, curve, error_at_time, time_at_error) -> list[dict]:
+    rows = []
+    for agents in (1, 2):
+        for opt in OPTS:
+            c = table.get(f"{agents}:L3-{opt}")
+            if c is None or c["relmse"] is None:
+                continue
+            row = {"agents": agents, "opt": opt, "seconds": c["seconds"], "rendering": c["rendering"],
+                   "relmse": c["relmse"], "flip": c["flip"]}
+            for basis in ("seconds", "rendering"):
+                t = c[basis]
+                row[f"plain_relmse_at_{basis}"] = error_at_time(curve, t, metric="relmse") if t else None
+                row[f"plain_flip_at_{basis}"] = error_at_time(curve, t, metric="flip") if t else None
+            row["plain_seconds_to_relmse"] = time_at_error(curve, c["relmse"], metric="relmse")
+            row["plain_seconds_to_flip"] = time_at_error(curve, c["flip"], metric="flip")
+            rows.append(row)
+    return rows
+
+
+def overhead_breakdown(row: dict) -> dict:
+    """Shares of the Master's wall time (work request to result) of one real run."""
+    wall = row["master_seconds"]
+    n = row["agents"]
+    phases = row["phases"]
+    work = sum(t["t_real"] for t in row["per_task"]) / n
+    trace = row["trace"]
+    auction = trace["auction_gap_total_s"] / n
+    agent_extra = trace["agent_extra_total_s"] / n
+    rendering = phases.get("rendering", 0.0)
+    parts = {"analysis": phases.get("analysis", 0.0), "profiling": phases.get("profiling", 0.0),
+             "auction and messages (per agent)": auction,
+             "tile transfer, rules, Blackboard in agent (per agent)": agent_extra,
+             "idle at the end (imbalance)": max(0.0, rendering - work - auction - agent_extra),
+             "composition": phases.get("composition", 0.0)}
+    return {"agents": n, "config": row["config"], "wall": wall, "rendering_work_per_agent": work,
+            "shares": {k: v / wall for k, v in parts.items()}, "seconds": parts,
+            "overhead_share": 1 - work / wall, "messages": trace["messages"],
+            "messages_per_task": trace["messages_per_task"], "by_protocol": trace["by_protocol"],
+            "farm_startup_s": row["farm_startup_s"]}
+
+
+def print_all(results: dict, log) -> None:
+    s = results["scene"]
+    log("")
+    log(f"== {s['name']} {s['width']}x{s['height']}, baseline {s['spp']} spp depth {s['max_depth']}, "
+        f"{s['tasks']} tasks; {results['machine']}; load {results['load_average']}")
+    log("Table 1: agents x partitioning level at --opt N (time: Master's wall, median)")
+    for line in paper_table(results, ["L1-N", "L2-N", "L3-N"], "level"):
+        log(line)
+    log("Table 2: agents x optimisation level at partitioning level 3")
+    for line in paper_table(results, [f"L3-{o}" for o in OPTS], "opt"):
+        log(line)
+    log("Equal time (plain Mitsuba interpolated on its curve, log-log; '-': outside the measured range)")
+    log("agents opt  time s  relMSE  | plain relMSE at same time | plain s to same relMSE | FLIP  plain FLIP same time")
+    for r in results["equal_time"]:
+        log(f"{r['agents']:>6} {r['opt']:<3} {r['seconds']:6.2f}  {r['relmse']:.4f}  | "
+            f"{_fmt(r['plain_relmse_at_seconds'], '.4f'):>25} | {_fmt(r['plain_seconds_to_relmse'], '.2f'):>22} | "
+            f"{r['flip']:.4f} {_fmt(r['plain_flip_at_seconds'], '.4f')}")
+    log("Scheduling (simulated schedule of measured one-thread tile costs at the baseline settings)")
+    log(f"{'agents':>6} {'scheme':<46} {'tasks':>5} {'makespan s':>10} {'ideal s':>8} {'ratio':>6}")
+    for r in results["scheduling"]:
+        log(f"{r['agents']:>6} {r['scheme']:<46} {r['tasks']:>5} {r['makespan']:>10.3f} {r['ideal']:>8.3f} "
+            f"{r['ratio']:>6.3f}")
+    log("Scaling (simulated rendering phase, level 3, cost model; per-task overheads "
+        f"{1000 * results['overheads_model']['dispatch_s']:.0f} ms before, "
+        f"{1000 * results['overheads_model']['report_s']:.0f} ms after each tile, from the traces)")
+    log(f"{'agents':>6} {'tasks':>5} {'makespan':>9} {'/ideal':>7} {'4x hetero':>9} {'/ideal':>7} "
+        f"{'fail 2s':>8} {'fail 30s':>8}")
+    for r in results["scaling"]:
+        log(f"{r['agents']:>6} {r['tasks']:>5} {r['homogeneous']:>9.3f} {r['ratio']:>7.3f} {r['hetero_4x']:>9.3f} "
+            f"{r['hetero_ratio']:>7.3f} {_fmt(r.get('fail_liveness_2s'), '8.3f'):>8} "
+            f"{_fmt(r.get('fail_deadline_30s'), '8.3f'):>8}")
+    errs = [v["error"] for v in results["validation"]]
+    for n in (1, 2):
+        e = [v["error"] for v in results["validation"] if v["agents"] == n]
+        if e:
+            log(f"validation, {n} agent(s): predicted/real rendering phase - 1: median {statistics.median(e):+.1%}, "
+                f"range {min(e):+.1%} .. {max(e):+.1%} over {len(e)} runs")
+    if errs:
+        log(f"cost model / measured tile time: median {results['cost_model_ratio']['median']:.2f}")
+    for o in results["overhead"]:
+        log(f"Overhead breakdown, {o['agents']} agents {o['config']}, wall {o['wall']:.1f}s "
+            f"(farm start-up {o['farm_startup_s']:.1f}s not included): "
+            f"everything but rendering {o['overhead_share']:.1%}; {o['messages']} messages, "
+            f"{o['messages_per_task']:.1f} per task")
+        for k, v in o["shares"].items():
+            log(f"  {k:<55} {o['seconds'][k]:7.2f}s {v:6.1%}")
+
+
+def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+    for ax, metric, name in ((axes[0], "relmse", "relMSE"), (axes[1], "flip", "FLIP")):
+        curve = results["plain_curve"]
+        ax.plot([p["seconds"] for p in curve], [p[metric] for p in curve], "k-o", label="plain Mitsuba (uniform spp)")
+        for p in curve:
+            ax.annotate(f"{p['spp']}", (p["seconds"], p[metric]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        for agents, marker in ((1, "s"), (2, "^")):
+            for c in results["cells"].values():
+                if c["agents"] == agents and c[metric] is not None:
+                    ax.plot(c["seconds"], c[metric], marker, color="C0" if "N" == c["config"][-1] else "C1",
+                            markersize=6)
+                    ax.annotate(c["config"], (c["seconds"], c[metric]), fontsize=6, xytext=(3, -8),
+                                textcoords="offset points")
+        ax.plot([], [], "s", color="C1", label="MAgarRO, 1 agent (real)")
+        ax.plot([], [], "^", color="C1", label="MAgarRO, 2 agents (real)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("time (s), shared 2-core machine")
+        ax.set_ylabel(name + " vs reference")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    s = results["scene"]
+    fig.suptitle(f"Error against run time: {s['name']} {s['width']}x{s['height']}, baseline {s['spp']} spp "
+                 f"({results['date']})")
+    path = folder / f"bench-error-vs-time{suffix}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+
+    fig, ax = plt.subplots(figsize=(7, 5))
+    rows = results["scaling"]
+    n = [r["agents"] for r in rows]
+    ax.plot(n, [r["ideal"] for r in rows], "k--", label="ideal (total work / N)")
+    ax.plot(n, [r["homogeneous"] for r in rows], "o-", label="simulated, equal agents")
+    ax.plot(n, [r["hetero_4x"] for r in rows], "s-", label="simulated, speeds 1..4x")
+    ax.plot(n[1:], [r["fail_liveness_2s"] for r in rows[1:]], "v-", label="simulated, 1/4 fail at half time (2 s)")
+    real = [(c["agents"], c["rendering"]) for c in results["cells"].values() if c["config"] == "L3-N"]
+    ax.plot([a for a, _ in real], [t for _, t in real], "r*", markersize=12, label="real rendering phase (L3-N)")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("render agents")
+    ax.set_ylabel("rendering phase (s)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Scaling: simulated from measured costs and latencies")
+    path = folder / f"bench-scaling{suffix}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+    return written
