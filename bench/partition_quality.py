@@ -4,7 +4,8 @@ Prints, for the heterogeneous scene: the rank correlation (Spearman) between pre
 measured per-tile render time on a grid of equal tiles (goal >= 0.8); the slowest/mean task time
 at partitioning levels 1, 2, 3 for about 8, 16 and 64 tasks; and the importance map's time as a
 fraction of the full render's (goal <= 3%). Every render is warmed up once first (kernel
-compilation is cached, DESIGN section 6). Timings on a shared machine are noisy.
+compilation is cached, DESIGN section 6). Times are this process's CPU seconds by default
+(`--clock wall` for wall time): on a shared machine wall times mostly measure the neighbours.
 
     .venv/bin/python bench/partition_quality.py --width 160 --height 120 --spp 1024
 """
@@ -23,14 +24,17 @@ from magarro.render.scene import load_scene
 from magarro.scenes import Baseline
 
 
+CLOCK = time.process_time   # CPU seconds of this process (all drjit threads): robust to others' load
+
+
 def timed(scene, rect, spp, depth, seed, repeats=1):
     """Seconds of the fastest of `repeats` renders, after one that compiles (or loads) the kernel."""
     scene.render(rect, spp=spp, max_depth=depth, seed=seed)
     best = float("inf")
     for i in range(repeats):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         scene.render(rect, spp=spp, max_depth=depth, seed=seed + 1 + i)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, CLOCK() - t0)
     return best
 
 
@@ -42,19 +46,26 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2, help="measured times are the fastest of this many")
     parser.add_argument("--depth", type=int, default=8)
     parser.add_argument("--grid", type=int, default=8, help="tiles along x for the correlation grid")
+    parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                        help="cpu: this process's CPU seconds (default, robust on a shared machine); wall")
+    parser.add_argument("--max-tasks", type=int, default=64, help="largest task count of the level table")
     args = parser.parse_args()
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     scene = load_scene("hetero", width=args.width, height=args.height,
                        baseline=Baseline(spp=args.spp, max_depth=args.depth))
     whole = Rect(0, 0, scene.width, scene.height)
     full = timed(scene, whole, args.spp, args.depth, 1)
     print(f"scene hetero {scene.width}x{scene.height}, {args.spp} spp, depth {args.depth}, variant {scene.variant}; "
-          f"full render {full:.2f} s")
+          f"full render {full:.2f} s ({args.clock} clock)")
     maps = {}
     for method in ("paths", "timed"):
         first = importance_map(scene, method=method, seed=3)        # may compile kernels (or load them)
+        t0 = CLOCK()
         maps[method] = importance_map(scene, method=method, seed=7)
+        spent = CLOCK() - t0
         m = maps[method]
-        print(f"importance map [{method}] {m.seconds:.3f} s = {100 * m.seconds / full:.1f}% of the full render "
+        print(f"importance map [{method}] {spent:.3f} s = {100 * spent / full:.1f}% of the full render "
               f"(goal <= 3%; {m.spp} spp; first map {first.seconds:.2f} s; rank correlation of two maps "
               f"{spearmanr(first.cost.ravel(), m.cost.ravel()).statistic:.2f})")
     imap = maps["paths"]
@@ -74,7 +85,7 @@ def main() -> None:
 
     print("slowest / mean task time (predicted imbalance in brackets)")
     print("tasks  level 1        level 2        level 3")
-    for tasks in (8, 16, 64):
+    for tasks in [n for n in (8, 16, 64) if n <= args.max_tasks]:
         cells = []
         for level in (1, 2, 3):
             p = partition(imap, level=level, tasks=tasks, min_size=4)
