@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import shutil
 import sys
 import time
@@ -27,11 +28,14 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "render", help="render a scene through the agents (or --local, in this process)")
     add_local_arguments(parser)
-    parser.add_argument("--agents", type=int, default=2,
-                        help="render agent processes to start on this machine (default 2)")
+    parser.add_argument("--agents", type=int,
+                        help="render agent processes to start on this machine (default 2; "
+                             "with --xmpp 0: the agents already connected render)")
     parser.add_argument("--threads", type=int, help="CPU threads for all agents together")
     parser.add_argument("--opt", choices=LEVELS, default="N", help="optimisation level")
-    parser.add_argument("--xmpp", metavar="HOST[:PORT]", help="use this existing XMPP server")
+    parser.add_argument("--xmpp", metavar="HOST[:PORT]",
+                        help="join the platform served there (`magarro serve`) and its agents")
+    parser.add_argument("--ams", help="the AMS's JID on --xmpp (default ams@HOST)")
     parser.add_argument("--password", help="password of the platform's agents on --xmpp")
     parser.add_argument("--rules", type=Path, help="fuzzy rule file for the render agents")
     parser.add_argument("--state", type=Path,
@@ -41,6 +45,7 @@ def register(subparsers) -> None:
     parser.add_argument("--live", action="store_true",
                         help="serve the live ACL trace viewer on a loopback port while it runs")
     parser.set_defaults(run=run)
+    register_serve(subparsers)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -63,7 +68,13 @@ def work_id_of(scene_sha256: str, args) -> str:
 async def _render(args) -> int:
     import asyncio
 
+    import contextlib
+
+    from magarro.agents.agent_processes import AgentProcesses
+    from magarro.agents.client import RenderClient
     from magarro.agents.farm import RenderFarm
+    from magarro.platform.launcher import new_run_dir, parse_xmpp_address
+    from magarro.platform.xmpp_server import XmppEndpoint
     from magarro.agents.scene_package import ScenePackageError, pack_scene
     from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
     from magarro.render.scene import SceneError
@@ -78,31 +89,52 @@ async def _render(args) -> int:
     except (SceneError, ScenePackageError, ValueError, OSError) as error:
         print(f"magarro render: {error}", file=sys.stderr)
         return 1
-    async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
-                          password=args.password, rules=args.rules, variant=args.variant,
-                          state_dir=args.state, live_view=args.live) as farm:
-        ref = await farm.store(package)
+    async with contextlib.AsyncExitStack() as stack:
+        if args.xmpp:
+            host, port = parse_xmpp_address(args.xmpp)
+            endpoint = XmppEndpoint(domain=host, port=port, kind="external")
+            run_dir = new_run_dir("runs", prefix="render")
+            # This process's messages; MAGARRO_TRACE set to the served platform's trace file
+            # puts them beside everyone else's.
+            trace_path = Path(os.environ.setdefault("MAGARRO_TRACE", str(run_dir / "trace.jsonl")))
+            client = await stack.enter_async_context(
+                RenderClient(endpoint, ams=args.ams, password=args.password))
+            if args.agents:
+                extra = AgentProcesses(endpoint, client.ams, run_dir, password=args.password,
+                                       rules=args.rules, variant=args.variant)
+                stack.push_async_callback(extra.stop)
+                extra.start(args.agents, threads=args.threads)
+            agents = f"the platform's agents at {args.xmpp}" + (
+                f" and {args.agents} more" if args.agents else "")
+        else:
+            count = 2 if args.agents is None else args.agents
+            farm = await stack.enter_async_context(RenderFarm(
+                agents=count, threads=args.threads, rules=args.rules, variant=args.variant,
+                state_dir=args.state, live_view=args.live))
+            client = await stack.enter_async_context(farm.client())
+            run_dir, trace_path = farm.info.run_dir, farm.info.trace_path
+            agents = f"{count} agent processes"
+            if farm.live is not None:
+                print(f"live trace viewer: {farm.live.url}", flush=True)
+        ref = await client.store(package)
         work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
                            optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
                            variant=args.variant)
         print(f"work {work.work_id}: {args.scene} at level {args.level}, --opt {args.opt}, "
-              f"{args.agents} agent processes; run folder {farm.info.run_dir}", flush=True)
-        if farm.live is not None:
-            print(f"live trace viewer: {farm.live.url}", flush=True)
-        outcome = await farm.render(work, timeout=args.timeout, on_progress=_progress_bar)
+              f"{agents}; run folder {run_dir}", flush=True)
+        outcome = await client.render(work, timeout=args.timeout, on_progress=_progress_bar)
         print(file=sys.stderr)
         if not outcome.ok or not isinstance(outcome.content, WorkResult):
             reason = outcome.content.reason if isinstance(outcome.content, WorkFailed) \
                 else f"{outcome.kind} {outcome.reason}"
             print(f"magarro render: the work failed: {reason}", file=sys.stderr)
-            _copy_trace(farm.info.trace_path, out)
+            _copy_trace(trace_path, out)
             return 1
         result: WorkResult = outcome.content
-        out.write_bytes(await farm.fetch(result.image_png))
-        out.with_suffix(".exr").write_bytes(await farm.fetch(result.image_exr))
-        report = json.loads(await farm.fetch(result.report))
-        trace_path = farm.info.trace_path
+        out.write_bytes(await client.fetch(result.image_png))
+        out.with_suffix(".exr").write_bytes(await client.fetch(result.image_exr))
+        report = json.loads(await client.fetch(result.report))
     wall = time.perf_counter() - started
     report["wall_seconds"] = wall
     report["error"] = await asyncio.to_thread(_error_against_reference, args, out, scene)
@@ -203,3 +235,45 @@ def summary_text(report: dict) -> str:
     for event in report.get("events", []):
         lines.append(f"event: {event}")
     return "\n".join(lines) + "\n"
+
+
+def register_serve(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "serve", help="keep a render farm running: platform, MAgarRO services, render agents")
+    parser.add_argument("--agents", type=int, default=0,
+                        help="render agent processes to start on this machine (default 0)")
+    parser.add_argument("--threads", type=int, help="CPU threads for all agents together")
+    parser.add_argument("--xmpp", metavar="HOST[:PORT]",
+                        help="use this existing XMPP server instead of the embedded one")
+    parser.add_argument("--password", help="password of the platform's agents on --xmpp")
+    parser.add_argument("--rules", type=Path, help="fuzzy rule file for the render agents")
+    parser.add_argument("--variant", help="Mitsuba variant of the render agents")
+    parser.add_argument("--state", type=Path, help="folder of the Blackboard, Repository and "
+                        "Master state, kept across restarts")
+    parser.add_argument("--live", action="store_true", help="serve the live trace viewer")
+    parser.set_defaults(run=run_serve)
+
+
+def run_serve(args) -> int:
+    import asyncio
+
+    from magarro.agents.farm import RenderFarm
+    from magarro.platform.launcher import _run_async
+
+    async def main() -> int:
+        async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
+                              password=args.password, rules=args.rules, variant=args.variant,
+                              state_dir=args.state, live_view=args.live) as farm:
+            endpoint = farm.info.endpoint
+            print(f"farm up: xmpp={endpoint.domain}:{endpoint.port} ams={farm.info.ams} "
+                  f"master={farm.jids['master']} agents={args.agents} run={farm.info.run_dir} "
+                  f"trace={farm.info.trace_path}", flush=True)
+            if farm.live is not None:
+                print(f"live trace viewer: {farm.live.url}", flush=True)
+            try:
+                await asyncio.Event().wait()
+            finally:
+                print("farm stopping", flush=True)
+        return 0
+
+    return _run_async(main)

@@ -1,14 +1,16 @@
 """A render farm on this machine: the platform, the MAgarRO services and render agent processes.
 
     async with RenderFarm(agents=2) as farm:
-        result = await farm.render(work_request, on_progress=print)
+        async with farm.client() as client:
+            outcome = await client.render(work_request, on_progress=print)
 
-`RenderFarm` starts the FIPA platform (`magarro.platform.launcher.Platform`: embedded XMPP
-server on loopback, AMS, DF), then in this process the Model Repository, Blackboard, Analyst
-and Master agents (named in the AMS's platform description, so render agents find them from the
-AMS's address alone), and `agents` render agent processes (`magarro agent`), each with its
-share of the CPU threads. With `xmpp=HOST[:PORT]` it uses an existing server and whatever render
-agents are connected to it, and starts `agents` more (0 by default).
+`RenderFarm` starts the FIPA platform (`magarro.platform.launcher.Platform`: the embedded XMPP
+server on loopback, or an existing server with `xmpp=HOST[:PORT]`; AMS; DF), then in this
+process the Model Repository, Blackboard, Analyst and Master agents, named in the AMS's platform
+description so that render agents and clients find them from the AMS's address alone, and
+`agents` render agent processes (`magarro agent`), each with its share of the CPU threads.
+`magarro serve` keeps one running; `magarro render` starts one for one work, or joins a served
+one with `--xmpp`.
 
 On leaving, agent processes get SIGTERM, then SIGKILL, by process group; then the services and
 the platform stop.
@@ -17,11 +19,7 @@ the platform stop.
 from __future__ import annotations
 
 import asyncio
-import os
-import signal
 import subprocess
-import sys
-import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,17 +28,14 @@ import aiohttp
 
 from magarro.agents.analyst import AnalystAgent
 from magarro.agents.blackboard import BlackboardAgent
+from magarro.agents.agent_processes import AgentProcesses
 from magarro.agents.blob_store import BlobClient
+from magarro.agents.client import RenderClient
 from magarro.agents.master import MasterAgent, Services
 from magarro.agents.repository import RepositoryAgent
 from magarro.ontology.agent_management import ApService
-from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbQuery, BbRows, TaskState
-from magarro.ontology.rendering import ONTOLOGY_NAME as RENDERING, WorkRequest
-from magarro.platform.agent import FipaAgent
 from magarro.platform.launcher import Platform, PlatformError, parse_xmpp_address, start_agent
 from magarro.platform.xmpp_server import DEFAULT_DOMAIN, XmppEndpoint
-
-AGENT_START_TIMEOUT_S = 120.0
 
 
 @dataclass
@@ -59,11 +54,11 @@ class RenderFarm:
     platform: Platform | None = field(default=None, init=False)
     info: object = field(default=None, init=False)
     services: list = field(default_factory=list, init=False)
-    processes: list = field(default_factory=list, init=False)
-    session: aiohttp.ClientSession | None = field(default=None, init=False)
-    client: FipaAgent | None = field(default=None, init=False)
-    blobs: BlobClient | None = field(default=None, init=False)
     repository: RepositoryAgent | None = field(default=None, init=False)
+    session: aiohttp.ClientSession | None = field(default=None, init=False)
+    blobs: BlobClient | None = field(default=None, init=False)
+    render_agents: AgentProcesses | None = field(default=None, init=False)
+    jids: dict = field(default_factory=dict, init=False)
 
     async def __aenter__(self) -> RenderFarm:
         try:
@@ -117,45 +112,15 @@ class RenderFarm:
             await start_agent(agent, endpoint)
             self.services.append(agent)
         self.jids = jids
-        client_jid = endpoint.unique_jid("user")
-        self.client = FipaAgent(client_jid, password(client_jid), **_xmpp(port))
-        await start_agent(self.client, endpoint)
-        self._start_render_agents(endpoint, endpoint.domain)
-
-    def _start_render_agents(self, endpoint: XmppEndpoint, domain: str) -> None:
-        total = self.threads or os.cpu_count() or 1
-        count = max(0, self.agents)
-        for i in range(count):
-            share = max(1, total // count) if count else 1
-            name = f"render-{i + 1}-{uuid.uuid4().hex[:6]}"
-            jid = endpoint.jid(name)
-            command = [sys.executable, "-m", "magarro.agents.cli", "agent",
-                       "--xmpp", f"{endpoint.domain}:{endpoint.port}", "--domain", domain,
-                       "--ams", self.info.ams, "--name", name,
-                       "--password", self.password or XmppEndpoint.password_for(jid),
-                       "--threads", str(share)]
-            if self.rules:
-                command += ["--rules", str(self.rules)]
-            if self.variant:
-                command += ["--variant", self.variant]
-            log = open(self.info.run_dir / f"{name}.log", "wb")
-            process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                                       start_new_session=True, env=os.environ.copy())
-            log.close()
-            self.processes.append((jid, process))
+        self.render_agents = AgentProcesses(endpoint, self.info.ams, self.info.run_dir,
+                                            password=self.password, rules=self.rules,
+                                            variant=self.variant)
+        self.render_agents.start(max(0, self.agents), threads=self.threads)
 
     async def _stop(self) -> None:
-        for _, process in self.processes:
-            _signal_group(process, signal.SIGTERM)
-        deadline = time.monotonic() + 5.0
-        for _, process in self.processes:
-            while process.poll() is None and time.monotonic() < deadline:
-                await asyncio.sleep(0.05)
-            if process.poll() is None:
-                _signal_group(process, signal.SIGKILL)
-                process.wait(timeout=5)
-        self.processes.clear()
-        for agent in reversed([a for a in (self.client, *self.services) if a is not None]):
+        if self.render_agents is not None:
+            await self.render_agents.stop()
+        for agent in reversed(self.services):
             try:
                 await asyncio.wait_for(agent.stop(), 3.0)
             except Exception:  # noqa: BLE001 (stopping: go on with the rest)
@@ -170,48 +135,16 @@ class RenderFarm:
 
     # -- use ------------------------------------------------------------------------------------
 
+    def client(self) -> RenderClient:
+        """A client of this farm's platform (an async context manager)."""
+        return RenderClient(self.info.endpoint, ams=self.info.ams, password=self.password)
+
     def agent_processes(self) -> list[tuple[str, subprocess.Popen]]:
-        return list(self.processes)
-
-    async def render(self, work: WorkRequest, *, timeout: float = 24 * 3600.0,
-                     on_progress=None):
-        """Sends the work to the Master and waits for its answer (an `Outcome`)."""
-        watcher = asyncio.ensure_future(self._watch(work.work_id, on_progress)) \
-            if on_progress else None
-        try:
-            return await self.client.request(self.jids["master"], work, ontology=RENDERING,
-                                             timeout=timeout)
-        finally:
-            if watcher:
-                watcher.cancel()
-
-    async def _watch(self, work_id: str, on_progress) -> None:
-        started = time.monotonic()
-        while True:
-            await asyncio.sleep(1.0)
-            outcome = await self.client.query(self.jids["blackboard"], BbQuery(id_work=work_id),
-                                              ontology=BLACKBOARD, timeout=5.0)
-            if outcome.ok and isinstance(outcome.content, BbRows):
-                rows = outcome.content.rows
-                done = sum(1 for r in rows if r.state is TaskState.DONE)
-                on_progress(done, outcome.content.total, time.monotonic() - started)
-
-    async def fetch(self, ref) -> bytes:
-        return await self.blobs.fetch(ref)
-
-    async def store(self, data: bytes):
-        return await self.blobs.upload(self.repository.base_url, data)
+        return list(self.render_agents.processes) if self.render_agents else []
 
 
 def _xmpp(port: int) -> dict:
     return {"port": port}
-
-
-def _signal_group(process: subprocess.Popen, sig: int) -> None:
-    try:
-        os.killpg(process.pid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
 
 
 __all__ = ["PlatformError", "RenderFarm"]

@@ -15,7 +15,7 @@ import msgspec
 import pytest
 
 from magarro.agents.commands import work_id_of
-from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbQuery, BbRows, TaskState
+from magarro.ontology.blackboard import TaskState
 from magarro.ontology.rendering import Level, WorkRequest, WorkResult
 
 pytestmark = pytest.mark.slow
@@ -45,43 +45,41 @@ def test_render__two_agent_processes_on_embedded_server__image_report_and_clean_
     assert check.returncode == 0, check.stdout + check.stderr
 
 
-async def _assigned_row(farm, work_id):
+async def _assigned_row(client, work_id):
     while True:
-        outcome = await farm.client.query(farm.jids["blackboard"], BbQuery(id_work=work_id),
-                                          ontology=BLACKBOARD, timeout=5.0)
-        if outcome.ok and isinstance(outcome.content, BbRows):
-            for row in outcome.content.rows:
-                if row.state is TaskState.ASSIGNED:
-                    return row
+        for row in await client.tasks(work_id):
+            if row.state is TaskState.ASSIGNED:
+                return row
         await asyncio.sleep(0.1)
 
 
-async def _work(farm, scene, *, tasks, spp, opt="VS", width=48, height=36):
+async def _work(client, scene, *, tasks, spp, opt="VS", width=48, height=36):
     from magarro.agents.scene_package import pack_scene
     from magarro.scenes import Baseline
 
-    ref = await farm.store(pack_scene(scene, width=width, height=height,
+    ref = await client.store(pack_scene(scene, width=width, height=height,
                                       baseline=Baseline(spp=spp, max_depth=4)))
     return WorkRequest(work_id=f"w-{os.urandom(6).hex()}", scene=ref, scene_name=scene, level=3,
                        tasks=tasks, optimisation=Level(opt))
 
 
-async def _report(farm, outcome) -> dict:
+async def _report(client, outcome) -> dict:
     assert outcome.ok and isinstance(outcome.content, WorkResult), outcome
-    return json.loads(await farm.fetch(outcome.content.report))
+    return json.loads(await client.fetch(outcome.content.report))
 
 
 async def test_render__agent_sigkilled_mid_task__task_rendered_elsewhere_credit_drops(tmp_path):
     # a: accept task t, SIGKILL -> the AMS marks a gone, the DF drops it -> t re-auctioned to b
     from magarro.agents.farm import RenderFarm
 
-    async with RenderFarm(agents=2, threads=2, runs_root=tmp_path) as farm:
-        work = await _work(farm, "hetero", tasks=4, spp=256)
-        rendering = asyncio.ensure_future(farm.render(work, timeout=240))
-        row = await asyncio.wait_for(_assigned_row(farm, work.work_id), 120)
+    async with RenderFarm(agents=2, threads=2, runs_root=tmp_path) as farm, \
+            farm.client() as client:
+        work = await _work(client, "hetero", tasks=4, spp=256)
+        rendering = asyncio.ensure_future(client.render(work, timeout=240))
+        row = await asyncio.wait_for(_assigned_row(client, work.work_id), 120)
         victim = next(p for jid, p in farm.agent_processes() if jid == row.agent)
         os.killpg(victim.pid, signal.SIGKILL)
-        report = await _report(farm, await asyncio.wait_for(rendering, 240))
+        report = await _report(client, await asyncio.wait_for(rendering, 240))
     tasks = {t["task"]: t for t in report["per_task"]}
     assert len(tasks) == report["tasks"] == len(report["per_task"])   # none lost, none twice
     assert tasks[row.id_task]["agent"] != row.agent
@@ -96,37 +94,60 @@ async def test_render__farm_stopped_mid_work_and_restarted__finished_tasks_not_r
     from magarro.agents.farm import RenderFarm
 
     state = tmp_path / "state"
-    async with RenderFarm(agents=2, threads=2, runs_root=tmp_path, state_dir=state) as farm:
-        work = await _work(farm, "hetero", tasks=6, spp=128)
-        rendering = asyncio.ensure_future(farm.render(work, timeout=240))
+    async with RenderFarm(agents=2, threads=2, runs_root=tmp_path, state_dir=state) as farm, \
+            farm.client() as client:
+        work = await _work(client, "hetero", tasks=6, spp=128)
+        rendering = asyncio.ensure_future(client.render(work, timeout=240))
         while True:
-            outcome = await farm.client.query(farm.jids["blackboard"],
-                                              BbQuery(id_work=work.work_id), ontology=BLACKBOARD)
-            done = [r.id_task for r in outcome.content.rows if r.state is TaskState.DONE]
+            done = [r.id_task for r in await client.tasks(work.work_id)
+                    if r.state is TaskState.DONE]
             if done or rendering.done():
                 break
             await asyncio.sleep(0.05)
         rendering.cancel()
     assert done, "no task finished before the first run ended"
-    async with RenderFarm(agents=2, threads=2, runs_root=tmp_path, state_dir=state) as farm:
-        again = await _work(farm, "hetero", tasks=6, spp=128)   # the scene stored anew
+    async with RenderFarm(agents=2, threads=2, runs_root=tmp_path, state_dir=state) as farm, \
+            farm.client() as client:
+        again = await _work(client, "hetero", tasks=6, spp=128)   # the scene stored anew
         work = msgspec.structs.replace(work, scene=again.scene)
-        report = await _report(farm, await farm.render(work, timeout=240))
+        report = await _report(client, await client.render(work, timeout=240))
     reused = {t["task"] for t in report["per_task"] if t["reused"]}
     assert set(done) <= reused
     assert len(report["per_task"]) == report["tasks"]
 
 
 @pytest.mark.prosody
-def test_render__agents_in_processes_against_prosody__image_written(tmp_path, prosody_xmpp):
-    out = tmp_path / "p.png"
-    run = magarro("render", "cornell", "-o", str(out), "--agents", "2", "--width", "24",
-                  "--height", "24", "--spp", "4", "--max-depth", "3", "--tasks", "3",
-                  "--no-reference", "--xmpp", f"{prosody_xmpp.domain}:{prosody_xmpp.port}",
-                  cwd=tmp_path)
-    assert run.returncode == 0, run.stdout + run.stderr
-    report = json.loads(out.with_suffix(".json").read_text())
-    assert len(report["agents"]) == 2 and report["uncovered_pixels"] == 0
+def test_render__served_farm_on_prosody__render_joins_it_with_agents_in_processes(
+        tmp_path, prosody_xmpp):
+    # magarro serve --xmpp prosody --agents 2 (its own process); magarro render --xmpp joins
+    address = f"{prosody_xmpp.domain}:{prosody_xmpp.port}"
+    serve = subprocess.Popen([sys.executable, "-m", "magarro.agents.cli", "serve", "--xmpp",
+                              address, "--agents", "2", "--threads", "2"], cwd=tmp_path,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             start_new_session=True)
+    try:
+        line = serve.stdout.readline()
+        assert line.startswith("farm up:"), line + serve.stdout.read()
+        ams = line.split("ams=")[1].split()[0]
+        out = tmp_path / "p.png"
+        run = magarro("render", "cornell", "-o", str(out), "--width", "24", "--height", "24",
+                      "--spp", "4", "--max-depth", "3", "--tasks", "3", "--no-reference",
+                      "--xmpp", address, "--ams", ams, cwd=tmp_path)
+        assert run.returncode == 0, run.stdout + run.stderr
+        report = json.loads(out.with_suffix(".json").read_text())
+        assert len(report["agents"]) == 2 and report["uncovered_pixels"] == 0
+    finally:
+        os.killpg(serve.pid, signal.SIGTERM)
+        serve.wait(timeout=30)
+
+
+def test_render__xmpp_with_no_platform_there__clear_error(tmp_path, embedded_xmpp):
+    # nothing serves on this server: the render says so in one line, exit 1 or 2
+    run = magarro("render", "cornell", "-o", str(tmp_path / "n.png"), "--no-reference",
+                  "--xmpp", f"{embedded_xmpp.domain}:{embedded_xmpp.port}",
+                  "--ams", embedded_xmpp.unique_jid("nobody"), cwd=tmp_path, timeout=120)
+    assert run.returncode != 0
+    assert "no MAgarRO platform answers" in run.stderr, run.stderr
 
 
 def test_work_id__same_scene_and_settings__same_id():

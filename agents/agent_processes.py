@@ -1,0 +1,71 @@
+"""Render agent processes on this machine (`magarro agent`), started and stopped as a group.
+
+Each process runs in its own session (process group), so stopping it stops whatever it forked;
+its output goes to `<folder>/<name>.log`. The CPU threads are split between the processes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from magarro.platform.xmpp_server import XmppEndpoint
+
+
+@dataclass
+class AgentProcesses:
+    endpoint: XmppEndpoint
+    ams: str
+    log_folder: Path
+    password: str | None = None
+    rules: Path | None = None
+    variant: str | None = None
+    processes: list[tuple[str, subprocess.Popen]] = field(default_factory=list)
+
+    def start(self, count: int, *, threads: int | None = None) -> None:
+        total = threads or os.cpu_count() or 1
+        share = max(1, total // count) if count else 1
+        for i in range(count):
+            name = f"render-{len(self.processes) + 1}-{uuid.uuid4().hex[:6]}"
+            jid = self.endpoint.jid(name)
+            command = [sys.executable, "-m", "magarro.agents.cli", "agent",
+                       "--xmpp", f"{self.endpoint.domain}:{self.endpoint.port}",
+                       "--ams", self.ams, "--name", name,
+                       "--password", self.password or XmppEndpoint.password_for(jid),
+                       "--threads", str(share)]
+            if self.rules:
+                command += ["--rules", str(self.rules)]
+            if self.variant:
+                command += ["--variant", self.variant]
+            self.log_folder.mkdir(parents=True, exist_ok=True)
+            with open(self.log_folder / f"{name}.log", "wb") as log:
+                process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
+                                           start_new_session=True, env=os.environ.copy())
+            self.processes.append((jid, process))
+
+    async def stop(self, grace: float = 5.0) -> None:
+        """SIGTERM to every group, SIGKILL to what is still there after `grace` seconds."""
+        for _, process in self.processes:
+            _signal_group(process, signal.SIGTERM)
+        deadline = time.monotonic() + grace
+        for _, process in self.processes:
+            while process.poll() is None and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            if process.poll() is None:
+                _signal_group(process, signal.SIGKILL)
+                await asyncio.to_thread(process.wait, 5)
+        self.processes.clear()
+
+
+def _signal_group(process: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(process.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass

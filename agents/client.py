@@ -1,0 +1,134 @@
+"""The user's side of a render: a client agent that hands works to the Master of a platform.
+
+    async with RenderClient(endpoint, ams="ams@localhost") as client:
+        ref = await client.store(scene_package_bytes)
+        outcome = await client.render(WorkRequest(..., scene=ref), on_progress=print)
+
+The client knows only the XMPP server and the AMS's JID (the paper's Start service): it asks
+the AMS for the platform description (ap-description) to find the Master, the Blackboard and
+the Model Repository, and the Repository for its HTTP blob server. It is a plain `FipaAgent`
+with a fresh JID (a reused JID after a restart loses messages on pyjabber), so any number of
+clients can use one platform at once.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import aiohttp
+
+from magarro.agents.blob_store import BlobClient
+from magarro.ontology.agent_management import ApDescription, GetDescription
+from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbQuery, BbRows, TaskState
+from magarro.ontology.rendering import (
+    ONTOLOGY_NAME as RENDERING, RepositoryInfo, RepositoryQuery, WorkRequest,
+)
+from magarro.platform.agent import FipaAgent
+from magarro.platform.launcher import PlatformError, start_agent
+from magarro.platform.membership import MembershipError, ask
+from magarro.platform.xmpp_server import XmppEndpoint
+
+SERVICES = ("master", "blackboard", "repository")
+DISCOVERY_TIMEOUT_S = 10.0
+
+
+class RenderClient:
+    """A connected client of one platform: `jids` of its services, blob access, `render`."""
+
+    def __init__(self, endpoint: XmppEndpoint, *, ams: str | None = None,
+                 password: str | None = None) -> None:
+        self.endpoint = endpoint
+        self.ams = ams or endpoint.jid("ams")
+        self.password = password
+        self.agent: FipaAgent | None = None
+        self.session: aiohttp.ClientSession | None = None
+        self.blobs: BlobClient | None = None
+        self.jids: dict[str, str] = {}
+        self.repository_url = ""
+
+    async def __aenter__(self) -> RenderClient:
+        try:
+            await self._start()
+        except BaseException:
+            await self.close()
+            raise
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.close()
+
+    async def _start(self) -> None:
+        jid = self.endpoint.unique_jid("user")
+        self.agent = FipaAgent(jid, self.password or XmppEndpoint.password_for(jid),
+                               port=self.endpoint.port)
+        await start_agent(self.agent, self.endpoint)
+        try:
+            platform = await ask(self.agent, self.ams, GetDescription(),
+                                 timeout=DISCOVERY_TIMEOUT_S)
+        except MembershipError as error:
+            raise PlatformError(f"no MAgarRO platform answers at {self.ams}: {error}") from None
+        if not isinstance(platform, ApDescription):
+            raise PlatformError(f"{self.ams} answered {type(platform).__name__}, "
+                                "not a platform description")
+        for kind in SERVICES:
+            address = platform.address_of(kind)
+            if address is None:
+                raise PlatformError(f"the platform at {self.ams} has no {kind} "
+                                    "(start it with `magarro serve`)")
+            self.jids[kind] = address
+        info = await self.agent.query(self.jids["repository"], RepositoryQuery(),
+                                      ontology=RENDERING, timeout=DISCOVERY_TIMEOUT_S)
+        if not info.ok or not isinstance(info.content, RepositoryInfo):
+            raise PlatformError(f"the Model Repository {self.jids['repository']} did not say "
+                                f"where its blobs are: {info.kind} {info.reason}")
+        self.repository_url = info.content.base_url
+        self.session = aiohttp.ClientSession()
+        self.blobs = BlobClient(self.session)
+
+    async def close(self) -> None:
+        if self.session is not None:
+            await self.session.close()
+            self.session = None
+        if self.agent is not None:
+            try:
+                await asyncio.wait_for(self.agent.stop(), 3.0)
+            except Exception:  # noqa: BLE001 (closing: nothing left to do about it)
+                pass
+            self.agent = None
+
+    # -- use ------------------------------------------------------------------------------------
+
+    async def store(self, data: bytes):
+        """Uploads `data` to the Model Repository; its `blob-ref`."""
+        return await self.blobs.upload(self.repository_url, data)
+
+    async def fetch(self, ref) -> bytes:
+        return await self.blobs.fetch(ref)
+
+    async def render(self, work: WorkRequest, *, timeout: float = 24 * 3600.0,
+                     on_progress=None):
+        """Sends the work to the Master and waits for its answer (an `Outcome`)."""
+        watcher = asyncio.ensure_future(self._watch(work.work_id, on_progress)) \
+            if on_progress else None
+        try:
+            return await self.agent.request(self.jids["master"], work, ontology=RENDERING,
+                                            timeout=timeout)
+        finally:
+            if watcher:
+                watcher.cancel()
+
+    async def tasks(self, work_id: str):
+        """The work's Blackboard rows (first page), or () when the Blackboard does not answer."""
+        outcome = await self.agent.query(self.jids["blackboard"], BbQuery(id_work=work_id),
+                                         ontology=BLACKBOARD, timeout=5.0)
+        return outcome.content.rows if outcome.ok and isinstance(outcome.content, BbRows) else ()
+
+    async def _watch(self, work_id: str, on_progress) -> None:
+        started = time.monotonic()
+        while True:
+            await asyncio.sleep(1.0)
+            rows = await self.tasks(work_id)
+            if rows:
+                done = sum(1 for r in rows if r.state is TaskState.DONE)
+                on_progress(done, len(rows), time.monotonic() - started)
