@@ -94,6 +94,8 @@ class FuzzyEngine:
                                np.array([t.shape.centroid() for t in v.terms]))
                               for v in rule_set.outputs]
         self._rule_ids = [rule.id for rule in rule_set.rules]
+        self._label_table = {v.name: [(t.label, t.shape, t.shape.centroid()) for t in v.terms]
+                             for v in rule_set.outputs}
         self._simulation = _build_simulation(rule_set, output_resolution)
         self._lock = threading.Lock()
 
@@ -104,24 +106,35 @@ class FuzzyEngine:
     def evaluate(self, inputs: Mapping[str, object]) -> Evaluation:
         """Evaluate one task through scikit-fuzzy (cached rule order, reused simulation)."""
         values, clipped = self._checked(inputs, where="")
-        firing = self._compiled.firing(values[None, :])
-        activations = self._compiled.activations(firing)
+        firing = self._compiled.firing_one(values.tolist())
+        strongest = self._compiled.strongest_one(firing)
         with self._lock:
             simulation = self._simulation
-            for name, value in zip(self.rule_set.input_names, values):
-                simulation.input[name] = float(value)
+            for name, value in zip(self.rule_set.input_names, values.tolist()):
+                simulation.input[name] = value
             with warnings.catch_warnings():
                 # skfuzzy 0.5.0 calls np.maximum(a, b, out) positionally: deprecated in numpy 2.4
                 warnings.simplefilter("ignore", DeprecationWarning)
                 simulation.compute()
             computed = dict(simulation.output)
-        crisp = np.full((1, len(self.rule_set.outputs)), np.nan)
-        for j, (output, act) in enumerate(zip(self.rule_set.output_names, activations)):
-            if act.max() >= self.min_firing:
+        outputs, defaulted = [], []
+        for output, best in zip(self.rule_set.output_names, strongest):
+            if best >= self.min_firing:
                 if output not in computed:  # cannot happen for a validated set: say so loudly
                     raise RuntimeError(f"scikit-fuzzy gave no {output} although rules fired")
-                crisp[0, j] = float(computed[output])
-        return self._assemble([(values, clipped)], firing, crisp)[0]
+                outputs.append((output, float(computed[output])))
+            else:
+                outputs.append((output, self._defaults[output]))
+                defaulted.append(output)
+        order = sorted((i for i, f in enumerate(firing) if f >= self.min_firing),
+                       key=lambda i: (-firing[i], i))
+        return Evaluation(
+            rule_set=self.rule_set.name,
+            inputs=tuple(zip(self.rule_set.input_names, values.tolist())),
+            outputs=tuple(outputs),
+            labels=tuple((n, _best_label(self._label_table[n], x)) for n, x in outputs),
+            fired=tuple((self._rule_ids[i], firing[i]) for i in order),
+            clipped=clipped, defaulted=tuple(defaulted))
 
     def evaluate_many(self, rows: Sequence[Mapping[str, object]]) -> list[Evaluation]:
         """Evaluate many tasks at once (vectorised; same numbers as `evaluate`)."""
@@ -184,6 +197,13 @@ class FuzzyEngine:
                 clipped=clipped,
                 defaulted=tuple(n for j, n in enumerate(names) if defaulted[k, j])))
         return results
+
+
+def _best_label(table, value: float) -> str:
+    """The label with the highest degree at `value`; on a tie, the one whose centroid is nearer
+    (the same choice as mamdani.best_labels, for one value)."""
+    return max(table, key=lambda entry: (round(entry[1].membership(value), 12),
+                                         -abs(entry[2] - value)))[0]
 
 
 def _build_simulation(rule_set: RuleSet, output_resolution: int):

@@ -92,6 +92,20 @@ class CompiledRules:
                             mask[r, variable.labels.index(label)] = True
             self._masks.append(mask)
             self._has.append(has)
+        # the same, as plain lists for one task at a time
+        self._scalar_terms = []
+        for points in self._input_points:
+            terms = []
+            for a, b, c, d in points.tolist():
+                terms.append((a, d, 1.0 / (b - a) if b > a else 0.0,
+                              1.0 / (d - c) if d > c else 0.0, float(b <= a), float(d <= c)))
+            self._scalar_terms.append(terms)
+        self._clauses = [[(i, np.flatnonzero(self._masks[i][r]).tolist())
+                          for i in range(len(rule_set.inputs)) if self._has[i][r]]
+                         for r in range(len(rules))]
+        self._concluding = [[r for r, rule in enumerate(rules)
+                             if any(c.variable == v.name for c in rule.then)]
+                            for v in rule_set.outputs]
         self._outputs = []
         for variable in rule_set.outputs:
             concludes = np.zeros((len(rules), len(variable.terms)), dtype=bool)
@@ -113,6 +127,24 @@ class CompiledRules:
             clause = np.where(self._has[i][None, :], accepted.max(axis=2), 1.0)
             np.minimum(firing, clause, out=firing)
         return firing
+
+    def firing_one(self, values) -> list[float]:
+        """`firing` for one task in plain Python (numpy's per-call cost would dominate), with
+        the same floating-point operations, so both give identical degrees."""
+        degrees = []
+        for x, terms in zip(values, self._scalar_terms):
+            row = []
+            for a, d, rise_k, fall_k, rise_1, fall_1 in terms:
+                rising = (x - a) * rise_k + rise_1
+                falling = (d - x) * fall_k + fall_1
+                row.append(min(max(min(rising, falling), 0.0), 1.0))
+            degrees.append(row)
+        return [min([max([degrees[i][t] for t in labels]) for i, labels in clauses], default=1.0)
+                for clauses in self._clauses]
+
+    def strongest_one(self, firing: list[float]) -> list[float]:
+        """Per output, the strongest activation of any of its terms, for one task."""
+        return [max((firing[r] for r in rules), default=0.0) for rules in self._concluding]
 
     def activations(self, firing: np.ndarray) -> list[np.ndarray]:
         """Per output, the activation of each term (N, T); -1 marks terms no rule concludes."""
