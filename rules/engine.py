@@ -83,6 +83,10 @@ class FuzzyEngine:
                  output_resolution: int = DEFAULT_OUTPUT_RESOLUTION):
         if not 0.0 < min_firing < 1.0:
             raise ValueError(f"min_firing must be in (0, 1), got {min_firing!r}")
+        if isinstance(output_resolution, bool) or not isinstance(output_resolution, int) \
+                or output_resolution < 2:
+            raise ValueError(f"output_resolution must be an integer >= 2, "
+                             f"got {output_resolution!r}")
         validate(rule_set)  # cheap (milliseconds), and a RuleSet may come from parse_rule_set
         self.rule_set = rule_set
         self.min_firing = min_firing
