@@ -33,3 +33,20 @@ def test_render_local__missing_scene_file__exit_1_with_the_file_named(tmp_path, 
     args = _parser().parse_args(["render", "--local", str(tmp_path / "x.xml"), "-o", str(tmp_path / "o.png")])
     assert args.run(args) == 1
     assert "x.xml: no such scene file" in capsys.readouterr().err
+
+
+def test_render_local__scalar_variant_by_env__timed_map_and_image(tmp_path):
+    # a fresh process: the variant is chosen once per process (MAGARRO_VARIANT=scalar_rgb)
+    import os
+    import subprocess
+    import sys
+
+    code = ("import argparse, sys; from magarro.render import commands; p = argparse.ArgumentParser(); "
+            "commands.register(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); sys.exit(a.run(a))")
+    out = tmp_path / "s.png"
+    env = dict(os.environ, MAGARRO_VARIANT="scalar_rgb", MAGARRO_CACHE_DIR=str(tmp_path))
+    done = subprocess.run([sys.executable, "-c", code, "render", "--local", "cornell", "-o", str(out), "--width", "8",
+                           "--height", "8", "--spp", "2", "--tasks", "2", "--no-reference"],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.with_suffix(".json").read_text())["variant"] == "scalar_rgb"
