@@ -1,6 +1,6 @@
 """Real runs through the agents: one RenderFarm per agent count, many works, and their traces.
 
-`run_sweep` starts `RenderFarm(agents=n)` (embedded XMPP server, AMS, DF, Repository,
+`run_sweep` starts `RenderFarm(agents=n)` and a `RenderClient` of it (embedded XMPP server, AMS, DF, Repository,
 Blackboard, Analyst, Master in this process; n render agent processes with cores/n drjit threads
 each), renders one warm-up work (kernels compile, the agents benchmark themselves), then each
 configuration `repeats` times, interleaved, each with a fresh work id (nothing reused). Per run
@@ -122,10 +122,10 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
     out: list[dict] = []
     cold: list[dict] = []
     started = time.perf_counter()
-    async with RenderFarm(agents=agents, runs_root=runs_root) as farm:
+    async with RenderFarm(agents=agents, runs_root=runs_root) as farm, farm.client() as client:
         startup = time.perf_counter() - started
         log(f"  farm with {agents} agent processes up in {startup:.1f}s (run folder {farm.info.run_dir})")
-        blob = await farm.store(pack_scene(scene, width=width, height=height,
+        blob = await client.store(pack_scene(scene, width=width, height=height,
                                            baseline=Baseline(spp=spp, max_depth=max_depth)))
         offset = 0
         # warm-up: one pass over the configurations, timed but not counted (each new crop
@@ -136,13 +136,13 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
                                level=config.level, tasks=tasks, optimisation=Level(config.opt), spp=spp,
                                max_depth=max_depth)
             t0 = time.perf_counter()
-            outcome = await farm.render(work, timeout=900)
+            outcome = await client.render(work, timeout=900)
             seconds = time.perf_counter() - t0
             if not outcome.ok or not isinstance(outcome.content, WorkResult):
                 raise RuntimeError(f"work {work.work_id} ({config.key}, {agents} agents) failed: "
                                    f"{outcome.kind} {getattr(outcome.content, 'reason', outcome.reason)}")
             result = outcome.content
-            report = json.loads(await farm.fetch(result.report))
+            report = json.loads(await client.fetch(result.report))
             await asyncio.sleep(0.3)        # let the last trace records land
             records, offset = _read_trace(farm.info.trace_path, offset)
             if repeat is None:
@@ -153,7 +153,7 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
             if reference is not None:
                 with tempfile.TemporaryDirectory() as tmp:
                     path = Path(tmp) / "image.exr"
-                    path.write_bytes(await farm.fetch(result.image_exr))
+                    path.write_bytes(await client.fetch(result.image_exr))
                     image = read_exr(path)
                 error = (await asyncio.to_thread(error_report, reference, image)).as_dict()
             row = {"agents": agents, "config": config.key, "level": config.level, "opt": config.opt,

@@ -29,7 +29,7 @@ sys.path.insert(0, str(HERE))
 from farm_runs import Config, run_sweep  # noqa: E402
 from plain_curve import error_at_time, measure_curve, time_at_error  # noqa: E402
 from scaling_sim import Overheads, SimAgent, SimTask, simulate  # noqa: E402
-from tile_costs import equal_strips, equal_tiles, measure_cost_map, measure_tiles  # noqa: E402
+from tile_costs import CostMap, equal_strips, equal_tiles, measure_cost_map, measure_tiles  # noqa: E402
 
 OPTS = ("VS", "S", "N", "B", "VB")
 
@@ -140,7 +140,7 @@ def main() -> int:
     parser.add_argument("--reference-spp", type=int, default=4096)
     parser.add_argument("--repeats", type=int, default=2, help="real runs per cell (median)")
     parser.add_argument("--plain-repeats", type=int, default=3)
-    parser.add_argument("--long-spp", type=int, default=1024,
+    parser.add_argument("--long-spp", type=int, default=2048,
                         help="samples of the long run for the overhead breakdown (0: skip it)")
     parser.add_argument("--out", type=Path, default=HERE / "results" / "paper_tables.json")
     parser.add_argument("--plots", type=Path, default=ROOT / "docs")
@@ -188,8 +188,8 @@ def main() -> int:
     long_rows = []
     if args.long_spp:
         log(f"long run for the overhead breakdown: 2 agents, L3-N, {args.long_spp} spp, no warm-up work")
-        long_rows = run_sweep((2,), [Config(level=3, opt="N")], spp=args.long_spp, repeats=1, reference=None,
-                              warmup=False, **common)
+        long_rows = run_sweep((2,), [Config(level=3, opt="N")], spp=args.long_spp, repeats=1,
+                              reference=reference, warmup=False, **common)
 
     # 3. measured per-tile costs on one thread (one render agent's share) and the cost model
     dr.set_thread_count(1)
@@ -199,13 +199,21 @@ def main() -> int:
     parts = {lv: partition(imap, level=lv, tasks=args.tasks) for lv in (1, 2, 3)}
     direct = {lv: measure_tiles(scene, [t.rect for t in p.tasks], spp=args.spp, max_depth=args.max_depth)
               for lv, p in parts.items()}
-    model_check = []
-    for lv, p in parts.items():
-        for task, measured in zip(p.tasks, direct[lv]):
-            model_check.append(costmap.seconds(task.rect) / measured)
+    pairs = [(costmap.seconds(task.rect), measured) for lv, p in parts.items()
+             for task, measured in zip(p.tasks, direct[lv])]
+    raw_check = [m / d for m, d in pairs]
+    # one calibration factor on the variable part, fit on the directly measured tiles (small
+    # blocks cost more per sample than big tiles: less work per vectorised call)
+    scale = median([(d - costmap.fixed) / (m - costmap.fixed) for m, d in pairs if m > costmap.fixed])
+    costmap = CostMap(density=costmap.density * scale, fixed=costmap.fixed, margin=costmap.margin,
+                      block=costmap.block)
+    model_check = [costmap.seconds(task.rect) / measured for lv, p in parts.items()
+                   for task, measured in zip(p.tasks, direct[lv])]
     log(f"cost map ({costmap.block}px blocks, 1 thread) in {time.perf_counter() - t0:.1f}s: fixed "
-        f"{1000 * costmap.fixed:.1f} ms/call, whole image {costmap.total():.2f}s; model/measured per tile: "
-        f"median {median(model_check):.2f}, range {min(model_check):.2f}-{max(model_check):.2f}")
+        f"{1000 * costmap.fixed:.1f} ms/call, whole image {costmap.total():.2f}s; model/measured per tile "
+        f"before calibration: median {median(raw_check):.2f}; calibrated by x{scale:.3f}: median "
+        f"{median(model_check):.2f}, range {min(model_check):.2f}-{max(model_check):.2f} "
+        f"({len(model_check)} tiles)")
     task_sets = {f"level {lv}, {len(p.tasks)} tasks": [SimTask(id=str(t.id), cost=c, estimate=t.complexity)
                                                       for t, c in zip(p.tasks, direct[lv])]
                  for lv, p in parts.items()}
@@ -237,7 +245,8 @@ def main() -> int:
         "plain_curve": [p.as_dict() for p in curve], "plain_baseline_seconds": plain.seconds,
         "cells": table, "runs": rows, "long_runs": long_rows,
         "overheads_model": {"dispatch_s": overheads.dispatch_s, "report_s": overheads.report_s},
-        "cost_model_ratio": {"median": median(model_check), "min": min(model_check), "max": max(model_check)},
+        "cost_model_ratio": {"median": median(model_check), "min": min(model_check), "max": max(model_check),
+                             "uncalibrated_median": median(raw_check), "calibration": scale},
         "scheduling": sched, "scaling": scaling, "validation": validation,
         "seconds": time.perf_counter() - started,
     }

@@ -75,6 +75,35 @@ def equal_time_rows(table: dict, curve, error_at_time, time_at_error) -> list[di
     return rows
 
 
+def power_fit(curve: list[dict], metric: str = "relmse") -> tuple[float, float]:
+    """(c, k) of error = c * seconds^k, least squares in log-log over the plain curve."""
+    import math
+
+    xs = [math.log(p["seconds"]) for p in curve]
+    ys = [math.log(p[metric]) for p in curve]
+    mx, my = statistics.fmean(xs), statistics.fmean(ys)
+    k = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+    return math.exp(my - k * mx), k
+
+
+def long_run_comparison(results: dict) -> list[dict]:
+    """The long runs against plain Mitsuba's curve extrapolated by its power law (labelled so)."""
+    out = []
+    for row in results.get("long_runs", []):
+        if not row.get("error"):
+            continue
+        entry = {"agents": row["agents"], "config": row["config"], "seconds": row["master_seconds"],
+                 "rendering": row["phases"].get("rendering"), "relmse": row["error"]["relmse"],
+                 "flip": row["error"]["flip"]}
+        for metric in ("relmse", "flip"):
+            c, k = power_fit(results["plain_curve"], metric)
+            entry[f"plain_{metric}_at_seconds_extrapolated"] = c * entry["seconds"] ** k
+            entry[f"plain_seconds_to_{metric}_extrapolated"] = (entry[metric] / c) ** (1 / k)
+            entry[f"fit_{metric}"] = {"c": c, "k": k}
+        out.append(entry)
+    return out
+
+
 def overhead_breakdown(row: dict) -> dict:
     """Shares of the Master's wall time (work request to result) of one real run."""
     wall = row["master_seconds"]
@@ -136,6 +165,12 @@ def print_all(results: dict, log) -> None:
                 f"range {min(e):+.1%} .. {max(e):+.1%} over {len(e)} runs")
     if errs:
         log(f"cost model / measured tile time: median {results['cost_model_ratio']['median']:.2f}")
+    for e in results.get("long_comparison", []):
+        log(f"Long run {e['agents']} agents {e['config']}: {e['seconds']:.1f}s, relMSE {e['relmse']:.5f} "
+            f"FLIP {e['flip']:.4f}; plain Mitsuba EXTRAPOLATED (power law relMSE ~ t^"
+            f"{e['fit_relmse']['k']:.2f}): relMSE {e['plain_relmse_at_seconds_extrapolated']:.5f} at the same "
+            f"time, {e['plain_seconds_to_relmse_extrapolated']:.1f}s to the same relMSE; FLIP "
+            f"{e['plain_flip_at_seconds_extrapolated']:.4f} at the same time")
     for o in results["overhead"]:
         log(f"Overhead breakdown, {o['agents']} agents {o['config']}, wall {o['wall']:.1f}s "
             f"(farm start-up {o['farm_startup_s']:.1f}s not included): "
@@ -166,8 +201,10 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
                             markersize=6)
                     ax.annotate(c["config"], (c["seconds"], c[metric]), fontsize=6, xytext=(3, -8),
                                 textcoords="offset points")
-        ax.plot([], [], "s", color="C1", label="MAgarRO, 1 agent (real)")
-        ax.plot([], [], "^", color="C1", label="MAgarRO, 2 agents (real)")
+        ax.plot([], [], "s", color="grey", label="MAgarRO, 1 agent (real)")
+        ax.plot([], [], "^", color="grey", label="MAgarRO, 2 agents (real)")
+        ax.plot([], [], "o", color="C0", label="--opt N, levels 1-3 (Table 1)")
+        ax.plot([], [], "o", color="C1", label="level 3, --opt VS..VB (Table 2)")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("time (s), shared 2-core machine")
@@ -205,3 +242,28 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
     plt.close(fig)
     written.append(path)
     return written
+
+
+def main() -> int:
+    """Print the tables and redraw the plots of a results file: report_tables.py RESULTS.json [PLOTS]"""
+    import json
+    import sys
+
+    from plain_curve import CurvePoint, error_at_time, time_at_error
+
+    path = Path(sys.argv[1])
+    results = json.loads(path.read_text())
+    curve = [CurvePoint(**{**p, "seconds_all": tuple(p["seconds_all"])}) for p in results["plain_curve"]]
+    results["equal_time"] = equal_time_rows(results["cells"], curve, error_at_time, time_at_error)
+    results["overhead"] = [overhead_breakdown(r) for r in (results["long_runs"] or results["runs"][-1:])]
+    results["long_comparison"] = long_run_comparison(results)
+    path.write_text(json.dumps(results, indent=1, default=float))
+    print_all(results, print)
+    folder = Path(sys.argv[2]) if len(sys.argv) > 2 else Path(__file__).resolve().parent.parent / "docs"
+    for path in plot_all(results, folder):
+        print("wrote", path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
