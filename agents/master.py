@@ -47,7 +47,7 @@ from magarro.ontology.rendering import (
     RenderTask, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
 from magarro.platform.agent import FipaAgent
-from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, refuse
+from magarro.platform.interaction import Incoming, Outcome as ConversationOutcome, Reply, agree, failure, inform, refuse
 
 log = logging.getLogger("magarro.master")
 
@@ -233,9 +233,10 @@ class MasterAgent(FipaAgent):
         run.announced.update(agents)
         pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
         shares = {a: tuple(t.task_id for t in pending[i::len(agents)]) for i, a in enumerate(agents)}
-        outcomes = await asyncio.gather(*(
-            self.request(agent, self._announcement(run, shares[agent]), ontology=RENDERING,
-                         timeout=ANNOUNCE_TIMEOUT_S) for agent in agents))
+        outcomes = await self._announced(run, {
+            agent: self.request(agent, self._announcement(run, shares[agent]),
+                                ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S)
+            for agent in agents})
         for agent, outcome in zip(agents, outcomes):
             if outcome.ok and isinstance(outcome.content, ProfileReport):
                 run.agents.add(agent)
@@ -248,6 +249,23 @@ class MasterAgent(FipaAgent):
         if not run.agents:
             raise WorkError("no render agent could load the scene: " + "; ".join(
                 f"{a}: {o.kind} {o.reason}" for a, o in zip(agents, outcomes))[:3000])
+
+    async def _announced(self, run: _Run, requests: dict) -> list:
+        """The announcements' outcomes, in order; an agent that leaves the DF meanwhile (its
+        process died while profiling) is not waited for."""
+        tasks = {agent: asyncio.ensure_future(r) for agent, r in requests.items()}
+        pending = set(tasks.values())
+        while pending:
+            _, pending = await asyncio.wait(pending, timeout=LIVENESS_PERIOD_S)
+            if pending:
+                present = set(await self._render_agents())
+                for agent, task in tasks.items():
+                    if task in pending and present and agent not in present:
+                        task.cancel()
+                        pending.discard(task)
+        return [t.result() if not t.cancelled() else
+                ConversationOutcome(kind="cancelled", reason="left the platform while profiling")
+                for t in tasks.values()]
 
     def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
         a = run.analysis
