@@ -44,6 +44,9 @@ def register(subparsers) -> None:
     parser.add_argument("--timeout", type=float, default=24 * 3600.0, help="seconds to wait")
     parser.add_argument("--live", action="store_true",
                         help="serve the live ACL trace viewer on a loopback port while it runs")
+    parser.add_argument("--baseline-run", action="store_true",
+                        help="also render the unoptimised image in this process (plain Mitsuba, "
+                             "the scene's settings) and report time saved and error paid")
     parser.set_defaults(run=run)
     register_serve(subparsers)
 
@@ -137,7 +140,8 @@ async def _render(args) -> int:
         report = json.loads(await client.fetch(result.report))
     wall = time.perf_counter() - started
     report["wall_seconds"] = wall
-    report["error"] = await asyncio.to_thread(_error_against_reference, args, out, scene)
+    report["error"], report["unoptimised"] = await asyncio.to_thread(
+        _error_against_reference, args, out, scene)
     _copy_trace(trace_path, out)
     report["trace"] = str(out.with_suffix(".trace.jsonl"))
     out.with_suffix(".json").write_text(json.dumps(report, indent=2))
@@ -158,10 +162,12 @@ def _scene_and_baseline(args, builtins, Baseline):
     return args.scene, None
 
 
-def _error_against_reference(args, out: Path, scene) -> dict | None:
-    """relMSE, RMSE and FLIP of the image against --reference, or a cached reference render."""
+def _error_against_reference(args, out: Path, scene) -> tuple[dict | None, dict | None]:
+    """relMSE, RMSE and FLIP of the image against --reference, or a cached reference render;
+    with --baseline-run also the unoptimised render's (plain Mitsuba, one process, the
+    scene's own settings) time and error against the same reference."""
     if args.no_reference:
-        return None
+        return None, None
     import numpy as np
 
     from magarro.render.image_io import read_exr
@@ -170,6 +176,7 @@ def _error_against_reference(args, out: Path, scene) -> dict | None:
     from magarro.render.scene import load_scene
 
     image = read_exr(out.with_suffix(".exr"))
+    loaded = None
     if args.reference:
         reference = read_exr(args.reference) if args.reference.suffix.lower() == ".exr" \
             else np.load(args.reference, allow_pickle=False)
@@ -186,8 +193,23 @@ def _error_against_reference(args, out: Path, scene) -> dict | None:
         note = f"{path} ({spp} spp, {'cached' if cached else f'rendered in {time.perf_counter() - t0:.1f}s'})"
     if reference.shape[:2] != image.shape[:2]:
         return {"reference": note, "problem": f"reference is {reference.shape[1]}x"
-                f"{reference.shape[0]}, the image {image.shape[1]}x{image.shape[0]}"}
-    return {"reference": note, **error_report(reference, image).as_dict()}
+                f"{reference.shape[0]}, the image {image.shape[1]}x{image.shape[0]}"}, None
+    error = {"reference": note, **error_report(reference, image).as_dict()}
+    if not args.baseline_run:
+        return error, None
+    if loaded is None:
+        from magarro.scenes import Baseline
+        loaded = load_scene(scene, width=args.width, height=args.height, variant=args.variant)
+        if args.spp or args.max_depth:
+            loaded.baseline = Baseline(spp=args.spp or loaded.baseline.spp,
+                                       max_depth=args.max_depth or loaded.baseline.max_depth)
+    b = loaded.baseline
+    loaded.render(spp=1, max_depth=b.max_depth, seed=1)   # compile first: time the render only
+    t0 = time.perf_counter()
+    plain = loaded.render(spp=b.spp, max_depth=b.max_depth, seed=2)
+    seconds = time.perf_counter() - t0
+    return error, {"seconds": seconds, "spp": b.spp, "max_depth": b.max_depth,
+                   **error_report(reference, plain).as_dict()}
 
 
 def _copy_trace(trace_path: Path, out: Path) -> None:
@@ -218,6 +240,15 @@ def summary_text(report: dict) -> str:
                      f"FLIP {error.get('flip', float('nan')):.4g}  against {error['reference']}")
     elif error:
         lines.append(f"error: not measured: {error.get('problem')}")
+    plain = report.get("unoptimised")
+    if plain and error and "relmse" in error:
+        render_s = report["phases_seconds"].get("rendering", 0.0)
+        lines.append(f"unoptimised (plain Mitsuba, one process, {plain['spp']} spp, depth "
+                     f"{plain['max_depth']}): {plain['seconds']:.2f}s, relMSE "
+                     f"{plain['relmse']:.4g}, FLIP {plain['flip']:.4g}; this render's rendering "
+                     f"phase {render_s:.2f}s ({render_s / plain['seconds']:.2f}x), wall "
+                     f"{report.get('wall_seconds', 0):.2f}s, error x"
+                     f"{error['relmse'] / max(plain['relmse'], 1e-12):.2f}")
     lines.append("task  agent                    C      Nd     S      Rl  Ls  Ibs  depth  spp  "
                  "band  T_est    T_real")
     for t in report["per_task"]:

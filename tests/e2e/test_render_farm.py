@@ -174,8 +174,13 @@ def test_render__opt_vs__matches_single_process_mitsuba_within_noise(tmp_path):
     out = tmp_path / "vs.png"
     run = magarro("render", "cornell", "-o", str(out), "--agents", "2", "--width", "48",
                   "--height", "48", "--spp", "16", "--max-depth", "8", "--tasks", "6",
-                  "--opt", "VS", "--reference", str(tmp_path / "ref.npy"), cwd=tmp_path)
+                  "--opt", "VS", "--reference", str(tmp_path / "ref.npy"), "--baseline-run",
+                  cwd=tmp_path)
     assert run.returncode == 0, run.stdout + run.stderr
     report = json.loads(out.with_suffix(".json").read_text())
     assert all(t["spp"] == 16 and t["max_depth"] == 8 for t in report["per_task"])
     assert report["error"]["relmse"] <= 1.1 * plain[1], (report["error"], plain)
+    unoptimised = report["unoptimised"]   # the same comparison, made by the command itself
+    assert unoptimised["seconds"] > 0 and unoptimised["spp"] == 16
+    assert report["error"]["relmse"] <= 1.1 * unoptimised["relmse"] or \
+        report["error"]["relmse"] <= 1.1 * plain[2]
