@@ -27,7 +27,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
 from farm_runs import Config, run_sweep  # noqa: E402
-from plain_curve import error_at_time, measure_curve, time_at_error  # noqa: E402
+from plain_curve import curve_of, error_at_time, measure_samples, time_at_error  # noqa: E402
 from scaling_sim import Overheads, SimAgent, SimTask, simulate  # noqa: E402
 from tile_costs import CostMap, equal_strips, equal_tiles, measure_cost_map, measure_tiles  # noqa: E402
 
@@ -43,7 +43,17 @@ def median(values):
     return statistics.median(values) if values else None
 
 
-def cells(rows: list[dict]) -> dict:
+def rendered_area(row: dict, width: int, height: int) -> float:
+    """Pixels rendered (tiles grown by their bands, clipped) over the image's pixels."""
+    total = 0
+    for t in row["per_task"]:
+        x, y, w, h = t["rect"]
+        b = t["band"]
+        total += (min(width, x + w + b) - max(0, x - b)) * (min(height, y + h + b) - max(0, y - b))
+    return total / (width * height)
+
+
+def cells(rows: list[dict], width: int, height: int) -> dict:
     """Median time, phases and error per (agents, config) over the repeats."""
     out: dict = {}
     for row in rows:
@@ -59,6 +69,9 @@ def cells(rows: list[dict]) -> dict:
                        for p in ("analysis", "profiling", "rendering", "composition")},
             "relmse": median(r["error"]["relmse"] for r in group if r["error"]),
             "flip": median(r["error"]["flip"] for r in group if r["error"]),
+            "rendered_area": median(rendered_area(r, width, height) for r in group),
+            "spp_mean": median(sum(t["spp"] * t["rect"][2] * t["rect"][3] for t in r["per_task"]) /
+                               (width * height) for r in group),
             "cold_seconds": median(r.get("cold_seconds") for r in group),
             "sum_t_real": median(sum(t["t_real"] for t in r["per_task"]) for r in group),
         }
@@ -134,20 +147,25 @@ def main() -> int:
     parser.add_argument("--scene", default="hetero")
     parser.add_argument("--width", type=int, default=160)
     parser.add_argument("--height", type=int, default=120)
-    parser.add_argument("--spp", type=int, default=64, help="the unoptimised baseline's samples")
+    parser.add_argument("--spp", type=int, default=256, help="the unoptimised baseline's samples")
     parser.add_argument("--max-depth", type=int, default=8)
     parser.add_argument("--tasks", type=int, default=16)
     parser.add_argument("--reference-spp", type=int, default=4096)
     parser.add_argument("--repeats", type=int, default=2, help="real runs per cell (median)")
-    parser.add_argument("--plain-repeats", type=int, default=3)
-    parser.add_argument("--long-spp", type=int, default=2048,
+    parser.add_argument("--plain-repeats", type=int, default=2,
+                        help="plain renders per sample count, before and after the real runs each")
+    parser.add_argument("--long-spp", type=int, default=3072,
                         help="samples of the long run for the overhead breakdown (0: skip it)")
+    parser.add_argument("--long-width", type=int, default=320)
+    parser.add_argument("--long-height", type=int, default=240)
+    parser.add_argument("--sim-spp", type=int, default=1024,
+                        help="samples the simulated schedules assume (measured costs scaled: t = a + b spp)")
     parser.add_argument("--out", type=Path, default=HERE / "results" / "paper_tables.json")
     parser.add_argument("--plots", type=Path, default=ROOT / "docs")
     args = parser.parse_args()
     if args.quick:
         args.width, args.height, args.spp, args.reference_spp = 64, 48, 16, 128
-        args.repeats, args.plain_repeats, args.long_spp, args.tasks = 1, 1, 0, 8
+        args.repeats, args.plain_repeats, args.long_spp, args.tasks, args.sim_spp = 1, 1, 0, 8, 64
     started = time.perf_counter()
     stamp = time.strftime("%Y-%m-%d %H:%M:%S %Z")
 
@@ -169,12 +187,10 @@ def main() -> int:
 
     # 1. plain Mitsuba: the reference curve and the unoptimised single-process time
     spps = sorted({max(1, args.spp // 16), args.spp // 8, args.spp // 4, args.spp // 2, args.spp,
-                   2 * args.spp, 4 * args.spp, 8 * args.spp} - {0})
-    log(f"plain Mitsuba, full image, {dr.thread_count()} threads, spp {spps}")
-    curve = measure_curve(scene, reference, spps=spps, max_depth=args.max_depth, repeats=args.plain_repeats)
-    for p in curve:
-        log(f"  {p.spp:5d} spp: {p.seconds:.3f}s  relMSE {p.relmse:.4g}  FLIP {p.flip:.4g}")
-    plain = next(p for p in curve if p.spp == args.spp)
+                   2 * args.spp, 4 * args.spp} - {0})
+    log(f"plain Mitsuba, full image, {dr.thread_count()} threads, spp {spps} (first pass)")
+    scene.render(spp=1, max_depth=args.max_depth, seed=1)          # compile the full-image kernel
+    samples = measure_samples(scene, reference, spps=spps, max_depth=args.max_depth, repeats=args.plain_repeats)
 
     # 2. real runs through the agents
     configs = [Config(level=lv, opt="N") for lv in (1, 2, 3)] + \
@@ -184,12 +200,23 @@ def main() -> int:
                   tasks=args.tasks, runs_root=runs_root, log=log)
     log(f"real runs: agents 1, 2 x {[c.key for c in configs]} x {args.repeats} repeats")
     rows = run_sweep((1, 2), configs, spp=args.spp, repeats=args.repeats, reference=reference, **common)
-    table = cells(rows)
+    log(f"plain Mitsuba, second pass (after the real runs)")
+    samples += measure_samples(scene, reference, spps=spps, max_depth=args.max_depth,
+                               repeats=args.plain_repeats, seed0=77)
+    curve = curve_of(samples)
+    for p in curve:
+        log(f"  {p.spp:5d} spp: {p.seconds:.3f}s (all: {', '.join(f'{t:.2f}' for t in p.seconds_all)})  "
+            f"relMSE {p.relmse:.4g}  FLIP {p.flip:.4g}")
+    plain = next(p for p in curve if p.spp == args.spp)
+    table = cells(rows, scene.width, scene.height)
     long_rows = []
     if args.long_spp:
-        log(f"long run for the overhead breakdown: 2 agents, L3-N, {args.long_spp} spp, no warm-up work")
+        log(f"long run for the overhead breakdown: 2 agents, L3-N, {args.long_width}x{args.long_height}, "
+            f"{args.long_spp} spp, no warm-up work")
+        same = (args.long_width, args.long_height) == (scene.width, scene.height)
         long_rows = run_sweep((2,), [Config(level=3, opt="N")], spp=args.long_spp, repeats=1,
-                              reference=reference, warmup=False, **common)
+                              reference=reference if same else None, warmup=False,
+                              **{**common, "width": args.long_width, "height": args.long_height})
 
     # 3. measured per-tile costs on one thread (one render agent's share) and the cost model
     dr.set_thread_count(1)
@@ -226,12 +253,26 @@ def main() -> int:
         if count != len(parts[3].tasks):
             task_sets[f"level 3, {count} tasks (cost model)"] = tasks
 
-    overheads = overheads_of(rows)
+    overheads = overheads_of(rows + long_rows)
+    validation = [{"agents": r["agents"], "config": r["config"], "repeat": r["repeat"], "spp": sp,
+                   "real_rendering": r["phases"]["rendering"],
+                   "predicted": predict_rendering(r, overheads)}
+                  for r, sp in [(r, args.spp) for r in rows] + [(r, args.long_spp) for r in long_rows]]
+    # the simulated schedules assume --sim-spp samples: measured costs scaled as t = a + b spp
+    k = args.sim_spp / args.spp
+    costmap = CostMap(density=costmap.density * k, fixed=costmap.fixed, margin=costmap.margin,
+                      block=costmap.block)
+    at_sim_spp = lambda tasks: [SimTask(id=t.id, cost=costmap.fixed + (t.cost - costmap.fixed) * k,  # noqa: E731
+                                   estimate=t.estimate) for t in tasks]
+    task_sets = {key: (tasks if "cost model" in key else at_sim_spp(tasks)) for key, tasks in task_sets.items()}
+    by_count = {n: [SimTask(id=t.id, cost=costmap.fixed + (t.cost - costmap.fixed) * k, estimate=t.estimate)
+                    for t in tasks] for n, tasks in by_count.items()}
+    for key in list(task_sets):
+        if "cost model" in key:
+            n = int(key.split(", ")[1].split()[0])
+            task_sets[key] = by_count[n]
     sched = scheduling_table(costmap, task_sets, (2, 4, 8), overheads, scene.width, scene.height)
     scaling = scaling_rows(by_count, overheads)
-    validation = [{"agents": r["agents"], "config": r["config"], "repeat": r["repeat"],
-                   "real_rendering": r["phases"]["rendering"],
-                   "predicted": predict_rendering(r, overheads)} for r in rows]
     for v in validation:
         v["error"] = v["predicted"] / v["real_rendering"] - 1
 
@@ -242,7 +283,7 @@ def main() -> int:
         "scene": {"name": args.scene, "width": scene.width, "height": scene.height, "spp": args.spp,
                   "max_depth": args.max_depth, "tasks": args.tasks, "variant": scene.variant,
                   "reference_spp": args.reference_spp},
-        "plain_curve": [p.as_dict() for p in curve], "plain_baseline_seconds": plain.seconds,
+        "plain_curve": [p.as_dict() for p in curve], "plain_samples": samples, "sim_spp": args.sim_spp, "plain_baseline_seconds": plain.seconds,
         "cells": table, "runs": rows, "long_runs": long_rows,
         "overheads_model": {"dispatch_s": overheads.dispatch_s, "report_s": overheads.report_s},
         "cost_model_ratio": {"median": median(model_check), "min": min(model_check), "max": max(model_check),

@@ -1,8 +1,9 @@
 """Plain Mitsuba as the reference curve: the whole image at uniform sample counts, error vs time.
 
-`measure_curve` renders the full image in this process (all drjit threads, the scene's baseline
-depth) at each sample count, `repeats` times with different seeds, and keeps the median time and
-the median error against the reference. `error_at_time` and `time_at_error` interpolate the curve
+`measure_samples` renders the full image in this process (all drjit threads, the scene's baseline
+depth) at each sample count, `repeats` times with different seeds, interleaved; `curve_of` keeps
+the median time and the median error per count (paper_tables measures once before and once after
+the real runs and merges both). `error_at_time` and `time_at_error` interpolate the curve
 in log-log space (pure; extrapolation is refused: None outside the measured range).
 """
 
@@ -27,21 +28,36 @@ class CurvePoint:
 
 
 def measure_curve(scene, reference, *, spps, max_depth: int, repeats: int = 3) -> list[CurvePoint]:
+    """Each repeat renders every sample count once (interleaved, so load drift on the shared
+    machine hits every count alike); error per render against `reference`."""
+    scene.render(spp=1, max_depth=max_depth, seed=1)          # compile the full-image kernel
+    samples = measure_samples(scene, reference, spps=spps, max_depth=max_depth, repeats=repeats)
+    return curve_of(samples)
+
+
+def measure_samples(scene, reference, *, spps, max_depth: int, repeats: int, seed0: int = 0) -> list[dict]:
     from magarro.render.metrics import error_report
 
-    scene.render(spp=1, max_depth=max_depth, seed=1)          # compile the full-image kernel
-    points = []
-    for spp in spps:
-        times, rel, flp = [], [], []
-        for r in range(repeats):
+    out = []
+    for r in range(repeats):
+        for spp in spps:
             t0 = time.perf_counter()
-            image = scene.render(spp=spp, max_depth=max_depth, seed=1000 * spp + r)
-            times.append(time.perf_counter() - t0)
+            image = scene.render(spp=spp, max_depth=max_depth, seed=seed0 + 1000 * spp + r)
+            seconds = time.perf_counter() - t0
             err = error_report(reference, image)
-            rel.append(err.relmse)
-            flp.append(err.flip)
-        points.append(CurvePoint(spp=spp, seconds=statistics.median(times), relmse=statistics.median(rel),
-                                 flip=statistics.median(flp), seconds_all=tuple(times)))
+            out.append({"spp": spp, "seconds": seconds, "relmse": err.relmse, "flip": err.flip})
+    return out
+
+
+def curve_of(samples: list[dict]) -> list[CurvePoint]:
+    """Median time and error per sample count."""
+    points = []
+    for spp in sorted({s["spp"] for s in samples}):
+        mine = [s for s in samples if s["spp"] == spp]
+        points.append(CurvePoint(spp=spp, seconds=statistics.median(s["seconds"] for s in mine),
+                                 relmse=statistics.median(s["relmse"] for s in mine),
+                                 flip=statistics.median(s["flip"] for s in mine),
+                                 seconds_all=tuple(s["seconds"] for s in mine)))
     return points
 
 

@@ -132,6 +132,10 @@ def print_all(results: dict, log) -> None:
     log(f"== {s['name']} {s['width']}x{s['height']}, baseline {s['spp']} spp depth {s['max_depth']}, "
         f"{s['tasks']} tasks; {results['machine']}; load {results['load_average']}")
     log("Table 1: agents x partitioning level at --opt N (time: Master's wall, median)")
+    for key, c in sorted(results["cells"].items()):
+        if c.get("rendered_area") is not None:
+            log(f"  {key}: mean spp {c['spp_mean']:.0f} of {s['spp']}, pixels rendered (bands included) "
+                f"{c['rendered_area']:.2f}x the image, cold first run {_fmt(c.get('cold_seconds'), '.2f')}s")
     for line in paper_table(results, ["L1-N", "L2-N", "L3-N"], "level"):
         log(line)
     log("Table 2: agents x optimisation level at partitioning level 3")
@@ -143,12 +147,13 @@ def print_all(results: dict, log) -> None:
         log(f"{r['agents']:>6} {r['opt']:<3} {r['seconds']:6.2f}  {r['relmse']:.4f}  | "
             f"{_fmt(r['plain_relmse_at_seconds'], '.4f'):>25} | {_fmt(r['plain_seconds_to_relmse'], '.2f'):>22} | "
             f"{r['flip']:.4f} {_fmt(r['plain_flip_at_seconds'], '.4f')}")
-    log("Scheduling (simulated schedule of measured one-thread tile costs at the baseline settings)")
+    log(f"Scheduling (SIMULATED schedule of measured one-thread tile costs at the baseline settings, scaled to "
+        f"{results.get('sim_spp')} spp as t = a + b spp; per-task message overheads from the traces)")
     log(f"{'agents':>6} {'scheme':<46} {'tasks':>5} {'makespan s':>10} {'ideal s':>8} {'ratio':>6}")
     for r in results["scheduling"]:
         log(f"{r['agents']:>6} {r['scheme']:<46} {r['tasks']:>5} {r['makespan']:>10.3f} {r['ideal']:>8.3f} "
             f"{r['ratio']:>6.3f}")
-    log("Scaling (simulated rendering phase, level 3, cost model; per-task overheads "
+    log(f"Scaling (SIMULATED rendering phase, level 3, cost model at {results.get('sim_spp')} spp; per-task overheads "
         f"{1000 * results['overheads_model']['dispatch_s']:.0f} ms before, "
         f"{1000 * results['overheads_model']['report_s']:.0f} ms after each tile, from the traces)")
     log(f"{'agents':>6} {'tasks':>5} {'makespan':>9} {'/ideal':>7} {'4x hetero':>9} {'/ideal':>7} "
