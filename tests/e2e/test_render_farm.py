@@ -88,6 +88,22 @@ async def test_render__agent_sigkilled_mid_task__task_rendered_elsewhere_credit_
     assert report["uncovered_pixels"] == 0 and not report["rejected_tiles"]
 
 
+async def test_render__agent_sigkilled_while_profiling__work_finishes_on_the_other(tmp_path):
+    # announce -> {a: SIGKILL before its profile report, b: profile report} -> all tasks on b
+    from magarro.agents.farm import RenderFarm
+
+    async with RenderFarm(agents=2, threads=2, runs_root=tmp_path) as farm, \
+            farm.client() as client:
+        work = await _work(client, "hetero", tasks=4, spp=64)
+        (victim_jid, victim), (survivor, _) = farm.agent_processes()
+        rendering = asyncio.ensure_future(client.render(work, timeout=240))
+        await asyncio.sleep(0.3)
+        os.killpg(victim.pid, signal.SIGKILL)
+        report = await _report(client, await asyncio.wait_for(rendering, 240))
+    assert {t["agent"] for t in report["per_task"]} == {survivor}
+    assert len(report["per_task"]) == report["tasks"] and report["uncovered_pixels"] == 0
+
+
 async def test_render__farm_stopped_mid_work_and_restarted__finished_tasks_not_rendered_again(
         tmp_path):
     # run 1: stop once a task is done; run 2 (same state, same work): done tasks reused
