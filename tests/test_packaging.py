@@ -48,3 +48,23 @@ def test_test_modules__have_unique_basenames():
     # pytest's default import mode puts each test folder on sys.path: equal names collide
     names = [p.name for p in (ROOT / "tests").rglob("test_*.py")]
     assert sorted({n for n in names if names.count(n) > 1}) == []
+
+
+def test_layers__no_import_runs_upward():
+    # platform/ knows nothing of rendering; ontology/, rules/, scenes/, render/ nothing of agents
+    import ast
+
+    forbidden = {
+        "platform": ("magarro.agents", "magarro.render", "magarro.rules", "magarro.scenes"),
+        "ontology": ("magarro.agents", "magarro.platform"),
+        "rules": ("magarro.agents", "magarro.platform"),
+        "scenes": ("magarro.agents", "magarro.platform", "magarro.render"),
+        "render": ("magarro.agents", "magarro.platform"),
+    }
+    for folder, banned in forbidden.items():
+        for path in (ROOT / folder).rglob("*.py"):
+            for node in ast.walk(ast.parse(path.read_text())):
+                names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                    [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+                for name in names:
+                    assert not name.startswith(banned), f"{path} imports {name}"
