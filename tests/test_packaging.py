@@ -58,7 +58,7 @@ def test_layers__no_import_runs_upward():
         "platform": ("magarro.agents", "magarro.render", "magarro.rules", "magarro.scenes"),
         "ontology": ("magarro.agents", "magarro.platform"),
         "rules": ("magarro.agents", "magarro.platform"),
-        "scenes": ("magarro.agents", "magarro.platform", "magarro.render"),
+        "scenes": ("magarro.agents", "magarro.platform"),  # may pick a variant (render.variant)
         "render": ("magarro.agents", "magarro.platform"),
     }
     for folder, banned in forbidden.items():
