@@ -107,9 +107,11 @@ def scheduling_table(costmap, task_sets: dict, agent_counts, overheads: Overhead
         for key, tasks in task_sets.items():
             schemes[f"MAgarRO {key}"] = (tasks, "largest-first")
         for name, (tasks, policy) in schemes.items():
-            s = simulate(tasks, [SimAgent(name=f"a{i}") for i in range(n)], policy=policy, overheads=overheads)
+            crew = [SimAgent(name=f"a{i}") for i in range(n)]
+            s = simulate(tasks, crew, policy=policy, overheads=overheads)
+            bare = simulate(tasks, crew, policy=policy)
             rows.append({"agents": n, "scheme": name, "tasks": len(tasks), "makespan": s.makespan,
-                         "ideal": s.ideal, "ratio": s.ratio})
+                         "ideal": s.ideal, "ratio": s.ratio, "ratio_no_messages": bare.ratio})
     return rows
 
 
@@ -154,7 +156,7 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=2, help="real runs per cell (median)")
     parser.add_argument("--plain-repeats", type=int, default=2,
                         help="plain renders per sample count, before and after the real runs each")
-    parser.add_argument("--long-spp", type=int, default=3072,
+    parser.add_argument("--long-spp", type=int, default=4096,
                         help="samples of the long run for the overhead breakdown (0: skip it)")
     parser.add_argument("--long-width", type=int, default=320)
     parser.add_argument("--long-height", type=int, default=240)
@@ -289,6 +291,7 @@ def main() -> int:
         "cost_model_ratio": {"median": median(model_check), "min": min(model_check), "max": max(model_check),
                              "uncalibrated_median": median(raw_check), "calibration": scale},
         "scheduling": sched, "scaling": scaling, "validation": validation,
+        "task_sets_at_sim_spp": {key: [[t.id, t.cost, t.estimate] for t in tasks] for key, tasks in task_sets.items()},
         "seconds": time.perf_counter() - started,
     }
     from report_tables import equal_time_rows, overhead_breakdown, plot_all, print_all

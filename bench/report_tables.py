@@ -149,10 +149,11 @@ def print_all(results: dict, log) -> None:
             f"{r['flip']:.4f} {_fmt(r['plain_flip_at_seconds'], '.4f')}")
     log(f"Scheduling (SIMULATED schedule of measured one-thread tile costs at the baseline settings, scaled to "
         f"{results.get('sim_spp')} spp as t = a + b spp; per-task message overheads from the traces)")
-    log(f"{'agents':>6} {'scheme':<46} {'tasks':>5} {'makespan s':>10} {'ideal s':>8} {'ratio':>6}")
+    log(f"{'agents':>6} {'scheme':<46} {'tasks':>5} {'makespan s':>10} {'ideal s':>8} {'ratio':>6} "
+        f"{'no msgs':>7}")
     for r in results["scheduling"]:
         log(f"{r['agents']:>6} {r['scheme']:<46} {r['tasks']:>5} {r['makespan']:>10.3f} {r['ideal']:>8.3f} "
-            f"{r['ratio']:>6.3f}")
+            f"{r['ratio']:>6.3f} {_fmt(r.get('ratio_no_messages'), '7.3f')}")
     log(f"Scaling (SIMULATED rendering phase, level 3, cost model at {results.get('sim_spp')} spp; per-task overheads "
         f"{1000 * results['overheads_model']['dispatch_s']:.0f} ms before, "
         f"{1000 * results['overheads_model']['report_s']:.0f} ms after each tile, from the traces)")
