@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import json
 import re
+import signal
 import statistics
 import tempfile
 import time
@@ -173,7 +174,15 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
 def run_sweep(agent_counts, configs, **kwargs) -> list[dict]:
     import uvloop
 
+    async def guarded(n):
+        # SIGTERM/SIGINT cancel the sweep, so the farm stops its agent processes and server
+        task = asyncio.current_task()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, task.cancel)
+        return await _sweep_one(n, configs, **kwargs)
+
     rows = []
     for n in agent_counts:
-        rows += uvloop.run(_sweep_one(n, configs, **kwargs))
+        rows += uvloop.run(guarded(n))
     return rows

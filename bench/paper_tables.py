@@ -275,6 +275,10 @@ def main() -> int:
             task_sets[key] = by_count[n]
     sched = scheduling_table(costmap, task_sets, (2, 4, 8), overheads, scene.width, scene.height)
     scaling = scaling_rows(by_count, overheads)
+    # the same schedule with 16x the work per task (16x the samples, or a 4x4 larger image)
+    big = {n: [SimTask(id=t.id, cost=costmap.fixed + (t.cost - costmap.fixed) * 16, estimate=t.estimate)
+               for t in tasks] for n, tasks in by_count.items()}
+    scaling_big = scaling_rows(big, overheads)
     for v in validation:
         v["error"] = v["predicted"] / v["real_rendering"] - 1
 
@@ -290,7 +294,8 @@ def main() -> int:
         "overheads_model": {"dispatch_s": overheads.dispatch_s, "report_s": overheads.report_s},
         "cost_model_ratio": {"median": median(model_check), "min": min(model_check), "max": max(model_check),
                              "uncalibrated_median": median(raw_check), "calibration": scale},
-        "scheduling": sched, "scaling": scaling, "validation": validation,
+        "scheduling": sched, "scaling": scaling, "scaling_16x": scaling_big, "validation": validation,
+        "cost_fixed_s": costmap.fixed,
         "task_sets_at_sim_spp": {key: [[t.id, t.cost, t.estimate] for t in tasks] for key, tasks in task_sets.items()},
         "seconds": time.perf_counter() - started,
     }

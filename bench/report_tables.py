@@ -142,11 +142,13 @@ def print_all(results: dict, log) -> None:
     for line in paper_table(results, [f"L3-{o}" for o in OPTS], "opt"):
         log(line)
     log("Equal time (plain Mitsuba interpolated on its curve, log-log; '-': outside the measured range)")
-    log("agents opt  time s  relMSE  | plain relMSE at same time | plain s to same relMSE | FLIP  plain FLIP same time")
+    log("agents opt  time s  relMSE  | plain relMSE at same time | plain s to same relMSE | FLIP  plain FLIP "
+        "same time | rendering phase s, plain relMSE in that time")
     for r in results["equal_time"]:
         log(f"{r['agents']:>6} {r['opt']:<3} {r['seconds']:6.2f}  {r['relmse']:.4f}  | "
             f"{_fmt(r['plain_relmse_at_seconds'], '.4f'):>25} | {_fmt(r['plain_seconds_to_relmse'], '.2f'):>22} | "
-            f"{r['flip']:.4f} {_fmt(r['plain_flip_at_seconds'], '.4f')}")
+            f"{r['flip']:.4f} {_fmt(r['plain_flip_at_seconds'], '.4f'):>6}          | "
+            f"{_fmt(r['rendering'], '.2f')} {_fmt(r['plain_relmse_at_rendering'], '.4f')}")
     log(f"Scheduling (SIMULATED schedule of measured one-thread tile costs at the baseline settings, scaled to "
         f"{results.get('sim_spp')} spp as t = a + b spp; per-task message overheads from the traces)")
     log(f"{'agents':>6} {'scheme':<46} {'tasks':>5} {'makespan s':>10} {'ideal s':>8} {'ratio':>6} "
@@ -157,12 +159,16 @@ def print_all(results: dict, log) -> None:
     log(f"Scaling (SIMULATED rendering phase, level 3, cost model at {results.get('sim_spp')} spp; per-task overheads "
         f"{1000 * results['overheads_model']['dispatch_s']:.0f} ms before, "
         f"{1000 * results['overheads_model']['report_s']:.0f} ms after each tile, from the traces)")
-    log(f"{'agents':>6} {'tasks':>5} {'makespan':>9} {'/ideal':>7} {'4x hetero':>9} {'/ideal':>7} "
-        f"{'fail 2s':>8} {'fail 30s':>8}")
-    for r in results["scaling"]:
-        log(f"{r['agents']:>6} {r['tasks']:>5} {r['homogeneous']:>9.3f} {r['ratio']:>7.3f} {r['hetero_4x']:>9.3f} "
-            f"{r['hetero_ratio']:>7.3f} {_fmt(r.get('fail_liveness_2s'), '8.3f'):>8} "
-            f"{_fmt(r.get('fail_deadline_30s'), '8.3f'):>8}")
+    for key, title in (("scaling", f"{results.get('sim_spp')} spp"), ("scaling_16x", "16x that work")):
+        if key not in results:
+            continue
+        log(f"-- work per task: {title}")
+        log(f"{'agents':>6} {'tasks':>5} {'makespan':>9} {'/ideal':>7} {'4x hetero':>9} {'/ideal':>7} "
+            f"{'fail 2s':>8} {'fail 30s':>8}")
+        for r in results[key]:
+            log(f"{r['agents']:>6} {r['tasks']:>5} {r['homogeneous']:>9.3f} {r['ratio']:>7.3f} "
+                f"{r['hetero_4x']:>9.3f} {r['hetero_ratio']:>7.3f} {_fmt(r.get('fail_liveness_2s'), '8.3f'):>8} "
+                f"{_fmt(r.get('fail_deadline_30s'), '8.3f'):>8}")
     errs = [v["error"] for v in results["validation"]]
     for n in (1, 2):
         e = [v["error"] for v in results["validation"] if v["agents"] == n]
@@ -191,6 +197,7 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     folder.mkdir(parents=True, exist_ok=True)
     written = []
@@ -213,6 +220,8 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
         ax.plot([], [], "o", color="C1", label="level 3, --opt VS..VB (Table 2)")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("time (s), shared 2-core machine")
         ax.set_ylabel(name + " vs reference")
         ax.grid(True, which="both", alpha=0.3)
@@ -226,22 +235,42 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
     plt.close(fig)
     written.append(path)
 
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 5))
     rows = results["scaling"]
     n = [r["agents"] for r in rows]
-    ax.plot(n, [r["ideal"] for r in rows], "k--", label="ideal (total work / N)")
-    ax.plot(n, [r["homogeneous"] for r in rows], "o-", label="simulated, equal agents")
-    ax.plot(n, [r["hetero_4x"] for r in rows], "s-", label="simulated, speeds 1..4x")
-    ax.plot(n[1:], [r["fail_liveness_2s"] for r in rows[1:]], "v-", label="simulated, 1/4 fail at half time (2 s)")
-    real = [(c["agents"], c["rendering"]) for c in results["cells"].values() if c["config"] == "L3-N"]
-    ax.plot([a for a, _ in real], [t for _, t in real], "r*", markersize=12, label="real rendering phase (L3-N)")
+    ax.axhline(1.0, color="k", linestyle="--", label="ideal (total work / total speed)")
+    ax.axhline(1.05, color="grey", linestyle=":", label="goal: within 5% of ideal")
+    ax.plot(n, [r["ratio"] for r in rows], "o-", label="equal agents")
+    if "scaling_16x" in results:
+        ax.plot(n, [r["ratio"] for r in results["scaling_16x"]], "o--", color="C0", alpha=0.6,
+                label="equal agents, 16x the work per task")
+    ax.plot(n, [r["hetero_ratio"] for r in rows], "s-", label="speeds 1..4x (ideal over their total speed)")
+    ax.plot(n[1:], [r["fail_liveness_2s"] / r["ideal"] for r in rows[1:]], "v-",
+            label="1/4 of agents fail at half time, found in 2 s")
+    for r in rows:
+        ax.annotate(f"{r['tasks']} tasks", (r["agents"], r["ratio"]), fontsize=7, xytext=(3, -10),
+                    textcoords="offset points")
     ax.set_xscale("log", base=2)
-    ax.set_yscale("log")
-    ax.set_xlabel("render agents")
-    ax.set_ylabel("rendering phase (s)")
+    ax.set_xlabel("render agents (SIMULATED)")
+    ax.set_ylabel("makespan / ideal")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title("Scaling: simulated from measured costs and latencies")
+    ax.set_title(f"Simulated rendering phase, level 3, costs at {results.get('sim_spp')} spp")
+    v = results["validation"]
+    for agents, marker in ((1, "s"), (2, "^")):
+        mine = [x for x in v if x["agents"] == agents]
+        bx.plot([x["real_rendering"] for x in mine], [x["predicted"] for x in mine], marker,
+                label=f"{agents} agent{'s' if agents > 1 else ''}: real run vs simulated")
+    lo = min(min(x["real_rendering"], x["predicted"]) for x in v) * 0.8
+    hi = max(max(x["real_rendering"], x["predicted"]) for x in v) * 1.2
+    bx.plot([lo, hi], [lo, hi], "k--", label="prediction = real")
+    bx.set_xscale("log")
+    bx.set_yscale("log")
+    bx.set_xlabel("real rendering phase (s)")
+    bx.set_ylabel("simulated from the run's T_real and traced latencies (s)")
+    bx.grid(True, which="both", alpha=0.3)
+    bx.legend(fontsize=8)
+    bx.set_title("Validation against real runs (1 and 2 agents)")
     path = folder / f"bench-scaling{suffix}.png"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
