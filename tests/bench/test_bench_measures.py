@@ -89,3 +89,35 @@ def test_trace_overheads__two_tasks_one_agent__gaps_and_extra():
     assert o["agent_extra_total_s"] == pytest.approx(0.3)
     assert o["messages"] == 4             # every send in the slice, the other work's included
     assert o["messages_per_task"] == pytest.approx(2.0)
+
+
+def test_power_fit__exact_power_law__recovered():
+    from report_tables import power_fit
+
+    curve = [{"seconds": t, "relmse": 0.5 * t ** -1.0} for t in (0.1, 1.0, 10.0)]
+    c, k = power_fit(curve)
+    assert c == pytest.approx(0.5)
+    assert k == pytest.approx(-1.0)
+
+
+def test_rendered_area__bands_grow_tiles_clipped_at_the_image():
+    from paper_tables import rendered_area
+
+    # two 5x10 halves of a 10x10 image, band 1: each grows to 6x10 (clipped at the outer edges)
+    row = {"per_task": [{"rect": [0, 0, 5, 10], "band": 1}, {"rect": [5, 0, 5, 10], "band": 1}]}
+    assert rendered_area(row, 10, 10) == pytest.approx(1.2)
+
+
+def test_overhead_breakdown__shares_of_wall_and_rendering_work():
+    from report_tables import overhead_breakdown
+
+    row = {"agents": 2, "config": "L3-N", "master_seconds": 10.0, "farm_startup_s": 1.0,
+           "phases": {"analysis": 1.0, "profiling": 1.0, "rendering": 7.5, "composition": 0.5},
+           "per_task": [{"t_real": 7.0}, {"t_real": 7.0}],
+           "trace": {"auction_gap_total_s": 0.4, "agent_extra_total_s": 0.2, "messages": 30,
+                     "messages_per_task": 15.0, "by_protocol": {}}}
+    o = overhead_breakdown(row)
+    assert o["rendering_work_per_agent"] == pytest.approx(7.0)
+    assert o["overhead_share"] == pytest.approx(0.3)
+    assert o["seconds"]["auction and messages (per agent)"] == pytest.approx(0.2)
+    assert o["seconds"]["idle at the end (imbalance)"] == pytest.approx(7.5 - 7.0 - 0.2 - 0.1)
