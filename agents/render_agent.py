@@ -361,12 +361,14 @@ class RenderAgent(FipaAgent):
         try:
             scene = await self._scene(task.scene)
             work = self.works.get(task.work_id)
-            outline = None
+            outline, scene_has_delta = None, True
             if work is not None:
                 outline = next((t for t in work.announcement.tasks
                                 if t.task_id == task.task_id), None)
+                scene_has_delta = any(t.specular_fraction > 0 for t in work.announcement.tasks)
             plan = plan_tile(task, outline, self.expert, scene_sha256=task.scene.sha256,
-                             variant=scene.variant, rr_depth=scene.baseline.rr_depth)
+                             variant=scene.variant, rr_depth=scene.baseline.rr_depth,
+                             scene_has_delta=scene_has_delta)
             rect = Rect(task.rect.x, task.rect.y, task.rect.width, task.rect.height)
             try:
                 tile = await asyncio.to_thread(render_tile, scene, rect, plan.settings)

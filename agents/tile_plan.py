@@ -13,9 +13,12 @@ and samples and choose the band (magarro.rules.render_settings). Then, from the 
 
 - a background-only task (every camera ray leaves the scene) is rendered with depth 1: a ray
   that hits nothing gives the same value at any depth, so this loses nothing, at any level;
-- a task with no mirror or glass (specular fraction 0) needs no depth for delta paths: above
-  level VS its depth is capped at `DIFFUSE_DEPTH` (beyond it Mitsuba continues paths only by
-  Russian roulette); at VS nothing lossy is left out;
+- in a scene with no mirror or glass anywhere (every task's specular fraction 0) no path needs
+  depth for delta interactions: above level VS the depth is capped at `DIFFUSE_DEPTH` (beyond it
+  Mitsuba continues paths only by Russian roulette); at VS nothing lossy is left out. A diffuse
+  task in a scene that has glass elsewhere keeps its depth: its light arrives through that glass
+  (caustics, reflections). Measured on `hetero` 96x72 at 256 spp: capping its diffuse pixels at
+  depth 5 darkened them by 5% and raised their relMSE from 0.0021 to 0.0128;
 - a task whose neighbours agree (neighbour difference 0) gets no band.
 """
 
@@ -52,8 +55,10 @@ def _level(label: str) -> Level | None:
 
 
 def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
-              scene_sha256: str, variant: str, rr_depth: int = 5) -> TilePlan:
-    """The settings and spec of `task` (see module docstring). ValueError for a task the rules
+              scene_sha256: str, variant: str, rr_depth: int = 5,
+              scene_has_delta: bool = True) -> TilePlan:
+    """The settings and spec of `task` (see module docstring). `scene_has_delta`: some task of
+    the work sees a mirror or glass (unknown counts as yes). ValueError for a task the rules
     cannot read (the engine refuses non-finite inputs)."""
     depth_base = task.baseline_max_depth if task.baseline_max_depth > 0 else UNBOUNDED_DEPTH_AS
     baseline = Baseline(max_depth=depth_base, spp=task.baseline_spp,
@@ -69,9 +74,9 @@ def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
         if depth != 1:
             left_out.append(f"depth {depth} -> 1: the task sees only background")
         depth = 1
-    elif (outline is not None and outline.specular_fraction == 0.0
+    elif (not scene_has_delta and outline is not None and outline.specular_fraction == 0.0
           and task.optimisation is not Level.VS and (depth == -1 or depth > DIFFUSE_DEPTH)):
-        left_out.append(f"depth {depth} -> {DIFFUSE_DEPTH}: no mirror or glass in the task")
+        left_out.append(f"depth {depth} -> {DIFFUSE_DEPTH}: no mirror or glass in the scene")
         depth = DIFFUSE_DEPTH
     if task.neighbour_difference == 0.0 and band > 0:
         left_out.append(f"band {band} -> 0: the neighbours agree")

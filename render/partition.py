@@ -34,7 +34,8 @@ class Task:
     relative_complexity: complexity/size over the image's mean (1 = average).
     neighbour_difference: max over neighbours of |r_i - r_j| / max(r_i, r_j), 0 (same) to 1.
     background_only: every camera ray misses the scene (one bounce and few samples suffice).
-    specular_fraction: share of pixels whose camera ray hits a mirror or glass (0: no extra depth).
+    specular_fraction: share of pixels whose camera ray hits a mirror or glass (0 in every task:
+    the scene needs no depth for delta paths).
     uniform: the predicted cost is the same (within 5%) over the whole task.
     """
 
@@ -262,8 +263,10 @@ def _left_out(tasks: tuple[Task, ...]) -> list[str]:
     if background:
         notes.append(f"{len(background)} background-only tasks need 1 bounce and few samples: {background}")
     plain = [t.id for t in tasks if t.specular_fraction == 0 and not t.background_only]
-    if plain:
-        notes.append(f"{len(plain)} tasks see no mirror or glass directly: no extra depth needed: {plain}")
+    if plain and len(plain) + len(background) == len(tasks):
+        # Only when nothing in view is a mirror or glass: a diffuse task's light may still come
+        # through glass elsewhere (caustics), and cutting its depth would darken it.
+        notes.append("no task sees a mirror or glass: no depth beyond diffuse bounces needed")
     calm = [t.id for t in tasks if t.neighbour_difference < 0.1]
     if calm:
         notes.append(f"{len(calm)} tasks agree with all neighbours (difference < 0.1): band can be 0: {calm}")

@@ -58,14 +58,25 @@ def test_plan_tile__background_only__depth_one_at_every_level(expert):
         assert any("only background" in line for line in plan.left_out)
 
 
-def test_plan_tile__no_specular_above_vs__depth_capped(expert):
+def test_plan_tile__no_specular_in_the_scene_above_vs__depth_capped(expert):
     task = _task(op=Level.S, depth=32)
     plan = plan_tile(task, _outline(specular_fraction=0.0), expert, scene_sha256=SHA,
-                     variant="llvm_ad_rgb")
+                     variant="llvm_ad_rgb", scene_has_delta=False)
     assert plan.settings.max_depth <= DIFFUSE_DEPTH
     vs = plan_tile(_task(op=Level.VS, depth=32), _outline(specular_fraction=0.0), expert,
-                   scene_sha256=SHA, variant="llvm_ad_rgb")
+                   scene_sha256=SHA, variant="llvm_ad_rgb", scene_has_delta=False)
     assert vs.settings.max_depth == 32 and vs.left_out == ()
+
+
+def test_plan_tile__diffuse_task_in_a_scene_with_glass__keeps_its_depth(expert):
+    # light reaches a diffuse floor through glass elsewhere (caustics): no cap
+    task = _task(op=Level.S, depth=32)
+    plan = plan_tile(task, _outline(specular_fraction=0.0), expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb", scene_has_delta=True)
+    unoptimised_depth = plan_tile(task, None, expert, scene_sha256=SHA,
+                                  variant="llvm_ad_rgb").settings.max_depth
+    assert plan.settings.max_depth == unoptimised_depth > DIFFUSE_DEPTH
+    assert not any("mirror or glass" in line for line in plan.left_out)
 
 
 def test_plan_tile__neighbours_agree__no_band(expert):
