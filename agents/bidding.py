@@ -5,7 +5,7 @@
   for the most complex open tasks), each with this agent's own T_est = cost / V_cp.
 - `task_cost(...)`: which cost (reference seconds) the agent believes for a task: its own profile
   first, then the Blackboard's estimate carried by the cfp, then the Analyst's prediction.
-- `profile_spp(...)`, `profiled_cost(...)`: profiling with about 5% of the baseline samples, and
+- `profile_spp(...)`, `profiled_cost(...)`: profiling with about 2% of the baseline samples, and
   the task's cost from it, with the fixed cost of one render call kept out of the scaling.
 
 Costs are in reference seconds: what a V_cp = 1 agent (magarro.agents.benchmark) would take at
@@ -22,7 +22,11 @@ from magarro.agents.adaptation import AdaptationError, cost_from_profile, estima
 from magarro.ontology.rendering import Bid, BidChoice, CallForBids, OpenTask
 
 MAX_CHOICES = 3
-PROFILE_FRACTION = 0.05   # the paper: profiling traces about 5% of the final rays
+# The paper profiles with about 5% of the final rays. Each profiled crop is rendered twice (the
+# first render compiles the crop's kernel: crop and samples are compiled in, measured here), so
+# 5% cost 10% of the baseline's rays, a third of the rendering work at --opt N (benchmarks).
+# DESIGN measured 1.6% of the samples to predict tile cost with log-correlation 0.993: 2%.
+PROFILE_FRACTION = 0.02
 # Each render call costs a few ms whatever its samples (DESIGN section 6 measured about 4 ms):
 # that part does not scale with the samples, so it is not divided by the profiled fraction.
 CALL_OVERHEAD_S = 0.004

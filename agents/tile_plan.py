@@ -19,7 +19,11 @@ and samples and choose the band (magarro.rules.render_settings). Then, from the 
   task in a scene that has glass elsewhere keeps its depth: its light arrives through that glass
   (caustics, reflections). Measured on `hetero` 96x72 at 256 spp: capping its diffuse pixels at
   depth 5 darkened them by 5% and raised their relMSE from 0.0021 to 0.0128;
-- a task whose neighbours agree (neighbour difference 0) gets no band.
+- a task whose neighbours agree (neighbour difference 0) gets no band;
+- a band is at most `MAX_BAND_FRACTION` of the task's shorter side (at least 1 pixel): the
+  rules choose up to 16 px whatever the tile, and on 40x50-pixel tasks bands of 4-13 px made the
+  agents render 2.2-2.9x the image's pixels (benchmarks); a band that wide buys no smoother
+  seam than a narrower one (the seam tests pass at 4 px between 4 and 128 spp).
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from magarro.render.tile import TileSettings
 from magarro.rules.expert import Expert, TaskSituation
 from magarro.rules.render_settings import Baseline
 
+MAX_BAND_FRACTION = 0.1
 DIFFUSE_DEPTH = 5          # camera ray + 4 diffuse bounces: Mitsuba's default rr_depth
 UNBOUNDED_DEPTH_AS = 16    # a baseline max_depth of -1 (unbounded) is read as this by the rules
 DEFAULT_VARIANT = "llvm_ad_rgb"
@@ -81,6 +86,11 @@ def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
     if task.neighbour_difference == 0.0 and band > 0:
         left_out.append(f"band {band} -> 0: the neighbours agree")
         band = 0
+    widest = max(1, int(MAX_BAND_FRACTION * min(task.rect.width, task.rect.height)))
+    if band > widest:
+        left_out.append(f"band {band} -> {widest}: at most {MAX_BAND_FRACTION:.0%} of the "
+                        "task's shorter side")
+        band = widest
     rr = max(1, min(baseline.rr_depth, depth)) if depth > 0 else baseline.rr_depth
     settings = TileSettings(spp=chosen.spp, max_depth=depth, band=band, seed=task.seed,
                             rr_depth=rr)

@@ -69,8 +69,9 @@ def test_decide_bid__extreme_vcp__estimate_stays_within_ontology():
     check(decision.bid)
 
 
-@pytest.mark.parametrize("baseline, expected", [(1, 1), (2, 1), (16, 1), (64, 3), (1024, 51)])
-def test_profile_spp__five_percent_at_least_one(baseline, expected):
+@pytest.mark.parametrize("baseline, expected", [(1, 1), (2, 1), (16, 1), (64, 1), (256, 5),
+                                               (1024, 20)])
+def test_profile_spp__two_percent_at_least_one(baseline, expected):
     assert profile_spp(baseline) == expected
 
 

@@ -17,7 +17,7 @@ def expert():
 
 
 def _task(*, c=0.5, nd=0.0, op=Level.VS, spp=64, depth=8, w=16, h=16):
-    return RenderTask(work_id="w1", task_id="t1", scene=_ref(), image_width=64, image_height=64,
+    return RenderTask(work_id="w1", task_id="t1", scene=_ref(), image_width=96, image_height=96,
                       rect=Rectangle(x=16, y=16, width=w, height=h), complexity=c,
                       neighbour_difference=nd, baseline_spp=spp, baseline_max_depth=depth,
                       optimisation=op, seed=7)
@@ -89,6 +89,17 @@ def test_plan_tile__neighbours_differ__band_from_rules(expert):
     plan = plan_tile(_task(op=Level.VB, nd=1.0), None, expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
     assert plan.settings.band > 0 and plan.spec.tile.width > 16
+
+
+def test_plan_tile__wide_band_on_a_small_task__capped_to_a_tenth_of_its_side(expert):
+    # rules: Nd VB -> Ibs VB (up to 16 px); a 40x50 task keeps at most 4 px
+    plan = plan_tile(_task(op=Level.N, nd=1.0, w=40, h=50), None, expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb")
+    assert plan.settings.band == plan.spec.band == 4
+    assert any("shorter side" in line for line in plan.left_out)
+    tiny = plan_tile(_task(op=Level.N, nd=1.0, w=3, h=30), None, expert, scene_sha256=SHA,
+                     variant="llvm_ad_rgb")
+    assert tiny.settings.band == 1
 
 
 def test_plan_tile__unbounded_baseline_depth__kept_unbounded_at_vs(expert):
