@@ -156,7 +156,7 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=2, help="real runs per cell (median)")
     parser.add_argument("--plain-repeats", type=int, default=2,
                         help="plain renders per sample count, before and after the real runs each")
-    parser.add_argument("--long-spp", type=int, default=4096,
+    parser.add_argument("--long-spp", type=int, default=6144,
                         help="samples of the long run for the overhead breakdown (0: skip it)")
     parser.add_argument("--long-width", type=int, default=320)
     parser.add_argument("--long-height", type=int, default=240)

@@ -1,6 +1,6 @@
 """Scaling beyond this machine: a discrete-event simulation of the render farm's schedule.
 
-    .venv/bin/python bench/scaling_sim.py [--measured bench/results/measured.json]
+    .venv/bin/python bench/scaling_sim.py [bench/results/paper_tables.json] [--speed-spread 4]
 
 The model, all of it here (pure, no Mitsuba, no SPADE; `simulate` is tested in tests/bench/):
 
@@ -18,9 +18,11 @@ The model, all of it here (pure, no Mitsuba, no SPADE; `simulate` is tested in t
   measured message latencies, taken from a real run's trace.
 
 `simulate` returns the makespan (the rendering phase), the ideal (total cost / total speed) and
-the assignments. `main` reads the per-task costs that `bench/paper_tables.py` measured and prints
-the predicted makespan for 1 to 64 agents: homogeneous, heterogeneous (speeds spread 4x), and
-with failing agents, validated against the real runs at 1 and 2 agents in the same file.
+the assignments. `main` reads the level-3 task sets (measured costs at `sim_spp`) and the traced
+overheads that `bench/paper_tables.py` saved, and prints the predicted makespan for 1 to 64
+agents: homogeneous, heterogeneous, and with a quarter of the agents failing at half time
+(paper_tables.py prints the same table from the cost model for every set, and its validation
+against the real runs; here the 16-task set holds the directly measured tile times).
 """
 
 from __future__ import annotations
@@ -178,3 +180,44 @@ def simulate(tasks: list[SimTask] | tuple[SimTask, ...], agents: list[SimAgent] 
         raise SimulationError(f"{len(tasks) - done} of {len(tasks)} tasks left and every agent failed")
     return Schedule(makespan=makespan, ideal=ideal, assignments=tuple(assignments),
                     failed_agents=tuple(dict.fromkeys(failed)))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description="simulated makespan for 1 to 64 agents")
+    parser.add_argument("results", type=Path, nargs="?",
+                        default=Path(__file__).resolve().parent / "results" / "paper_tables.json")
+    parser.add_argument("--speed-spread", type=float, default=4.0, help="fastest / slowest agent")
+    parser.add_argument("--detect", type=float, default=2.0, help="seconds to notice a failed agent")
+    args = parser.parse_args()
+    if args.speed_spread < 1 or not math.isfinite(args.speed_spread):
+        parser.error("--speed-spread must be >= 1")
+    results = json.loads(args.results.read_text())
+    sets = {}
+    for key, rows in results["task_sets_at_sim_spp"].items():
+        if key.startswith("level 3"):
+            tasks = [SimTask(id=str(i), cost=c, estimate=e) for i, c, e in rows]
+            sets[len(tasks)] = tasks
+    o = results["overheads_model"]
+    overheads = Overheads(dispatch_s=o["dispatch_s"], report_s=o["report_s"])
+    print(f"level-3 task sets {sorted(sets)} at {results.get('sim_spp')} spp, overheads "
+          f"{1000 * o['dispatch_s']:.0f} + {1000 * o['report_s']:.0f} ms per task (SIMULATED)")
+    print(f"{'agents':>6} {'tasks':>5} {'makespan':>9} {'/ideal':>7} {'hetero':>8} {'/ideal':>7} {'fail':>8}")
+    for n in (1, 2, 4, 8, 16, 32, 64):
+        count = min((k for k in sets if k >= 4 * n), default=max(sets))
+        tasks = sets[count]
+        homo = simulate(tasks, [SimAgent(name=f"a{i}") for i in range(n)], overheads=overheads)
+        speeds = [args.speed_spread ** (i / (n - 1)) if n > 1 else 1.0 for i in range(n)]
+        hetero = simulate(tasks, [SimAgent(name=f"a{i}", speed=s) for i, s in enumerate(speeds)],
+                          overheads=overheads)
+        fail = "-"
+        if n > 1:
+            crew = [SimAgent(name=f"a{i}", fails_at=0.5 * homo.makespan if i < max(1, n // 4) else None)
+                    for i in range(n)]
+            fail = f"{simulate(tasks, crew, overheads=Overheads(dispatch_s=o['dispatch_s'], report_s=o['report_s'], detect_s=args.detect)).makespan:8.3f}"
+        print(f"{n:>6} {len(tasks):>5} {homo.makespan:>9.3f} {homo.ratio:>7.3f} {hetero.makespan:>8.3f} "
+              f"{hetero.ratio:>7.3f} {fail:>8}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
