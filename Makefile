@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 APT_RUN := libllvm19
 APT_TEST:= libllvm19 prosody chromium
 
-.PHONY: demo test test-fast system-run system-test clean
+.PHONY: demo test test-fast bench system-run system-test clean
 
 # The main job: the built-in heterogeneous scene rendered through two render-agent processes
 # over the embedded XMPP server; image, report and ACL trace under runs/demo/.
@@ -20,6 +20,11 @@ test: system-test $(STAMP)
 # The pure and in-process tests only (seconds), without the slow end-to-end ones.
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
+
+# The benchmarks of docs/benchmarks.md (minutes; a 4096-spp reference the first time).
+bench: system-run $(STAMP)
+	$(PY) -m pip install -q -e ".[test,bench]"
+	$(PY) bench/paper_tables.py
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
