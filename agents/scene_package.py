@@ -1,7 +1,9 @@
 """A scene as one blob of the Model Repository: what a render agent fetches to load it.
 
 The blob is a tar archive holding `manifest.json` and, for a user's Mitsuba XML scene, the XML
-file with every file of its folder (meshes, textures it references by relative path). A built-in
+file with the files it references by relative path (`<string name="filename" .../>` of meshes
+and textures, `<include filename=.../>`, followed recursively): nothing else of its folder is
+shipped. A built-in
 scene is its builder's name and arguments: every agent builds the same scene from them (the
 high-polygon mesh of `hetero` is procedural and deterministic), so nothing big is shipped.
 
@@ -46,15 +48,51 @@ def pack_scene(source: str | Path, *, width: int | None = None, height: int | No
                 raise ScenePackageError(f"{path}: no such scene file (built-ins: {', '.join(BUILTINS)})")
             folder = path.resolve().parent
             total = 0
-            for file in sorted(p for p in folder.rglob("*") if p.is_file()):
+            for file in referenced_files(path):
                 total += file.stat().st_size
                 if total > MAX_BUNDLE_BYTES:
-                    raise ScenePackageError(f"{folder}: the scene's folder holds more than "
-                                            f"{MAX_BUNDLE_BYTES >> 20} MiB; keep the scene in a folder of its own")
+                    raise ScenePackageError(f"{path}: the scene and its files exceed "
+                                            f"{MAX_BUNDLE_BYTES >> 20} MiB")
                 tar.add(file, arcname=f"files/{file.relative_to(folder).as_posix()}", recursive=False)
             manifest.update(kind="xml", name=path.name)
         _add_bytes(tar, MANIFEST, json.dumps(manifest, sort_keys=True).encode())
     return buffer.getvalue()
+
+
+def referenced_files(xml_path: Path) -> list[Path]:
+    """The XML file and every file it references by a relative path inside its folder (meshes,
+    textures, included XML, recursively). A reference that is missing, absolute or outside the
+    folder is a ScenePackageError naming it; a file that is not XML is a ScenePackageError too."""
+    import xml.etree.ElementTree as ET
+
+    root_folder = xml_path.resolve().parent
+    found: list[Path] = []
+    pending = [xml_path.resolve()]
+    while pending:
+        current = pending.pop()
+        if current in found:
+            continue
+        found.append(current)
+        if current.suffix.lower() != ".xml":
+            continue
+        try:
+            tree = ET.parse(current)
+        except ET.ParseError as error:
+            raise ScenePackageError(f"{current}: not a Mitsuba XML scene: {error}") from None
+        for element in tree.iter():
+            name = element.get("filename") if element.tag == "include" else (
+                element.get("value") if element.tag == "string" and element.get("name") == "filename"
+                else None)
+            if not name or "$" in name:   # "$name" is a parameter the user passes to Mitsuba
+                continue
+            target = (current.parent / name).resolve()
+            if Path(name).is_absolute() or root_folder not in target.parents:
+                raise ScenePackageError(f"{current}: {name} lies outside the scene's folder "
+                                        f"{root_folder}; keep referenced files beside the scene")
+            if not target.is_file():
+                raise ScenePackageError(f"{current}: references {name}, which does not exist")
+            pending.append(target)
+    return sorted(found)
 
 
 def read_manifest(data: bytes) -> dict:

@@ -39,3 +39,45 @@ def test_scene_package__missing_file__error_names_it(tmp_path):
 def test_scene_package__random_bytes__refused_as_not_a_package():
     with pytest.raises(ScenePackageError, match="not a scene package"):
         read_manifest(b"\x00garbage" * 10)
+
+
+def _xml(mesh_line=""):
+    return f"""<scene version="3.0.0">
+  <sensor type="perspective"><film type="hdrfilm"><integer name="width" value="8"/>
+  <integer name="height" value="8"/></film></sensor>{mesh_line}
+  <emitter type="constant"/></scene>"""
+
+
+def test_scene_package__xml__ships_only_the_files_it_references(tmp_path):
+    import io
+    import tarfile
+
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "a.ply").write_bytes(b"ply")
+    (tmp_path / "unrelated.bin").write_bytes(b"x" * 1000)
+    (tmp_path / "s.xml").write_text(_xml('<shape type="ply"><string name="filename" '
+                                         'value="meshes/a.ply"/></shape>'))
+    names = tarfile.open(fileobj=io.BytesIO(pack_scene(tmp_path / "s.xml"))).getnames()
+    assert sorted(names) == ["files/meshes/a.ply", "files/s.xml", "manifest.json"]
+
+
+def test_scene_package__missing_mesh__error_names_it(tmp_path):
+    (tmp_path / "s.xml").write_text(_xml('<shape type="ply"><string name="filename" '
+                                         'value="gone.ply"/></shape>'))
+    with pytest.raises(ScenePackageError, match="gone.ply"):
+        pack_scene(tmp_path / "s.xml")
+
+
+def test_scene_package__reference_outside_the_folder__refused(tmp_path):
+    (tmp_path / "inner").mkdir()
+    (tmp_path / "secret.ply").write_bytes(b"ply")
+    (tmp_path / "inner" / "s.xml").write_text(_xml('<shape type="ply"><string name="filename" '
+                                                   'value="../secret.ply"/></shape>'))
+    with pytest.raises(ScenePackageError, match="outside the scene's folder"):
+        pack_scene(tmp_path / "inner" / "s.xml")
+
+
+def test_scene_package__broken_xml__error_names_the_file(tmp_path):
+    (tmp_path / "bad.xml").write_text("<scene><sensor>")
+    with pytest.raises(ScenePackageError, match="bad.xml: not a Mitsuba XML scene"):
+        pack_scene(tmp_path / "bad.xml")
