@@ -8,6 +8,9 @@ from __future__ import annotations
 
 def _left_out(analysis, tiles) -> list[str]:
     notes = list(analysis.left_out)
+    capped = sum(1 for t in tiles if any("shorter side" in n for n in getattr(t, "left_out", ())))
+    if capped:
+        notes.append(f"{capped} tasks had their band narrowed to a tenth of their shorter side")
     baseline_spp, baseline_depth = analysis.baseline_spp, analysis.baseline_max_depth
     no_band = sum(1 for t in tiles if t.spec.band == 0)
     if tiles and no_band:
@@ -42,6 +45,7 @@ def work_report(run, composition, *, seconds: float) -> dict:
             "max_depth": spec.max_depth, "spp": spec.spp, "band": spec.band, "seed": spec.seed,
             "variant": spec.variant, "t_est": tile.t_est, "t_real": tile.t_real,
             "attempts": progress.attempts.get(task_id, 0),
+            "left_out": list(getattr(tile, "left_out", ())),
         })
     credits = {agent: {"credit": round(r.credit, 3), "finished": r.finished, "failed": r.failed,
                        "timed_out": r.timed_out}
