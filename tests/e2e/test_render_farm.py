@@ -41,6 +41,9 @@ def test_render__two_agent_processes_on_embedded_server__image_report_and_clean_
     assert len(report["agents"]) == 2
     assert sorted(int(t["task"]) for t in report["per_task"]) == list(range(report["tasks"]))
     assert report["error"]["relmse"] >= 0 and report["uncovered_pixels"] == 0
+    for task in report["per_task"]:   # what the report promises per task
+        assert {"agent", "C", "Nd", "S", "Rl", "Ls", "Ibs", "t_est", "t_real", "left_out"} <= set(task)
+    assert "time:" in out.with_suffix(".txt").read_text()
     check = magarro("trace", "check", str(out.with_suffix(".trace.jsonl")), cwd=tmp_path)
     assert check.returncode == 0, check.stdout + check.stderr
 
