@@ -37,6 +37,10 @@ from magarro.ontology.agent_management import ApService
 from magarro.platform.launcher import Platform, PlatformError, parse_xmpp_address, start_agent
 from magarro.platform.xmpp_server import DEFAULT_DOMAIN, XmppEndpoint
 
+# A new agent benchmarks itself once (cached) and joins the AMS and DF: seconds, more on a cold
+# machine where kernels compile.
+AGENT_JOIN_TIMEOUT_S = 120.0
+
 
 @dataclass
 class RenderFarm:
@@ -116,6 +120,27 @@ class RenderFarm:
                                             password=self.password, rules=self.rules,
                                             variant=self.variant)
         self.render_agents.start(max(0, self.agents), threads=self.threads)
+        await self._wait_for_agents(master, max(0, self.agents))
+
+    async def _wait_for_agents(self, master: MasterAgent, count: int) -> None:
+        """Until the agents started here offer `render` at the DF, so that a work starts with all
+        of them; an agent process that exits first is an error naming its log."""
+        deadline = asyncio.get_running_loop().time() + AGENT_JOIN_TIMEOUT_S
+        mine = {jid for jid, _ in self.render_agents.processes}
+        while count:
+            present = set(await master.render_agents()) & mine
+            if len(present) >= count:
+                return
+            for jid, process in self.render_agents.processes:
+                if process.poll() is not None:
+                    log = self.info.run_dir / f"{jid.split('@')[0]}.log"
+                    raise PlatformError(f"render agent {jid} exited with status "
+                                        f"{process.returncode} before joining; see {log}")
+            if asyncio.get_running_loop().time() > deadline:
+                raise PlatformError(f"only {len(present)} of {count} render agents joined the "
+                                    f"DF within {AGENT_JOIN_TIMEOUT_S:.0f} s; see the logs in "
+                                    f"{self.info.run_dir}")
+            await asyncio.sleep(0.2)
 
     async def _stop(self) -> None:
         if self.render_agents is not None:

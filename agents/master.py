@@ -211,7 +211,8 @@ class MasterAgent(FipaAgent):
 
     # -- agents --------------------------------------------------------------------------------
 
-    async def _render_agents(self) -> list[str]:
+    async def render_agents(self) -> list[str]:
+        """The agents offering the `render` service at the DF now (at most `max_agents`)."""
         template = DfAgentDescription(services=(ServiceDescription(type=RENDER_SERVICE),))
         outcome = await self.request(self.services.df, Search(description=template),
                                      ontology=AGENT_MANAGEMENT)
@@ -224,10 +225,10 @@ class MasterAgent(FipaAgent):
     async def _announce(self, run: _Run) -> None:
         """Workflow step 4: every render agent fetches the scene and profiles some tasks."""
         deadline = time.monotonic() + NO_AGENT_PATIENCE_S
-        agents = await self._render_agents()
+        agents = await self.render_agents()
         while not agents and time.monotonic() < deadline:
             await asyncio.sleep(1.0)
-            agents = await self._render_agents()
+            agents = await self.render_agents()
         if not agents:
             raise WorkError("no render agent offers the render service at the DF")
         run.announced.update(agents)
@@ -254,18 +255,27 @@ class MasterAgent(FipaAgent):
         """The announcements' outcomes, in order; an agent that leaves the DF meanwhile (its
         process died while profiling) is not waited for."""
         tasks = {agent: asyncio.ensure_future(r) for agent, r in requests.items()}
-        pending = set(tasks.values())
+        pending, dropped = set(tasks.values()), []
         while pending:
             _, pending = await asyncio.wait(pending, timeout=LIVENESS_PERIOD_S)
             if pending:
-                present = set(await self._render_agents())
+                present = set(await self.render_agents())
                 for agent, task in tasks.items():
                     if task in pending and present and agent not in present:
                         task.cancel()
                         pending.discard(task)
-        return [t.result() if not t.cancelled() else
-                ConversationOutcome(kind="cancelled", reason="left the platform while profiling")
-                for t in tasks.values()]
+                        dropped.append(task)
+        await asyncio.gather(*dropped, return_exceptions=True)
+        gone = ConversationOutcome(kind="cancelled", reason="left the platform while profiling")
+
+        def outcome(task: asyncio.Future):
+            if task.cancelled():
+                return gone
+            if task.exception() is not None:
+                return ConversationOutcome(kind="failed", reason=f"{task.exception()}")
+            return task.result()
+
+        return [outcome(t) for t in tasks.values()]
 
     def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
         a = run.analysis
@@ -419,7 +429,7 @@ class MasterAgent(FipaAgent):
     async def _check_liveness(self, run: _Run) -> None:
         """Agents that left the DF (process died: the AMS saw it, or their lease expired) give
         their task back; new agents that joined take part in the next rounds."""
-        present = set(await self._render_agents())
+        present = set(await self.render_agents())
         if not present and run.agents:
             return  # the DF did not answer: no verdict from silence
         for task_id, assignment in list(run.progress.assigned.items()):
