@@ -99,19 +99,19 @@ class RenderFarm:
         password = lambda jid: self.password or XmppEndpoint.password_for(jid)  # noqa: E731
         port = endpoint.port
         self.repository = RepositoryAgent(jids["repository"], password(jids["repository"]),
-                                          root=state / "blobs", **_xmpp(port))
+                                          root=state / "blobs", port=port)
         await start_agent(self.repository, endpoint)
         self.services.append(self.repository)
         blackboard = BlackboardAgent(jids["blackboard"], password(jids["blackboard"]),
                                      db_path=state / "blackboard.sqlite3",
-                                     masters=(jids["master"],), **_xmpp(port))
+                                     masters=(jids["master"],), port=port)
         analyst = AnalystAgent(jids["analyst"], password(jids["analyst"]), blobs=self.blobs,
-                               variant=self.variant, **_xmpp(port))
+                               variant=self.variant, port=port)
         master = MasterAgent(jids["master"], password(jids["master"]),
                              services=Services(df=self.info.df, analyst=jids["analyst"],
                                                blackboard=jids["blackboard"],
                                                repository_url=self.repository.base_url),
-                             blobs=self.blobs, state_dir=state, **_xmpp(port))
+                             blobs=self.blobs, state_dir=state, port=port)
         for agent in (blackboard, analyst, master):
             await start_agent(agent, endpoint)
             self.services.append(agent)
@@ -166,10 +166,6 @@ class RenderFarm:
 
     def agent_processes(self) -> list[tuple[str, subprocess.Popen]]:
         return list(self.render_agents.processes) if self.render_agents else []
-
-
-def _xmpp(port: int) -> dict:
-    return {"port": port}
 
 
 __all__ = ["PlatformError", "RenderFarm"]

@@ -42,6 +42,7 @@ from magarro.ontology.blackboard import (
     ONTOLOGY_NAME as BLACKBOARD, BbAssign, BbCreateWork, BbQuery, BbRelease, BbRows, BbTask,
     TaskState,
 )
+from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, ProfileReport,
     RenderTask, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
@@ -91,7 +92,6 @@ class _Run:
     changed: asyncio.Event = field(default_factory=asyncio.Event)
     phases: dict[str, float] = field(default_factory=dict)
     vcp: dict[str, float] = field(default_factory=dict)
-    messages: int = 0
     rounds: int = 0
 
 
@@ -165,8 +165,7 @@ class MasterAgent(FipaAgent):
         """The work's tasks: from an earlier run of this work (same id), else from the Analyst."""
         saved = self.state_dir / "works" / f"{work.work_id}.analysis.json"
         if saved.is_file():
-            from magarro.ontology.rendering import RENDERING as ONTOLOGY
-            analysis = ONTOLOGY.decode(saved.read_text())
+            analysis = RENDERING_TERMS.decode(saved.read_text())
             if isinstance(analysis, Analysis):
                 log.info("work=%s analysis reused from %s", work.work_id, saved)
                 return analysis
@@ -179,8 +178,7 @@ class MasterAgent(FipaAgent):
             raise WorkError(f"the Analyst did not analyse the scene: {outcome.kind} "
                             f"{outcome.reason or outcome.content!r}"[:2000])
         saved.parent.mkdir(parents=True, exist_ok=True)
-        from magarro.ontology.rendering import RENDERING as ONTOLOGY
-        saved.write_text(ONTOLOGY.encode(outcome.content))
+        saved.write_text(RENDERING_TERMS.encode(outcome.content))
         return outcome.content
 
     async def _create_on_blackboard(self, run: _Run) -> None:

@@ -43,7 +43,7 @@ import aiohttp
 from spade.behaviour import OneShotBehaviour
 
 from magarro.agents.adaptation import update_vcp
-from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost, task_cost
+from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost
 from magarro.agents.blob_store import BlobClient, BlobError, BlobFault
 from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_tile
 from magarro.ontology.agent_management import ApDescription, GetDescription, ServiceDescription
