@@ -1,11 +1,26 @@
 """A scene as one blob of the Model Repository: what a render agent fetches to load it.
 
-The blob is a tar archive holding `manifest.json` and, for a user's Mitsuba XML scene, the XML
-file with the files it references by relative path (`<string name="filename" .../>` of meshes
-and textures, `<include filename=.../>`, followed recursively): nothing else of its folder is
-shipped. A built-in
-scene is its builder's name and arguments: every agent builds the same scene from them (the
-high-polygon mesh of `hetero` is procedural and deterministic), so nothing big is shipped.
+The blob is a tar archive holding `manifest.json` and, for a user's Mitsuba XML scene, exactly
+the files Mitsuba reads to load it, found by Mitsuba's own parser and file resolver
+(`magarro.render.scene_xml`): the XML file, every `<include>`d file, and each `filename` of a
+mesh, texture or environment map after `$param` defaults, searched in the scene's folder and its
+`<path value=.../>` folders as Mitsuba searches them. Nothing else of its folder is shipped.
+
+Rules, each named in the refusal it causes:
+- *inside*: every file must lie inside the scene's folder, or inside a folder the user names as
+  an asset folder (`--asset-dir`); anything else (an absolute path, `../`, a `$param` default
+  pointing elsewhere) is refused, so a scene never makes the user's machine ship, or an agent's
+  machine read, a file nobody chose to share;
+- *exists*: a file Mitsuba would not find is refused with the search list;
+- *size*: the scene and its files stay under MAX_BUNDLE_BYTES.
+
+Files keep their layout relative to the common folder of the scene and its asset folders, so
+relative `<include>`s and `<path>`s work unchanged; every `filename` value is also mapped to
+its shipped copy (`remap`), and the agent loads only files inside the unpacked folder.
+
+A built-in scene is its builder's name and arguments: every agent builds the same scene from
+them (the high-polygon mesh of `hetero` is procedural and deterministic), so nothing big is
+shipped.
 
     data = pack_scene("hetero", width=128, height=96, baseline=Baseline(spp=64, max_depth=8))
     loaded = unpack_scene(data, folder)     # -> magarro.render.scene.LoadedScene
@@ -18,7 +33,9 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import tarfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from magarro.scenes import BUILTINS, Baseline
@@ -33,7 +50,8 @@ class ScenePackageError(ValueError):
 
 
 def pack_scene(source: str | Path, *, width: int | None = None, height: int | None = None,
-               baseline: Baseline | None = None, options: dict | None = None) -> bytes:
+               baseline: Baseline | None = None, options: dict | None = None,
+               asset_dirs: tuple[Path, ...] | list[Path] = ()) -> bytes:
     """The scene package of a built-in scene (by name) or of a Mitsuba XML file (by path)."""
     manifest: dict = {"format": FORMAT, "width": width, "height": height,
                       "baseline": _baseline_dict(baseline), "options": dict(options or {})}
@@ -46,53 +64,64 @@ def pack_scene(source: str | Path, *, width: int | None = None, height: int | No
             path = Path(text)
             if not path.is_file():
                 raise ScenePackageError(f"{path}: no such scene file (built-ins: {', '.join(BUILTINS)})")
-            folder = path.resolve().parent
+            shipped = scene_files(path, asset_dirs=asset_dirs)
+            root = Path(os.path.commonpath([str(f.resolved.parent) for f in shipped]))
             total = 0
-            for file in referenced_files(path):
+            for file in sorted({f.resolved for f in shipped}):
                 total += file.stat().st_size
                 if total > MAX_BUNDLE_BYTES:
                     raise ScenePackageError(f"{path}: the scene and its files exceed "
-                                            f"{MAX_BUNDLE_BYTES >> 20} MiB")
-                tar.add(file, arcname=f"files/{file.relative_to(folder).as_posix()}", recursive=False)
-            manifest.update(kind="xml", name=path.name)
+                                            f"{MAX_BUNDLE_BYTES >> 20} MiB (rule: size)")
+                tar.add(file, arcname=f"files/{file.relative_to(root).as_posix()}", recursive=False)
+            remap = {f.value: f.resolved.relative_to(root).as_posix() for f in shipped if f.value}
+            manifest.update(kind="xml", name=path.resolve().relative_to(root).as_posix(),
+                            remap=remap)
         _add_bytes(tar, MANIFEST, json.dumps(manifest, sort_keys=True).encode())
     return buffer.getvalue()
 
 
-def referenced_files(xml_path: Path) -> list[Path]:
-    """The XML file and every file it references by a relative path inside its folder (meshes,
-    textures, included XML, recursively). A reference that is missing, absolute or outside the
-    folder is a ScenePackageError naming it; a file that is not XML is a ScenePackageError too."""
-    import xml.etree.ElementTree as ET
+@dataclass(frozen=True)
+class ShippedFile:
+    """A file of the package: the `filename` value that names it ("" for XML files)."""
 
-    root_folder = xml_path.resolve().parent
-    found: list[Path] = []
-    pending = [xml_path.resolve()]
-    while pending:
-        current = pending.pop()
-        if current in found:
-            continue
-        found.append(current)
-        if current.suffix.lower() != ".xml":
-            continue
-        try:
-            tree = ET.parse(current)
-        except ET.ParseError as error:
-            raise ScenePackageError(f"{current}: not a Mitsuba XML scene: {error}") from None
-        for element in tree.iter():
-            name = element.get("filename") if element.tag == "include" else (
-                element.get("value") if element.tag == "string" and element.get("name") == "filename"
-                else None)
-            if not name or "$" in name:   # "$name" is a parameter the user passes to Mitsuba
-                continue
-            target = (current.parent / name).resolve()
-            if Path(name).is_absolute() or root_folder not in target.parents:
-                raise ScenePackageError(f"{current}: {name} lies outside the scene's folder "
-                                        f"{root_folder}; keep referenced files beside the scene")
-            if not target.is_file():
-                raise ScenePackageError(f"{current}: references {name}, which does not exist")
-            pending.append(target)
-    return sorted(found)
+    value: str
+    resolved: Path
+
+
+def scene_files(xml_path: Path, *, asset_dirs=()) -> list[ShippedFile]:
+    """What Mitsuba reads to load `xml_path` (see the module docstring), each checked against
+    the rules *inside* and *exists*; a ScenePackageError names the file, where it is referenced
+    and the rule."""
+    from magarro.render.scene_xml import XmlSceneError, parse_xml
+    from magarro.render.variant import select_variant
+
+    xml_path = Path(xml_path).resolve()
+    allowed = [xml_path.parent, *(Path(a).resolve() for a in asset_dirs)]
+    for folder in allowed[1:]:
+        if not folder.is_dir():
+            raise ScenePackageError(f"--asset-dir {folder}: no such folder")
+    try:
+        with parse_xml(xml_path, variant=select_variant(None)) as parsed:
+            shipped = [ShippedFile("", f) for f in parsed.xml_files]
+            shipped += [ShippedFile(f.value, f.resolved) for f in parsed.data_files]
+            where = {f.resolved: f"{f.location}, {f.plugin} filename \"{f.value}\""
+                     for f in parsed.data_files}
+    except XmlSceneError as error:
+        raise ScenePackageError(f"{xml_path}: Mitsuba could not parse it: {error}") from None
+    for file in shipped:
+        if not any(folder == file.resolved.parent or folder in file.resolved.parents
+                   for folder in allowed):
+            named = where.get(file.resolved, "an <include>")
+            raise ScenePackageError(
+                f"{xml_path}: {file.resolved} ({named}) lies outside the scene's folder "
+                f"{xml_path.parent} (rule: inside: a scene ships only files inside its folder; "
+                "keep the file beside the scene or name its folder with --asset-dir)")
+    return shipped
+
+
+def referenced_files(xml_path: Path, *, asset_dirs=()) -> list[Path]:
+    """The files a package of `xml_path` ships (sorted)."""
+    return sorted({f.resolved for f in scene_files(xml_path, asset_dirs=asset_dirs)})
 
 
 def read_manifest(data: bytes) -> dict:
@@ -121,12 +150,15 @@ def unpack_scene(data: bytes, folder: Path, *, variant: str | None = None):
     if manifest["kind"] == "builtin":
         return load_scene(manifest["name"], **size, baseline=baseline, variant=variant,
                           options=manifest.get("options") or None)
-    folder = Path(folder)
+    folder = Path(folder).resolve()
     folder.mkdir(parents=True, exist_ok=True)
     with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
         members = [m for m in tar.getmembers() if m.name.startswith("files/") and m.isfile()]
         tar.extractall(folder, members=members, filter="data")
-    return load_scene(folder / "files" / manifest["name"], **size, baseline=baseline, variant=variant)
+    files = folder / "files"
+    remap = {value: str(files / rel) for value, rel in (manifest.get("remap") or {}).items()}
+    return load_scene(files / manifest["name"], **size, baseline=baseline, variant=variant,
+                      remap=remap, confine_to=files)
 
 
 def _baseline_dict(baseline: Baseline | None) -> dict | None:

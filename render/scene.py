@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import re
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from magarro.render.rect import Rect
+from magarro.render.scene_xml import (
+    IntegratorNode, XmlSceneError, depths_of, integrator_tree_of, integrator_with_depth, parse_xml,
+)
 from magarro.render.variant import select_variant
 from magarro.scenes import BUILTINS, PAPER, Baseline, builder
 
@@ -43,7 +45,8 @@ class SurfaceMasks:
 class LoadedScene:
     """One Mitsuba scene in memory with its identity (digest), variant, size and baseline."""
 
-    def __init__(self, *, name: str, digest: str, variant: str, baseline: Baseline, mi_scene) -> None:
+    def __init__(self, *, name: str, digest: str, variant: str, baseline: Baseline, mi_scene,
+                 integrator_tree: IntegratorNode | None = None, data_files=(), xml_files=()) -> None:
         import mitsuba as mi
 
         self.name = name
@@ -61,8 +64,26 @@ class LoadedScene:
         # Pixels within this margin of a crop's edge miss filter splats from outside the crop:
         # tiles are rendered this much larger and trimmed, so their pixels equal a full render's.
         self.filter_margin = max(0, math.ceil(radius - 0.5))
-        self._integrator_type = "volpath" if "Volumetric" in str(mi_scene.integrator()) else "path"
+        # The scene's own integrator tree (None: the scene names none, Mitsuba renders `path`).
+        self._tree = integrator_tree
+        self.own_depths = depths_of(integrator_tree, mi_scene.integrator())
         self._integrators: dict[tuple[int, int], object] = {}
+        self.depth_applies = True   # False once a rebuild showed that no leaf takes a depth
+        self.data_files = tuple(data_files)
+        self.xml_files = tuple(xml_files)
+
+    @property
+    def integrator_description(self) -> str:
+        """The scene's own integrator as Mitsuba parsed it, e.g. `aov(aovs=..; inner: path(..))`."""
+        return self._tree.describe() if self._tree is not None else "path (Mitsuba's default)"
+
+    @property
+    def splats_to_film(self) -> bool:
+        """Whether the integrator splats samples anywhere on the film (particle tracer): such an
+        image cannot be rendered as independent crops, only split by samples."""
+        import mitsuba as mi
+
+        return isinstance(self._scene.integrator(), mi.AdjointIntegrator)
 
     def __repr__(self) -> str:
         return (f"LoadedScene({self.name!r}, {self.width}x{self.height}, digest={self.digest[:12]}, "
@@ -86,7 +107,7 @@ class LoadedScene:
         import mitsuba as mi
 
         crop = rect.grown(self.filter_margin, self.width, self.height)
-        integrator = self._integrator(max_depth, rr_depth or self.baseline.rr_depth)
+        integrator = self.integrator(max_depth, rr_depth or self.baseline.rr_depth)
         with self._lock:
             self._set_crop(crop)
             image = mi.render(self._scene, spp=int(spp), seed=int(seed), integrator=integrator)
@@ -146,36 +167,63 @@ class LoadedScene:
         self._params["film.crop_size"] = [crop.w, crop.h]
         self._params.update()
 
-    def _integrator(self, max_depth: int, rr_depth: int):
-        import mitsuba as mi
-
+    def integrator(self, max_depth: int, rr_depth: int):
+        """The integrator to draw samples with: the scene's own object when (max_depth, rr_depth)
+        are the scene's own, else one of the same type, with every other parameter and every
+        wrapper (aov, moment) kept and only the depths of its path-tracing leaves changed. An
+        integrator without a depth (e.g. `direct`) is returned as it is (`depth_applies` False)."""
         key = (int(max_depth), int(rr_depth))
+        if key == self.own_depths and self._scene.integrator() is not None:
+            return self._scene.integrator()
         if key not in self._integrators:
-            self._integrators[key] = mi.load_dict({"type": self._integrator_type,
-                                                   "max_depth": key[0], "rr_depth": key[1]})
+            import mitsuba as mi
+
+            # No integrator in the scene: `path`, as mi.render would need one given.
+            tree = self._tree or IntegratorNode(props=mi.Properties("path"))
+            if not tree.rebuildable:
+                raise SceneError(f"{self.name}: its integrator {self.integrator_description} nests "
+                                 f"objects other than integrators ({', '.join(tree.foreign)}); "
+                                 "render it with the scene's own depth")
+            built, applied = integrator_with_depth(tree, *key)
+            self.depth_applies = self.depth_applies and applied
+            self._integrators[key] = built
         return self._integrators[key]
 
 
 def load_scene(source: str | Path, *, width: int | None = None, height: int | None = None,
                baseline: Baseline | None = None, variant: str | None = None,
-               options: dict | None = None) -> LoadedScene:
+               options: dict | None = None, remap: dict[str, str] | None = None,
+               confine_to: Path | None = None) -> LoadedScene:
     """Load a built-in scene by name or a Mitsuba XML file by path.
 
     `width`/`height` override the image size, `baseline` the scene's own settings (built-ins:
-    the paper's 8 bounces and 1024 spp; XML files: their integrator's depth and sampler's count).
-    `options` go to a built-in's builder (e.g. `light_scale`, `black` for the Cornell box).
+    the paper's 8 bounces and 1024 spp; XML files: their integrator's depth and their sampler's
+    count, read from the parsed plugins). `options` go to a built-in's builder (e.g.
+    `light_scale`, `black` for the Cornell box). For XML files, `remap` replaces `filename`
+    values before Mitsuba resolves them and `confine_to` refuses any file outside that folder
+    (a render agent loading a scene package reads nothing but what the package shipped).
+
+    Loading runs with at least two drjit threads: with one (one thread per agent), reading an
+    EXR texture or environment map deadlocks inside Mitsuba, as EXR I/O does.
     """
+    from magarro.render.image_io import drjit_threads_at_least
+
     chosen = select_variant(variant)
     text = str(source)
-    if text in BUILTINS:
-        return _load_builtin(text, width, height, baseline, chosen, dict(options or {}))
-    if options:
-        raise SceneError(f"{text}: builder options apply only to built-in scenes ({', '.join(BUILTINS)})")
-    return _load_xml(Path(text), width, height, baseline, chosen)
+    with drjit_threads_at_least(2):
+        if text in BUILTINS:
+            scene = _load_builtin(text, width, height, baseline, chosen, dict(options or {}))
+        elif options:
+            raise SceneError(f"{text}: builder options apply only to built-in scenes "
+                             f"({', '.join(BUILTINS)})")
+        else:
+            scene = _load_xml(Path(text), width, height, baseline, chosen, remap, confine_to)
+    check_emitters(scene)
+    return scene
 
 
 def _load_builtin(name, width, height, baseline, variant, options) -> LoadedScene:
-    import mitsuba as mi
+    import mitsuba.parser as mp
 
     size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
     try:
@@ -187,39 +235,64 @@ def _load_builtin(name, width, height, baseline, variant, options) -> LoadedScen
     chosen = baseline or PAPER
     key = json.dumps({"builtin": name, "size": size, "options": options, "v": 1}, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()
-    return LoadedScene(name=name, digest=digest, variant=variant, baseline=chosen, mi_scene=mi.load_dict(scene_dict))
+    config = mp.ParserConfig(variant)
+    state = mp.parse_dict(config, scene_dict)
+    mp.transform_all(config, state)
+    tree = integrator_tree_of(state)
+    return LoadedScene(name=name, digest=digest, variant=variant, baseline=chosen,
+                       mi_scene=mp.instantiate(config, state), integrator_tree=tree)
 
 
-def _load_xml(path: Path, width, height, baseline, variant) -> LoadedScene:
-    import mitsuba as mi
-
+def _load_xml(path: Path, width, height, baseline, variant, remap, confine_to) -> LoadedScene:
     if not path.is_file():
         known = f" (and it is not a built-in scene: {', '.join(BUILTINS)})" if path.suffix == "" else ""
         raise SceneError(f"{path}: no such scene file{known}")
     try:
-        data = path.read_bytes()
-        scene = mi.load_file(str(path))
-    except Exception as error:  # Mitsuba raises RuntimeError with a long parser message
-        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise SceneError(f"{path}: Mitsuba could not load it: {first}") from None
+        with parse_xml(path, variant=variant, remap=remap, size=(width, height)) as parsed:
+            if confine_to is not None:
+                _confine(parsed, Path(confine_to).resolve())
+            scene = parsed.instantiate()
+    except XmlSceneError as error:
+        raise SceneError(f"{path}: Mitsuba could not load it: {error}") from None
     if not scene.sensors():
         raise SceneError(f"{path}: the scene has no sensor (camera)")
-    if width is not None or height is not None:
-        params = mi.traverse(scene.sensors()[0])
-        old = params["film.size"]
-        new = [int(width or old[0]), int(height or old[1])]
-        params["film.size"] = new
-        params["film.crop_size"] = new
-        params["film.crop_offset"] = [0, 0]
-        params.update()
-    chosen = baseline or _xml_baseline(scene)
-    digest = hashlib.sha256(data + json.dumps([width, height]).encode()).hexdigest()
-    return LoadedScene(name=path.name, digest=digest, variant=variant, baseline=chosen, mi_scene=scene)
+    digest = hashlib.sha256()
+    for file in (*parsed.xml_files, *(f.resolved for f in parsed.data_files)):
+        digest.update(file.read_bytes())
+    digest.update(json.dumps([width, height]).encode())
+    tree = parsed.integrator
+    own = depths_of(tree, scene.integrator())
+    spp = max(1, int(scene.sensors()[0].sampler().sample_count()))
+    chosen = baseline or Baseline(spp=spp, max_depth=own[0], rr_depth=own[1])
+    return LoadedScene(name=path.name, digest=digest.hexdigest(), variant=variant, baseline=chosen,
+                       mi_scene=scene, integrator_tree=tree, data_files=parsed.data_files,
+                       xml_files=parsed.xml_files)
 
 
-def _xml_baseline(scene) -> Baseline:
-    match = re.search(r"max_depth\s*=\s*(-?\d+)", str(scene.integrator()))
-    rr = re.search(r"rr_depth\s*=\s*(\d+)", str(scene.integrator()))
-    spp = int(scene.sensors()[0].sampler().sample_count())
-    return Baseline(spp=max(1, spp), max_depth=int(match.group(1)) if match else PAPER.max_depth,
-                    rr_depth=int(rr.group(1)) if rr else 5)
+def _confine(parsed, folder: Path) -> None:
+    for file in (*parsed.xml_files, *(f.resolved for f in parsed.data_files)):
+        if folder not in file.parents:
+            raise XmlSceneError(f"{file} lies outside the unpacked scene folder {folder}; "
+                                "a scene package may read only the files it ships")
+
+
+def check_emitters(scene: LoadedScene) -> None:
+    """Refuses a scene with an emitter whose parameters hold NaN or Inf (radiance, intensity,
+    an environment map's pixels): it would render NaN everywhere it reaches, so it is named
+    before any render."""
+    import mitsuba as mi
+
+    for index, emitter in enumerate(scene._scene.emitters()):
+        params = mi.traverse(emitter)
+        for key in params.keys():
+            try:
+                values = np.asarray(params[key], dtype=np.float64)
+            except (TypeError, ValueError):
+                continue
+            if values.size and not np.all(np.isfinite(values)):
+                label = emitter.id() or f"#{index}"
+                shape = emitter.get_shape() if hasattr(emitter, "get_shape") else None
+                where = f" on shape {shape.id()}" if shape is not None and shape.id() else ""
+                raise SceneError(f"{scene.name}: emitter {label} ({emitter.class_name()}{where}) "
+                                 f"has a non-finite {key} (NaN or Inf); fix the scene before "
+                                 "rendering it")

@@ -79,5 +79,5 @@ def test_scene_package__reference_outside_the_folder__refused(tmp_path):
 
 def test_scene_package__broken_xml__error_names_the_file(tmp_path):
     (tmp_path / "bad.xml").write_text("<scene><sensor>")
-    with pytest.raises(ScenePackageError, match="bad.xml: not a Mitsuba XML scene"):
+    with pytest.raises(ScenePackageError, match="bad.xml: Mitsuba could not parse it: .*Start-end tags mismatch"):
         pack_scene(tmp_path / "bad.xml")
