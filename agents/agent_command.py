@@ -102,7 +102,7 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
     jid = f"{args.name}@{domain}"
     agent = RenderAgent(jid, args.password or XmppEndpoint.password_for(jid),
                         port=port, ams=args.ams or f"ams@{domain}", vcp=bench.vcp,
-                        expert=expert, work_dir=cache_dir / "agents" / args.name,
+                        expert=expert, work_dir=cache_dir,
                         lease=args.lease, threads=args.threads)
     endpoint = XmppEndpoint(domain=domain, port=port)
     try:

@@ -7,16 +7,14 @@ level asked (`magarro.render.partition`), answering an `analysis`: one `task-out
 with what the fuzzy rules read (complexity, neighbour difference, size) and what the task does
 not need (background only, no specular surface, uniform cost).
 
-State owned: loaded scenes by package digest (the last few), in a scratch folder. Every render
-runs in a worker thread: the agent keeps answering while it analyses.
+State owned: loaded scenes by package digest (the last few), unpacked in the cache folder.
+Every render runs in a worker thread: the agent keeps answering while it analyses.
 """
 
 from __future__ import annotations
 
 import asyncio
-import tempfile
 import time
-from pathlib import Path
 
 from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.scene_package import ScenePackageError, unpack_scene
@@ -56,7 +54,6 @@ class AnalystAgent(FipaAgent):
         self.blobs = blobs
         self.variant = variant
         self.scenes: dict[str, object] = {}
-        self.scratch = Path(tempfile.mkdtemp(prefix="magarro-analyst-"))
 
     async def setup(self) -> None:
         self.serve_requests(ONTOLOGY_NAME, self._on_request)
@@ -88,9 +85,9 @@ class AnalystAgent(FipaAgent):
         key = f"{job.scene.sha256}:{job.variant or self.variant}"
         if key not in self.scenes:
             data = await self.blobs.fetch(job.scene)
-            folder = self.scratch / job.scene.sha256[:16]
+            # Unpacked once into the cache's folder of its digest, shared with the agents.
             self.scenes[key] = await asyncio.to_thread(
-                unpack_scene, data, folder, variant=job.variant or self.variant)
+                unpack_scene, data, None, variant=job.variant or self.variant)
             while len(self.scenes) > SCENES_KEPT:
                 self.scenes.pop(next(iter(self.scenes)))
         return self.scenes[key]

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -47,7 +46,9 @@ class BenchmarkResult:
 
 
 def default_cache_dir() -> Path:
-    return Path(os.environ.get("MAGARRO_CACHE_DIR") or Path(tempfile.gettempdir()) / "magarro-cache")
+    from magarro.render.cache import cache_root
+
+    return cache_root()
 
 
 def cache_path(cache_dir: Path, variant: str, threads: int) -> Path:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from dataclasses import dataclass
 
 import aiohttp
 
@@ -31,6 +32,30 @@ from magarro.platform.xmpp_server import XmppEndpoint
 
 SERVICES = ("master", "blackboard", "repository")
 DISCOVERY_TIMEOUT_S = 10.0
+
+
+@dataclass(frozen=True)
+class WorkStatus:
+    """Where a work stands, as its Blackboard rows show it (see `phase_of`)."""
+
+    phase: str
+    done: int
+    total: int
+    elapsed: float          # seconds since the work was sent
+    phase_elapsed: float    # seconds since this phase was first seen
+
+
+def phase_of(rows) -> str:
+    """The work's phase from its Blackboard rows: no rows yet, the Analyst is still partitioning
+    the image; rows without an estimate or an agent, the agents are profiling; some awarded or
+    done, rendering; all done, the Master is composing the tiles."""
+    if not rows:
+        return "analysis"
+    if all(r.state is TaskState.DONE for r in rows):
+        return "composing"
+    if any(r.state in (TaskState.ASSIGNED, TaskState.DONE) for r in rows):
+        return "rendering"
+    return "profiling"
 
 
 class RenderClient:
@@ -125,10 +150,18 @@ class RenderClient:
         return outcome.content.rows if outcome.ok and isinstance(outcome.content, BbRows) else ()
 
     async def _watch(self, work_id: str, on_progress) -> None:
+        """Calls `on_progress(WorkStatus)` about once a second. A poll, not a subscription:
+        the phase is read from the rows as they are, and the Blackboard has no notification
+        for a work that has no rows yet (analysis)."""
         started = time.monotonic()
+        phase, since = "", started
         while True:
-            await asyncio.sleep(1.0)
             rows = await self.tasks(work_id)
-            if rows:
-                done = sum(1 for r in rows if r.state is TaskState.DONE)
-                on_progress(done, len(rows), time.monotonic() - started)
+            now = time.monotonic()
+            current = phase_of(rows)
+            if current != phase:
+                phase, since = current, now
+            done = sum(1 for r in rows if r.state is TaskState.DONE)
+            on_progress(WorkStatus(phase=phase, done=done, total=len(rows),
+                                   elapsed=now - started, phase_elapsed=now - since))
+            await asyncio.sleep(1.0)

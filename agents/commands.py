@@ -44,6 +44,9 @@ def register(subparsers) -> None:
     parser.add_argument("--timeout", type=float, default=24 * 3600.0, help="seconds to wait")
     parser.add_argument("--live", action="store_true",
                         help="serve the live ACL trace viewer on a loopback port while it runs")
+    parser.add_argument("--asset-dir", type=Path, action="append", default=[],
+                        help="a folder outside the scene's folder whose files the scene may "
+                             "read and the agents receive (repeatable)")
     parser.add_argument("--baseline-run", action="store_true",
                         help="also render the unoptimised image in this process (plain Mitsuba, "
                              "the scene's settings) and report time saved and error paid")
@@ -80,18 +83,27 @@ async def _render(args) -> int:
     from magarro.platform.xmpp_server import XmppEndpoint
     from magarro.agents.scene_package import ScenePackageError, pack_scene
     from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
-    from magarro.render.scene import SceneError
-    from magarro.scenes import Baseline, BUILTINS
+    from magarro.render.scene import SceneError, load_scene
+    from magarro.render.variant import VariantError
 
     out = args.output if args.output.suffix.lower() == ".png" else args.output.with_suffix(".png")
     out.parent.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     try:
-        scene, baseline = _scene_and_baseline(args, BUILTINS, Baseline)
-        package = pack_scene(args.scene, width=args.width, height=args.height, baseline=baseline)
-    except (SceneError, ScenePackageError, ValueError, OSError) as error:
-        print(f"magarro render: {error}", file=sys.stderr)
+        # The scene is loaded and checked here, before any agent starts: Mitsuba's own message
+        # for a typo, a missing file or a non-finite emitter comes back in seconds.
+        _phase("loading the scene", started)
+        loaded = await asyncio.to_thread(load_scene, args.scene, width=args.width,
+                                         height=args.height, variant=args.variant)
+        baseline, departures = scene_baseline(loaded, spp=args.spp, max_depth=args.max_depth)
+        loaded.baseline = baseline
+        package = await asyncio.to_thread(pack_scene, args.scene, width=args.width,
+                                          height=args.height, baseline=baseline,
+                                          asset_dirs=args.asset_dir)
+    except (SceneError, ScenePackageError, VariantError, ValueError, OSError) as error:
+        print(f"\r{' ' * 79}\rmagarro render: {error}", file=sys.stderr)
         return 1
+    _phase("starting agents", started)
     async with contextlib.AsyncExitStack() as stack:
         if args.xmpp:
             host, port = parse_xmpp_address(args.xmpp)
@@ -119,14 +131,17 @@ async def _render(args) -> int:
             agents = f"{count} agent processes"
             if farm.live is not None:
                 print(f"live trace viewer: {farm.live.url}", flush=True)
+        _phase("storing the scene", started)
         ref = await client.store(package)
         work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
                            optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
                            variant=args.variant)
+        print(file=sys.stderr)
         print(f"work {work.work_id}: {args.scene} at level {args.level}, --opt {args.opt}, "
               f"{agents}; run folder {run_dir}", flush=True)
-        outcome = await client.render(work, timeout=args.timeout, on_progress=_progress_bar)
+        outcome = await client.render(work, timeout=args.timeout,
+                                      on_progress=lambda status: _progress_line(status, started))
         print(file=sys.stderr)
         if not outcome.ok or not isinstance(outcome.content, WorkResult):
             reason = outcome.content.reason if isinstance(outcome.content, WorkFailed) \
@@ -140,8 +155,9 @@ async def _render(args) -> int:
         report = json.loads(await client.fetch(result.report))
     wall = time.perf_counter() - started
     report["wall_seconds"] = wall
+    report["baseline"] = baseline_report(loaded, departures)
     report["error"], report["unoptimised"] = await asyncio.to_thread(
-        _error_against_reference, args, out, scene)
+        _error_against_reference, args, out, loaded)
     _copy_trace(trace_path, out)
     report["trace"] = str(out.with_suffix(".trace.jsonl"))
     out.with_suffix(".json").write_text(json.dumps(report, indent=2))
@@ -151,21 +167,45 @@ async def _render(args) -> int:
     return 0
 
 
-def _scene_and_baseline(args, builtins, Baseline):
-    """The scene (loaded here only for the reference) and the baseline the user asked for."""
-    if args.spp or args.max_depth:
-        from magarro.scenes import PAPER
-        return args.scene, Baseline(spp=args.spp or PAPER.spp,
-                                    max_depth=args.max_depth or PAPER.max_depth)
-    if str(args.scene) not in builtins and not Path(args.scene).is_file():
-        raise ValueError(f"{args.scene}: no such scene file (built-ins: {', '.join(builtins)})")
-    return args.scene, None
+def scene_baseline(loaded, *, spp: int | None, max_depth: int | None):
+    """The baseline of a render: the scene's own sample count and depths, each replaced only by
+    the flag that names it; (baseline, departures: one line per flag that changed something)."""
+    from magarro.scenes import Baseline
+
+    own = loaded.baseline
+    baseline = Baseline(spp=spp or own.spp, max_depth=max_depth or own.max_depth,
+                        rr_depth=own.rr_depth)
+    departures = []
+    if spp and spp != own.spp:
+        departures.append(f"--spp {spp} instead of the scene's {own.spp} samples per pixel")
+    if max_depth and max_depth != own.max_depth:
+        departures.append(f"--max-depth {max_depth} instead of the scene's "
+                          f"{_depth_text(own.max_depth)}")
+    return baseline, departures
 
 
-def _error_against_reference(args, out: Path, scene) -> tuple[dict | None, dict | None]:
-    """relMSE, RMSE and FLIP of the image against --reference, or a cached reference render;
-    with --baseline-run also the unoptimised render's (plain Mitsuba, one process, the
-    scene's own settings) time and error against the same reference."""
+def baseline_report(loaded, departures: list[str]) -> dict:
+    """What the report says about the baseline: the scene's integrator, sampler, film and
+    filter as Mitsuba loaded them, the settings used and every departure from the scene."""
+    sensor = loaded.sensor
+    film, sampler = sensor.film(), sensor.sampler()
+    b = loaded.baseline
+    return {"spp": b.spp, "max_depth": b.max_depth, "rr_depth": b.rr_depth,
+            "integrator": loaded.integrator_description,
+            "sampler": sampler.class_name(), "film": f"{film.class_name()} {loaded.width}x{loaded.height}",
+            "filter": f"{film.rfilter().class_name()} (radius {film.rfilter().radius():g})",
+            "departures": list(departures)}
+
+
+def _depth_text(depth: int) -> str:
+    return "unbounded depth (-1)" if depth == -1 else f"depth {depth}"
+
+
+def _error_against_reference(args, out: Path, loaded) -> tuple[dict | None, dict | None]:
+    """relMSE, RMSE and FLIP of the image against --reference, or a cached reference render of
+    the scene loaded before the farm (`loaded`, with the render's baseline); with
+    --baseline-run also the unoptimised render's (plain Mitsuba, one process, the scene's own
+    integrator at the baseline's depth) time and error against the same reference."""
     if args.no_reference:
         return None, None
     import numpy as np
@@ -173,20 +213,13 @@ def _error_against_reference(args, out: Path, scene) -> tuple[dict | None, dict 
     from magarro.render.image_io import read_exr
     from magarro.render.metrics import error_report
     from magarro.render.reference import reference_image
-    from magarro.render.scene import load_scene
 
     image = read_exr(out.with_suffix(".exr"))
-    loaded = None
     if args.reference:
         reference = read_exr(args.reference) if args.reference.suffix.lower() == ".exr" \
             else np.load(args.reference, allow_pickle=False)
         note = str(args.reference)
     else:
-        from magarro.scenes import Baseline
-        loaded = load_scene(scene, width=args.width, height=args.height, variant=args.variant)
-        if args.spp or args.max_depth:
-            loaded.baseline = Baseline(spp=args.spp or loaded.baseline.spp,
-                                       max_depth=args.max_depth or loaded.baseline.max_depth)
         spp = args.reference_spp or 4 * loaded.baseline.spp
         t0 = time.perf_counter()
         reference, path, cached = reference_image(loaded, spp=spp, cache_dir=args.cache_dir)
@@ -197,12 +230,6 @@ def _error_against_reference(args, out: Path, scene) -> tuple[dict | None, dict 
     error = {"reference": note, **error_report(reference, image).as_dict()}
     if not args.baseline_run:
         return error, None
-    if loaded is None:
-        from magarro.scenes import Baseline
-        loaded = load_scene(scene, width=args.width, height=args.height, variant=args.variant)
-        if args.spp or args.max_depth:
-            loaded.baseline = Baseline(spp=args.spp or loaded.baseline.spp,
-                                       max_depth=args.max_depth or loaded.baseline.max_depth)
     b = loaded.baseline
     loaded.render(spp=1, max_depth=b.max_depth, seed=1)   # compile first: time the render only
     t0 = time.perf_counter()
@@ -217,12 +244,27 @@ def _copy_trace(trace_path: Path, out: Path) -> None:
         shutil.copyfile(trace_path, out.with_suffix(".trace.jsonl"))
 
 
-def _progress_bar(done: int, total: int, elapsed: float) -> None:
-    width = 30
+def _phase(name: str, started: float) -> None:
+    """A phase of this process (before the work reaches the Master) on the progress line."""
+    print(f"\r{name:<20} {time.perf_counter() - started:6.1f}s".ljust(79), end="",
+          file=sys.stderr, flush=True)
+
+
+def _progress_line(status, started: float) -> None:
+    print("\r" + progress_text(status, time.perf_counter() - started).ljust(79), end="",
+          file=sys.stderr, flush=True)
+
+
+def progress_text(status, wall: float) -> str:
+    """One line: the phase and its elapsed time, the tasks done, the wall time, an ETA once
+    tiles come back (`status` is a `magarro.agents.client.WorkStatus`)."""
+    width = 20
+    done, total = status.done, status.total
     filled = int(width * done / total) if total else 0
-    eta = f"ETA {elapsed * (total - done) / done:5.0f}s" if done else "ETA     ?"
-    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} tasks  {elapsed:5.0f}s  "
-          f"{eta}", end="", file=sys.stderr, flush=True)
+    eta = f"ETA {status.phase_elapsed * (total - done) / done:4.0f}s" \
+        if done and status.phase == "rendering" else ""
+    return (f"{status.phase:<10} {status.phase_elapsed:5.1f}s [{'#' * filled}{'.' * (width - filled)}]"
+            f" {done}/{total} tasks  wall {wall:5.1f}s  {eta}").rstrip()
 
 
 def summary_text(report: dict) -> str:
@@ -234,6 +276,12 @@ def summary_text(report: dict) -> str:
     phases = ", ".join(f"{k} {v:.2f}s" for k, v in report["phases_seconds"].items())
     lines.append(f"time: {report.get('wall_seconds', report['total_seconds']):.2f}s wall "
                  f"({phases})")
+    base = report.get("baseline") or {}
+    if "integrator" in base:
+        lines.append(f"baseline: {base['spp']} spp, {_depth_text(base['max_depth'])}, rr_depth "
+                     f"{base['rr_depth']}; integrator {base['integrator']}; sampler "
+                     f"{base['sampler']}, film {base['film']}, filter {base['filter']}")
+        lines += [f"departure from the scene: {d}" for d in base.get("departures", ())]
     error = report.get("error")
     if error and "relmse" in error:
         lines.append(f"error: relMSE {error['relmse']:.4g}  RMSE {error['rmse']:.4g}  "

@@ -63,6 +63,7 @@ class RenderFarm:
     blobs: BlobClient | None = field(default=None, init=False)
     render_agents: AgentProcesses | None = field(default=None, init=False)
     jids: dict = field(default_factory=dict, init=False)
+    scratch: Path | None = field(default=None, init=False)   # blobs of a farm without --state
 
     async def __aenter__(self) -> RenderFarm:
         try:
@@ -98,8 +99,13 @@ class RenderFarm:
         self.blobs = BlobClient(self.session)
         password = lambda jid: self.password or XmppEndpoint.password_for(jid)  # noqa: E731
         port = endpoint.port
+        if self.state_dir is None:
+            # Blobs (the scene, the tiles) of a one-off farm live in the cache and go with it:
+            # runs/ keeps the image, the report and the logs, not a copy of the scene.
+            from magarro.render.cache import run_folder
+            self.scratch = run_folder("farm-blobs")
         self.repository = RepositoryAgent(jids["repository"], password(jids["repository"]),
-                                          root=state / "blobs", port=port)
+                                          root=self.scratch or state / "blobs", port=port)
         await start_agent(self.repository, endpoint)
         self.services.append(self.repository)
         blackboard = BlackboardAgent(jids["blackboard"], password(jids["blackboard"]),
@@ -157,6 +163,9 @@ class RenderFarm:
             await self.live.close()
         if self.platform is not None:
             await self.platform.__aexit__(None, None, None)
+        if self.scratch is not None:
+            import shutil
+            shutil.rmtree(self.scratch, ignore_errors=True)
 
     # -- use ------------------------------------------------------------------------------------
 

@@ -16,17 +16,27 @@ def _left_out(analysis, tiles) -> list[str]:
     if tiles and no_band:
         notes.append(f"{no_band} of {len(tiles)} tasks rendered with no interpolation band "
                      "(neighbours agree)")
-    shallow = sum(1 for t in tiles if 0 < t.spec.max_depth < baseline_depth)
+    # -1 is Mitsuba's unbounded depth: any positive depth is less.
+    shallow = sum(1 for t in tiles
+                  if 0 < t.spec.max_depth and (baseline_depth == -1 or t.spec.max_depth < baseline_depth))
     if shallow:
-        notes.append(f"{shallow} tasks rendered with less depth than the baseline's "
-                     f"{baseline_depth} bounces")
+        limit = "unbounded depth" if baseline_depth == -1 else f"{baseline_depth} bounces"
+        notes.append(f"{shallow} tasks rendered with less depth than the baseline's {limit}")
     fewer = [t for t in tiles if t.spec.spp < baseline_spp]
     if fewer:
-        saved = sum((baseline_spp - t.spec.spp) * t.spec.rect.size for t in fewer)
-        total = baseline_spp * analysis.image_width * analysis.image_height
-        notes.append(f"{len(fewer)} tasks rendered with fewer samples than the baseline's "
-                     f"{baseline_spp} ({100 * saved / total:.0f}% of the baseline's samples)")
+        notes.append(sample_note(len(fewer), tiles, baseline_spp,
+                                 analysis.image_width * analysis.image_height))
     return notes
+
+
+def sample_note(fewer: int, tiles, baseline_spp: int, pixels: int) -> str:
+    """The sample line: the share of the baseline's samples rendered and the share saved."""
+    rendered = sum(t.spec.spp * t.spec.rect.size for t in tiles)
+    total = baseline_spp * pixels
+    share = rendered / total if total else 1.0
+    return (f"{fewer} tasks rendered with fewer samples than the baseline's {baseline_spp}: "
+            f"{100 * share:.0f}% of the baseline's samples rendered, "
+            f"{100 * max(0.0, 1 - share):.0f}% saved")
 
 
 def work_report(run, composition, *, seconds: float) -> dict:

@@ -31,16 +31,20 @@ tile specs carry) is computed by the render core from the same inputs.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
+import shutil
 import tarfile
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from magarro.scenes import BUILTINS, Baseline
 
 MANIFEST = "manifest.json"
+UNPACKED = ".unpacked"      # holds the package's SHA-256 once every file is in place
 MAX_BUNDLE_BYTES = 512 * 1024 * 1024
 FORMAT = 1
 
@@ -139,9 +143,12 @@ def read_manifest(data: bytes) -> dict:
     return manifest
 
 
-def unpack_scene(data: bytes, folder: Path, *, variant: str | None = None):
-    """Load the packaged scene (XML files are unpacked into `folder`). Blocking: call it from a
-    worker thread. Raises ScenePackageError or magarro.render.scene.SceneError."""
+def unpack_scene(data: bytes, folder: Path | None = None, *, variant: str | None = None):
+    """Load the packaged scene. XML scenes are unpacked into `folder` (default: the cache's
+    folder of this package's SHA-256, `magarro.render.cache.scene_folder`) once: a folder
+    already unpacked from the same bytes is reused, and unpacking goes through a temporary
+    sibling renamed into place, so processes sharing the cache never see half a scene.
+    Blocking: call it from a worker thread. Raises ScenePackageError or SceneError."""
     from magarro.render.scene import load_scene
 
     manifest = read_manifest(data)
@@ -150,15 +157,40 @@ def unpack_scene(data: bytes, folder: Path, *, variant: str | None = None):
     if manifest["kind"] == "builtin":
         return load_scene(manifest["name"], **size, baseline=baseline, variant=variant,
                           options=manifest.get("options") or None)
-    folder = Path(folder).resolve()
-    folder.mkdir(parents=True, exist_ok=True)
-    with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
-        members = [m for m in tar.getmembers() if m.name.startswith("files/") and m.isfile()]
-        tar.extractall(folder, members=members, filter="data")
-    files = folder / "files"
+    files = _unpacked(data, folder) / "files"
     remap = {value: str(files / rel) for value, rel in (manifest.get("remap") or {}).items()}
     return load_scene(files / manifest["name"], **size, baseline=baseline, variant=variant,
                       remap=remap, confine_to=files)
+
+
+def _unpacked(data: bytes, folder: Path | None) -> Path:
+    from magarro.render.cache import scene_folder, touch
+
+    sha256 = hashlib.sha256(data).hexdigest()
+    folder = Path(folder or scene_folder(sha256)).resolve()
+    marker = folder / UNPACKED
+    if marker.is_file() and marker.read_text() == sha256:
+        touch(folder)
+        return folder
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name[:16]}-", dir=folder.parent))
+    try:
+        with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
+            members = [m for m in tar.getmembers() if m.name.startswith("files/") and m.isfile()]
+            tar.extractall(staging, members=members, filter="data")
+        (staging / UNPACKED).write_text(sha256)
+        if folder.exists():     # another package's files, or a half-unpacked older folder
+            shutil.rmtree(folder, ignore_errors=True)
+        try:
+            staging.rename(folder)
+        except OSError:         # another process renamed its copy first: use that one
+            if not (marker.is_file() and marker.read_text() == sha256):
+                raise
+    except (tarfile.TarError, OSError) as error:
+        raise ScenePackageError(f"cannot unpack the scene into {folder}: {error}") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return folder
 
 
 def _baseline_dict(baseline: Baseline | None) -> dict | None:

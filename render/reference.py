@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +16,9 @@ from magarro.render.scene import LoadedScene
 
 
 def cache_folder(cache_dir: Path | None = None) -> Path:
-    root = cache_dir or Path(os.environ.get("MAGARRO_CACHE_DIR") or Path(tempfile.gettempdir()) / "magarro-cache")
-    return Path(root) / "references"
+    from magarro.render.cache import cache_root
+
+    return cache_root(cache_dir) / "references"
 
 
 def reference_key(scene: LoadedScene, *, spp: int, max_depth: int, seed: int) -> str:

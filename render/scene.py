@@ -73,6 +73,11 @@ class LoadedScene:
         self.xml_files = tuple(xml_files)
 
     @property
+    def sensor(self):
+        """The scene's first sensor (its film, filter and sampler are the baseline's)."""
+        return self._sensor
+
+    @property
     def integrator_description(self) -> str:
         """The scene's own integrator as Mitsuba parsed it, e.g. `aov(aovs=..; inner: path(..))`."""
         return self._tree.describe() if self._tree is not None else "path (Mitsuba's default)"
@@ -245,8 +250,8 @@ def _load_builtin(name, width, height, baseline, variant, options) -> LoadedScen
 
 def _load_xml(path: Path, width, height, baseline, variant, remap, confine_to) -> LoadedScene:
     if not path.is_file():
-        known = f" (and it is not a built-in scene: {', '.join(BUILTINS)})" if path.suffix == "" else ""
-        raise SceneError(f"{path}: no such scene file{known}")
+        raise SceneError(f"{path}: no such scene file (and it is not a built-in scene: "
+                         f"{', '.join(BUILTINS)})")
     try:
         with parse_xml(path, variant=variant, remap=remap, size=(width, height)) as parsed:
             if confine_to is not None:

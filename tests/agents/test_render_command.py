@@ -13,7 +13,8 @@ def test_render__broken_scene_file__one_line_naming_the_file_exit_1(tmp_path):
     (tmp_path / "broken.xml").write_text("<scene><sensor>")
     run = magarro("render", "broken.xml", "-o", "out.png", cwd=tmp_path)
     assert run.returncode == 1
-    assert "broken.xml: not a Mitsuba XML scene" in run.stderr
+    assert "broken.xml: Mitsuba could not load it: " in run.stderr
+    assert "Start-end tags mismatch" in run.stderr       # Mitsuba's own words
     assert not (tmp_path / "runs").exists()   # no platform was started for it
 
 
