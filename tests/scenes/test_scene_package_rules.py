@@ -7,6 +7,7 @@ import json
 import shutil
 import tarfile
 
+import numpy as np
 import pytest
 
 from magarro.agents.scene_package import ScenePackageError, pack_scene, unpack_scene
@@ -32,8 +33,9 @@ def test_unpack_scene__search_paths__same_files_and_pixels_as_the_original(tmp_p
     unpacked = unpack_scene(pack_scene(scene_path("search_paths")), tmp_path / "agent")
     assert unpacked.digest == original.digest
     assert all((tmp_path / "agent") in f.resolved.parents for f in unpacked.data_files)
-    assert (unpacked.render(spp=2, max_depth=4, seed=1) ==
-            original.render(spp=2, max_depth=4, seed=1)).all()
+    # equal up to the order in which threads add filter splats
+    np.testing.assert_allclose(unpacked.render(spp=2, max_depth=4, seed=1),
+                               original.render(spp=2, max_depth=4, seed=1), rtol=1e-4, atol=1e-5)
 
 
 def _scene_with_texture(folder, value: str, *, default: bool = False) -> str:
