@@ -1,0 +1,139 @@
+"""`magarro render` on the public-style scenes: refused up front with Mitsuba's words, or rendered
+by the agents and matching plain Mitsuba on the same file within noise."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from magarro.render.image_io import read_exr
+from tests.scenes.conftest import plain_mitsuba, scene_path, trimmed_relmse
+
+
+def magarro(*args, cwd, env=None, timeout=300):
+    return subprocess.run([sys.executable, "-m", "magarro.agents.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_render__typo_in_scene__mitsubas_message_in_under_5s_before_any_agent(tmp_path):
+    broken = tmp_path / "scene.xml"
+    broken.write_text(scene_path("hidden_emitters").read_text().replace(
+        '<float name="fov" value="40"/>', '<float name="fvo" value="40"/>'))
+    started = time.perf_counter()
+    run = magarro("render", str(broken), "-o", str(tmp_path / "out.png"), cwd=tmp_path)
+    seconds = time.perf_counter() - started
+    assert run.returncode == 1
+    assert "Mitsuba could not load it" in run.stderr and "fvo" in run.stderr, run.stderr
+    assert seconds < 5, seconds
+    assert not (tmp_path / "runs").exists()       # no platform, no agent was started
+
+
+def test_render__nan_emitter__named_in_under_5s_before_any_agent(tmp_path):
+    # Issue 11 item 19: it used to fail after 90 s with "no render agent left that may bid".
+    broken = tmp_path / "scene.xml"
+    broken.write_text(scene_path("hidden_emitters").read_text().replace(
+        '<rgb name="radiance" value="0.6, 0.7, 0.9"/>', '<rgb name="radiance" value="nan"/>'))
+    started = time.perf_counter()
+    run = magarro("render", str(broken), "-o", str(tmp_path / "out.png"), cwd=tmp_path)
+    assert run.returncode == 1
+    assert "non-finite radiance" in run.stderr and "ConstantBackgroundEmitter" in run.stderr
+    assert time.perf_counter() - started < 5
+    assert not (tmp_path / "runs").exists()
+
+
+def test_render__file_outside_the_scene_folder__refused_naming_the_rule(tmp_path):
+    # the scene's <path> names a texture folder elsewhere on this machine
+    shutil.copytree(scene_path("search_paths").parent, tmp_path / "user")
+    shutil.rmtree(tmp_path / "user" / "textures")
+    scene = tmp_path / "user" / "scene.xml"
+    scene.write_text(scene.read_text().replace(
+        '<path value="textures"/>',
+        f'<path value="{scene_path("search_paths").parent / "textures"}"/>'))
+    started = time.perf_counter()
+    run = magarro("render", str(scene), "-o", str(tmp_path / "out.png"), cwd=tmp_path)
+    assert run.returncode == 1
+    assert "textures/bricks.png" in run.stderr and "rule: inside" in run.stderr, run.stderr
+    assert time.perf_counter() - started < 5 and not (tmp_path / "runs").exists()
+
+
+@pytest.fixture(scope="module")
+def served_farm(tmp_path_factory):
+    """`magarro serve --agents 2 --threads 2`: two render agents with one drjit thread each (on
+    the user's cache folder, where their benchmark is usually cached already)."""
+    folder = tmp_path_factory.mktemp("served")
+    env = dict(os.environ)
+    serve = subprocess.Popen([sys.executable, "-m", "magarro.agents.cli", "serve", "--agents",
+                              "2", "--threads", "2"], cwd=folder, env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             start_new_session=True)
+    try:
+        line = serve.stdout.readline()
+        assert line.startswith("farm up:"), line + serve.stdout.read()
+        address = line.split("xmpp=")[1].split()[0]
+        ams = line.split("ams=")[1].split()[0]
+        yield folder, env, ["--xmpp", address, "--ams", ams]
+    finally:
+        os.killpg(serve.pid, signal.SIGTERM)
+        try:
+            serve.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(serve.pid, signal.SIGKILL)
+
+
+def _render_and_compare(served_farm, name: str, *extra: str, spp: int | None = None):
+    """(report, relMSE of ours, relMSEs of six plain Mitsuba seeds, brightness ratio)."""
+    folder, env, platform = served_farm
+    path = scene_path(name)
+    from magarro.render.scene import load_scene
+    spp = spp or load_scene(path).baseline.spp
+    reference = plain_mitsuba(path, spp=16 * spp, seed=987_654_321)
+    np.save(folder / f"{name}-ref.npy", reference)
+    out = folder / f"{name}.png"
+    run = magarro("render", str(path), "-o", str(out), "--opt", "VS", "--reference",
+                  str(folder / f"{name}-ref.npy"), *extra, *platform, cwd=folder, env=env)
+    assert run.returncode == 0, run.stdout + run.stderr
+    ours = read_exr(out.with_suffix(".exr"))
+    plain = [trimmed_relmse(plain_mitsuba(path, spp=spp, seed=s), reference) for s in range(1, 7)]
+    report = json.loads(out.with_suffix(".json").read_text())
+    return report, trimmed_relmse(ours, reference), plain, ours.mean() / reference.mean()
+
+
+def _within_noise(ours: float, plain: list[float], brightness: float) -> None:
+    # One farm render (its task seeds are fixed) against six plain seeds: 1.1x the plain mean,
+    # with the plain seeds' own spread allowed (a single image's relMSE spreads by 5-9%).
+    assert ours <= 1.1 * np.mean(plain) + 2 * np.std(plain), (ours, plain)
+    assert abs(brightness - 1) <= 0.015, brightness
+
+
+@pytest.mark.slow
+def test_render__exr_envmap_one_thread_per_agent__matches_plain_mitsuba(served_farm):
+    report, ours, plain, brightness = _render_and_compare(served_farm, "envmap_glass")
+    assert report["baseline"]["max_depth"] == -1 and report["baseline"]["departures"] == []
+    assert report["baseline"]["integrator"] == "volpath(max_depth=-1)"
+    _within_noise(ours, plain, brightness)
+
+
+@pytest.mark.slow
+def test_render__spp_alone__the_scenes_depth_and_hide_emitters_kept(served_farm):
+    report, ours, plain, brightness = _render_and_compare(served_farm, "hidden_emitters",
+                                                          "--spp", "8", spp=8)
+    baseline = report["baseline"]
+    assert (baseline["spp"], baseline["max_depth"]) == (8, 5)
+    assert baseline["departures"] == ["--spp 8 instead of the scene's 32 samples per pixel"]
+    assert all(t["max_depth"] <= 5 and t["spp"] <= 8 for t in report["per_task"])
+    _within_noise(ours, plain, brightness)
+
+
+@pytest.mark.slow
+def test_render__particle_tracer__matches_plain_mitsuba(served_farm):
+    report, ours, plain, brightness = _render_and_compare(served_farm, "particle_lights")
+    assert report["baseline"]["integrator"] == "ptracer(max_depth=6)"
+    _within_noise(ours, plain, brightness)
