@@ -23,30 +23,34 @@ def magarro(*args, cwd, env=None, timeout=300):
                           capture_output=True, text=True, timeout=timeout)
 
 
-def test_render__typo_in_scene__mitsubas_message_in_under_5s_before_any_agent(tmp_path):
+def refused_up_front(tmp_path, scene: str, old: str, new: str) -> str:
+    """Renders `scene` with `old` replaced by `new`; asserts a refusal (exit 1) in under 5 s
+    before any platform or agent started; Mitsuba's or MAgarRO's message (stderr)."""
     broken = tmp_path / "scene.xml"
-    broken.write_text(scene_path("hidden_emitters").read_text().replace(
-        '<float name="fov" value="40"/>', '<float name="fvo" value="40"/>'))
+    text = scene_path(scene).read_text()
+    assert old in text
+    broken.write_text(text.replace(old, new))
     started = time.perf_counter()
     run = magarro("render", str(broken), "-o", str(tmp_path / "out.png"), cwd=tmp_path)
     seconds = time.perf_counter() - started
-    assert run.returncode == 1
-    assert "Mitsuba could not load it" in run.stderr and "fvo" in run.stderr, run.stderr
+    assert run.returncode == 1, run.stdout + run.stderr
     assert seconds < 5, seconds
     assert not (tmp_path / "runs").exists()       # no platform, no agent was started
+    return run.stderr
+
+
+def test_render__typo_in_scene__mitsubas_message_in_under_5s_before_any_agent(tmp_path):
+    stderr = refused_up_front(tmp_path, "hidden_emitters", '<float name="fov" value="40"/>',
+                              '<float name="fvo" value="40"/>')
+    assert "Mitsuba could not load it" in stderr and "fvo" in stderr, stderr
 
 
 def test_render__nan_emitter__named_in_under_5s_before_any_agent(tmp_path):
     # Issue 11 item 19: it used to fail after 90 s with "no render agent left that may bid".
-    broken = tmp_path / "scene.xml"
-    broken.write_text(scene_path("hidden_emitters").read_text().replace(
-        '<rgb name="radiance" value="0.6, 0.7, 0.9"/>', '<rgb name="radiance" value="nan"/>'))
-    started = time.perf_counter()
-    run = magarro("render", str(broken), "-o", str(tmp_path / "out.png"), cwd=tmp_path)
-    assert run.returncode == 1
-    assert "non-finite radiance" in run.stderr and "ConstantBackgroundEmitter" in run.stderr
-    assert time.perf_counter() - started < 5
-    assert not (tmp_path / "runs").exists()
+    stderr = refused_up_front(tmp_path, "hidden_emitters",
+                              '<rgb name="radiance" value="0.6, 0.7, 0.9"/>',
+                              '<rgb name="radiance" value="nan"/>')
+    assert "non-finite radiance" in stderr and "ConstantBackgroundEmitter" in stderr, stderr
 
 
 def test_render__file_outside_the_scene_folder__refused_naming_the_rule(tmp_path):
