@@ -3,8 +3,11 @@
 Modules (import them directly; nothing is imported here, so `import magarro.render` stays cheap):
 
 - variant: `select_variant(requested=None)`: llvm_ad_rgb, scalar_rgb fallback, MAGARRO_VARIANT.
-- scene: `load_scene(name_or_xml, width=, height=, baseline=, variant=, options=)` ->
-  `LoadedScene` (digest, variant, width, height, baseline, lock-serialised `render(rect, ...)`).
+- scene: `load_scene(name_or_xml, width=, height=, baseline=, variant=, options=, remap=,
+  confine_to=)` -> `LoadedScene` (digest, variant, width, height, baseline, lock-serialised
+  `render(rect, ...)`, `integrator(max_depth, rr_depth)`: the scene's own integrator or the same
+  with only those two changed); scene_xml: XML scenes through Mitsuba's own parser (files it
+  reads, integrator tree); cache: the one cache folder and its cleaning policy.
 - importance: `importance_map(scene)` -> `ImportanceMap` (cost per pixel, background and
   specular masks, `predicted_seconds(rect, spp=)`, `grey()`); `map_from_cost` for synthetic maps.
 - partition: `partition(imap, level=1|2|3, tasks=, min_size=)` -> `Partition` of `Task`s (size,

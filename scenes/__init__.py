@@ -2,6 +2,7 @@
 
 Built-in scenes are addressed by name (`BUILTINS`); each has its baseline settings: the paper's
 8 bounces and 1024 samples (`baseline(name)`), and small ones for tests (`small_baseline`).
+`magarro.scenes.upgrade` rewrites Mitsuba 0.x scene files for Mitsuba 3.
 """
 
 from __future__ import annotations
