@@ -89,10 +89,11 @@ async def _render(args) -> int:
     out = args.output if args.output.suffix.lower() == ".png" else args.output.with_suffix(".png")
     out.parent.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
+    progress = ProgressLine(started)
     try:
         # The scene is loaded and checked here, before any agent starts: Mitsuba's own message
         # for a typo, a missing file or a non-finite emitter comes back in seconds.
-        _phase("loading the scene", started)
+        progress.phase("loading the scene")
         loaded = await asyncio.to_thread(load_scene, args.scene, width=args.width,
                                          height=args.height, variant=args.variant)
         baseline, departures = scene_baseline(loaded, spp=args.spp, max_depth=args.max_depth)
@@ -101,9 +102,10 @@ async def _render(args) -> int:
                                           height=args.height, baseline=baseline,
                                           asset_dirs=args.asset_dir)
     except (SceneError, ScenePackageError, VariantError, ValueError, OSError) as error:
-        print(f"\r{' ' * 79}\rmagarro render: {error}", file=sys.stderr)
+        progress.end()
+        print(f"magarro render: {error}", file=sys.stderr)
         return 1
-    _phase("starting agents", started)
+    progress.phase("starting agents")
     async with contextlib.AsyncExitStack() as stack:
         if args.xmpp:
             host, port = parse_xmpp_address(args.xmpp)
@@ -131,18 +133,18 @@ async def _render(args) -> int:
             agents = f"{count} agent processes"
             if farm.live is not None:
                 print(f"live trace viewer: {farm.live.url}", flush=True)
-        _phase("storing the scene", started)
+        progress.phase("storing the scene")
         ref = await client.store(package)
         work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
                            optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
                            variant=args.variant)
-        print(file=sys.stderr)
+        progress.end()
         print(f"work {work.work_id}: {args.scene} at level {args.level}, --opt {args.opt}, "
               f"{agents}; run folder {run_dir}", flush=True)
         outcome = await client.render(work, timeout=args.timeout,
-                                      on_progress=lambda status: _progress_line(status, started))
-        print(file=sys.stderr)
+                                      on_progress=progress.work)
+        progress.end()
         if not outcome.ok or not isinstance(outcome.content, WorkResult):
             reason = outcome.content.reason if isinstance(outcome.content, WorkFailed) \
                 else f"{outcome.kind} {outcome.reason}"
@@ -244,15 +246,36 @@ def _copy_trace(trace_path: Path, out: Path) -> None:
         shutil.copyfile(trace_path, out.with_suffix(".trace.jsonl"))
 
 
-def _phase(name: str, started: float) -> None:
-    """A phase of this process (before the work reaches the Master) on the progress line."""
-    print(f"\r{name:<20} {time.perf_counter() - started:6.1f}s".ljust(79), end="",
-          file=sys.stderr, flush=True)
+class ProgressLine:
+    """The progress line on stderr: each phase with its elapsed time, rewritten in place on a
+    terminal; elsewhere (a log, a pipe) one line per phase, so that logs stay readable."""
 
+    def __init__(self, started: float, stream=None) -> None:
+        self.started, self.stream = started, stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.last: str | None = None
+        self.open = False           # a line is on the terminal without its newline
 
-def _progress_line(status, started: float) -> None:
-    print("\r" + progress_text(status, time.perf_counter() - started).ljust(79), end="",
-          file=sys.stderr, flush=True)
+    def phase(self, name: str) -> None:
+        """A phase of this process (before the work reaches the Master)."""
+        self._show(name, f"{name:<20} {time.perf_counter() - self.started:6.1f}s")
+
+    def work(self, status) -> None:
+        """`status`: a `magarro.agents.client.WorkStatus`."""
+        self._show(status.phase, progress_text(status, time.perf_counter() - self.started))
+
+    def end(self) -> None:
+        if self.open:
+            print(file=self.stream, flush=True)
+            self.open = False
+
+    def _show(self, key: str, text: str) -> None:
+        if self.tty:
+            print("\r" + text.ljust(79), end="", file=self.stream, flush=True)
+            self.open = True
+        elif key != self.last:
+            print(text, file=self.stream, flush=True)
+        self.last = key
 
 
 def progress_text(status, wall: float) -> str:

@@ -90,3 +90,20 @@ def test_sample_note__half_the_samples__rendered_and_saved_shares():
     note = sample_note(1, tiles, 128, 100)
     assert note == ("1 tasks rendered with fewer samples than the baseline's 128: 75% of the "
                     "baseline's samples rendered, 25% saved")
+
+
+def test_progress_line__not_a_terminal__one_line_per_phase():
+    import io
+
+    from magarro.agents.commands import ProgressLine
+
+    stream = io.StringIO()
+    line = ProgressLine(0.0, stream)
+    line.phase("loading the scene")
+    for done in (0, 1, 2):
+        line.work(WorkStatus(phase="rendering", done=done, total=4, elapsed=1.0,
+                             phase_elapsed=1.0))
+    line.end()
+    shown = stream.getvalue().splitlines()
+    assert [s.split()[0] for s in shown] == ["loading", "rendering"]
+    assert "\r" not in stream.getvalue()
