@@ -76,13 +76,7 @@ async def _render(args) -> int:
 
     import contextlib
 
-    from magarro.agents.agent_processes import AgentProcesses
-    from magarro.agents.client import RenderClient
-    from magarro.agents.farm import RenderFarm
-    from magarro.platform.launcher import new_run_dir, parse_xmpp_address
-    from magarro.platform.xmpp_server import XmppEndpoint
     from magarro.agents.scene_package import ScenePackageError, pack_scene
-    from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
     from magarro.render.scene import SceneError, load_scene
     from magarro.render.variant import VariantError
 
@@ -106,6 +100,14 @@ async def _render(args) -> int:
         print(f"magarro render: {error}", file=sys.stderr)
         return 1
     progress.phase("starting agents")
+    # The platform's modules (SPADE, aiohttp: seconds to import) only once the scene is good.
+    from magarro.agents.agent_processes import AgentProcesses
+    from magarro.agents.client import RenderClient
+    from magarro.agents.farm import RenderFarm
+    from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
+    from magarro.platform.launcher import new_run_dir, parse_xmpp_address
+    from magarro.platform.xmpp_server import XmppEndpoint
+
     async with contextlib.AsyncExitStack() as stack:
         if args.xmpp:
             host, port = parse_xmpp_address(args.xmpp)
