@@ -30,8 +30,9 @@ def _cache_in_tmp(tmp_path, monkeypatch):
     monkeypatch.setenv("MAGARRO_CACHE_DIR", str(tmp_path / "cache"))
 
 
-def plain_mitsuba(path: Path, *, spp: int, seed: int) -> np.ndarray:
-    """The image plain Mitsuba renders of the file: `mi.load_file` and `mi.render`."""
+def plain_mitsuba(path: Path, *, spp: int, seed: int, integrator: dict | None = None) -> np.ndarray:
+    """The image plain Mitsuba renders of the file: `mi.load_file` and `mi.render` (with
+    `integrator`, a Mitsuba dict, instead of the scene's own when given)."""
     import mitsuba as mi
 
     from magarro.render.image_io import drjit_threads_at_least
@@ -40,7 +41,9 @@ def plain_mitsuba(path: Path, *, spp: int, seed: int) -> np.ndarray:
     select_variant(None)
     with drjit_threads_at_least(2):
         scene = mi.load_file(str(path))
-    return np.array(mi.render(scene, spp=spp, seed=seed), dtype=np.float32)[..., :3]
+    chosen = mi.load_dict(integrator) if integrator else None
+    return np.array(mi.render(scene, spp=spp, seed=seed, integrator=chosen),
+                    dtype=np.float32)[..., :3]
 
 
 def trimmed_relmse(image: np.ndarray, reference: np.ndarray, *, trim: float = 0.01) -> float:

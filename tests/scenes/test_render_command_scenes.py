@@ -92,20 +92,22 @@ def served_farm(tmp_path_factory):
             os.killpg(serve.pid, signal.SIGKILL)
 
 
-def _render_and_compare(served_farm, name: str, *extra: str, spp: int | None = None):
+def _render_and_compare(served_farm, name: str, *extra: str, spp: int | None = None,
+                        integrator: dict | None = None):
     """(report, relMSE of ours, relMSEs of six plain Mitsuba seeds, brightness ratio)."""
     folder, env, platform = served_farm
     path = scene_path(name)
     from magarro.render.scene import load_scene
     spp = spp or load_scene(path).baseline.spp
-    reference = plain_mitsuba(path, spp=16 * spp, seed=987_654_321)
+    reference = plain_mitsuba(path, spp=16 * spp, seed=987_654_321, integrator=integrator)
     np.save(folder / f"{name}-ref.npy", reference)
     out = folder / f"{name}.png"
     run = magarro("render", str(path), "-o", str(out), "--opt", "VS", "--reference",
                   str(folder / f"{name}-ref.npy"), *extra, *platform, cwd=folder, env=env)
     assert run.returncode == 0, run.stdout + run.stderr
     ours = read_exr(out.with_suffix(".exr"))
-    plain = [trimmed_relmse(plain_mitsuba(path, spp=spp, seed=s), reference) for s in range(1, 7)]
+    plain = [trimmed_relmse(plain_mitsuba(path, spp=spp, seed=s, integrator=integrator), reference)
+             for s in range(1, 7)]
     report = json.loads(out.with_suffix(".json").read_text())
     return report, trimmed_relmse(ours, reference), plain, ours.mean() / reference.mean()
 
@@ -140,4 +142,17 @@ def test_render__spp_alone__the_scenes_depth_and_hide_emitters_kept(served_farm)
 def test_render__particle_tracer__matches_plain_mitsuba(served_farm):
     report, ours, plain, brightness = _render_and_compare(served_farm, "particle_lights")
     assert report["baseline"]["integrator"] == "ptracer(max_depth=6)"
+    _within_noise(ours, plain, brightness)
+
+
+@pytest.mark.slow
+def test_render__max_depth_alone__path_and_includes_shipped_and_the_scenes_samples_kept(
+        served_farm):
+    # The agents read only the shipped copies of <path>- and include-resolved files.
+    report, ours, plain, brightness = _render_and_compare(
+        served_farm, "search_paths", "--max-depth", "2",
+        integrator={"type": "path", "max_depth": 2})
+    baseline = report["baseline"]
+    assert (baseline["spp"], baseline["max_depth"]) == (16, 2)
+    assert baseline["departures"] == ["--max-depth 2 instead of the scene's depth 4"]
     _within_noise(ours, plain, brightness)
