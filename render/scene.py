@@ -84,8 +84,10 @@ class LoadedScene:
 
     @property
     def splats_to_film(self) -> bool:
-        """Whether the integrator splats samples anywhere on the film (particle tracer): such an
-        image cannot be rendered as independent crops, only split by samples."""
+        """Whether the integrator splats samples anywhere on the film (the particle tracer). A
+        crop of such a scene still matches plain Mitsuba (tests/scenes), but each crop traces
+        light paths through the whole scene and keeps only the splats that land inside it:
+        splitting such a work by samples over the whole image wastes none of them."""
         import mitsuba as mi
 
         return isinstance(self._scene.integrator(), mi.AdjointIntegrator)
