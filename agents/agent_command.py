@@ -1,7 +1,8 @@
 """`magarro agent`: one Render agent in this process, until its XMPP connection ends.
 
-    magarro agent --xmpp HOST:PORT --ams ams@HOST --name render-1 [--password P]
-                  [--threads N] [--rules FILE] [--variant V] [--cache-dir DIR] [--lease S]
+    magarro agent --xmpp HOST:PORT --token-file FILE --ams ams@HOST --name render-1
+                  [--password P] [--threads N] [--rules FILE] [--variant V] [--cache-dir DIR]
+                  [--lease S]
 
 It sets drjit's thread count, loads its rule file, benchmarks itself on first start (cached by
 variant and threads under the cache folder) for its initial V_cp, connects (in-band
@@ -10,8 +11,14 @@ registration), joins the platform (AMS, DF) and serves until it is stopped (SIGI
 platform that does not let it join exits 2 with one line saying why.
 
 SPADE connects to the JID's domain as the TCP host: `--domain` (default: the host of --xmpp)
-must resolve to the server from this machine. The default password is the platform's
-convention for in-band registration (`pw-<name>`).
+must resolve to the server from this machine.
+
+Admission (docs/security.md): the agent presents the farm's join token to the AMS, from
+`--token-file` (owner-only, e.g. the `join-token` file `magarro serve` names), `--token`, or
+`$MAGARRO_JOIN_TOKEN`; without it the AMS refuses it and it exits 2 saying so. Its XMPP
+password is its own: `--password`, `$MAGARRO_XMPP_PASSWORD`, or one generated at its first start
+and kept owner-only in its cache folder (`agents/NAME/password`), so a restarted agent logs in to
+the account it registered.
 """
 
 from __future__ import annotations
@@ -35,7 +42,12 @@ def register(subparsers) -> None:
     parser.add_argument("--domain", help="JID domain (default: the host of --xmpp)")
     parser.add_argument("--ams", help="the AMS's JID (default: ams@DOMAIN)")
     parser.add_argument("--name", default="render-1", help="local part of this agent's JID")
-    parser.add_argument("--password", help="XMPP password (default: pw-NAME)")
+    parser.add_argument("--token", help="the farm's join token (visible to `ps`: prefer "
+                                          "--token-file or $MAGARRO_JOIN_TOKEN)")
+    parser.add_argument("--token-file", type=Path, help="owner-only file holding the join "
+                                                        "token (`magarro serve` names it)")
+    parser.add_argument("--password", help="XMPP password (default: $MAGARRO_XMPP_PASSWORD, "
+                                           "else generated once and kept in the cache folder)")
     parser.add_argument("--threads", type=int, default=os.cpu_count() or 1,
                         help="render threads (drjit thread count; default: all cores)")
     parser.add_argument("--rules", type=Path, help="fuzzy rule file (default: the shipped "
@@ -53,6 +65,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from magarro.platform.admission import TOKEN_ENV
+    from magarro.platform.credentials import SecretsError, read_token
     from magarro.platform.launcher import PlatformError, parse_xmpp_address
 
     import logging
@@ -64,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_JOIN_FAILED
     try:
         host, port = parse_xmpp_address(args.xmpp)
-    except PlatformError as error:
+        args.token = read_token(token=args.token, token_file=args.token_file, env=TOKEN_ENV)
+    except (PlatformError, SecretsError) as error:
         print(f"magarro agent: {error}", file=sys.stderr)
         return EXIT_JOIN_FAILED
     try:
@@ -82,7 +97,8 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
     from magarro.platform.membership import MembershipError
     from magarro.agents.render_agent import RenderAgent
     from magarro.platform.launcher import PlatformError, start_agent
-    from magarro.platform.xmpp_server import XmppEndpoint
+    from magarro.agents.agent_processes import PASSWORD_ENV
+    from magarro.platform.credentials import SecretsError
     from magarro.render.variant import VariantError, select_variant
     from magarro.rules.expert import Expert
 
@@ -100,10 +116,14 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
     except (VariantError, ValueError, OSError) as error:
         return fail(str(error))
     jid = f"{args.name}@{domain}"
-    agent = RenderAgent(jid, args.password or XmppEndpoint.password_for(jid),
-                        port=port, ams=args.ams or f"ams@{domain}", vcp=bench.vcp,
-                        expert=expert, work_dir=cache_dir,
-                        lease=args.lease, threads=args.threads)
+    try:  # the account's password, kept beside the agent's other files in the cache
+        password = args.password or os.environ.get(PASSWORD_ENV) or \
+            own_password(cache_dir / "agents" / args.name)
+    except (SecretsError, OSError) as error:
+        return fail(str(error))
+    agent = RenderAgent(jid, password, port=port, ams=args.ams or f"ams@{domain}", vcp=bench.vcp,
+                        expert=expert, work_dir=cache_dir, lease=args.lease,
+                        threads=args.threads, token=args.token)
     endpoint = XmppEndpoint(domain=domain, port=port)
     try:
         await start_agent(agent, endpoint)
@@ -113,7 +133,9 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
         try:
             await asyncio.wait_for(asyncio.shield(agent.joined), 30.0)
         except (MembershipError, asyncio.TimeoutError) as error:
-            return fail(f"could not join the platform: {error or 'no answer in 30 s'}")
+            hint = "" if args.token else (" (no join token given: --token-file, --token or "
+                                          "$MAGARRO_JOIN_TOKEN, as `magarro serve` printed)")
+            return fail(f"could not join the platform: {error or 'no answer in 30 s'}{hint}")
         print(f"render agent {jid} up: V_cp {bench.vcp:.3f} ({'cached' if bench.cached else 'measured'}"
               f" benchmark {bench.seconds:.3f} s, {variant}, {args.threads} threads), rules "
               f"{expert.name}", flush=True)
@@ -123,6 +145,16 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
             await asyncio.wait_for(agent.stop(), 5.0)
         except Exception:  # noqa: BLE001 (leaving anyway)
             pass
+
+
+def own_password(folder: Path) -> str:
+    """This agent's XMPP password: made at its first start, then read (owner-only file)."""
+    from magarro.platform.credentials import new_secret, read_private, write_private
+
+    path = folder / "password"
+    if not path.exists():
+        write_private(path, new_secret() + "\n")
+    return read_private(path)
 
 
 async def _until_stopped_or_disconnected(agent) -> int:

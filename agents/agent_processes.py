@@ -2,6 +2,9 @@
 
 Each process runs in its own session (process group), so stopping it stops whatever it forked;
 its output goes to `<folder>/<name>.log`. The CPU threads are split between the processes.
+Secrets travel in the environment, which only the same user can read (/proc/PID/environ), not
+on the command line, which anyone can (`ps`): the farm's join token (`MAGARRO_JOIN_TOKEN`) and a
+new random XMPP password per agent (`MAGARRO_XMPP_PASSWORD`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,10 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from magarro.platform.admission import TOKEN_ENV
 from magarro.platform.xmpp_server import XmppEndpoint
+
+PASSWORD_ENV = "MAGARRO_XMPP_PASSWORD"
 
 
 @dataclass
@@ -24,7 +30,7 @@ class AgentProcesses:
     endpoint: XmppEndpoint
     ams: str
     log_folder: Path
-    password: str | None = None
+    token: str | None = None
     rules: Path | None = None
     variant: str | None = None
     processes: list[tuple[str, subprocess.Popen]] = field(default_factory=list)
@@ -37,9 +43,10 @@ class AgentProcesses:
             jid = self.endpoint.jid(name)
             command = [sys.executable, "-m", "magarro.agents.cli", "agent",
                        "--xmpp", f"{self.endpoint.domain}:{self.endpoint.port}",
-                       "--ams", self.ams, "--name", name,
-                       "--password", self.password or XmppEndpoint.password_for(jid),
-                       "--threads", str(share)]
+                       "--ams", self.ams, "--name", name, "--threads", str(share)]
+            env = {**os.environ, PASSWORD_ENV: XmppEndpoint.password_for(jid)}
+            if self.token:
+                env[TOKEN_ENV] = self.token
             if self.rules:
                 command += ["--rules", str(self.rules)]
             if self.variant:
@@ -47,7 +54,7 @@ class AgentProcesses:
             self.log_folder.mkdir(parents=True, exist_ok=True)
             with open(self.log_folder / f"{name}.log", "wb") as log:
                 process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                                           start_new_session=True, env=os.environ.copy())
+                                           start_new_session=True, env=env)
             self.processes.append((jid, process))
 
     async def stop(self, grace: float = 5.0) -> None:

@@ -9,7 +9,9 @@ plus state, attempts and results, in SQLite (`magarro.agents.blackboard_store`),
   `bb-write-estimate`, `bb-write-real` (the writer is the sender; only the assignee writes
   T_real) -> `inform` `bb-rows`, or `failure` `bb-error` naming the reason.
 
-Senders are compared by bare JID. On pyjabber senders are not authenticated (DESIGN section 3).
+Senders are compared by bare JID; both servers stamp them with the authenticated account
+(magarro.platform.xmpp_server). With an `admission` check (the AMS), queries and writes from
+agents that are not admitted are refused `unauthorised` (magarro.platform.admission).
 State owned: the SQLite file; every SQLite call runs on the store's own thread.
 """
 
@@ -21,6 +23,7 @@ from magarro.ontology.blackboard import (
     BbRelease, BbRows, BbWriteEstimate, BbWriteReal,
 )
 from magarro.platform.acl import MAX_CONTENT_BYTES
+from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, failure, inform, refuse
 
@@ -47,8 +50,10 @@ class BlackboardAgent(FipaAgent):
     """`BlackboardAgent(jid, password, db_path=..., masters={"master@host"})`; with no masters
     given, any agent may create, assign and release (a single trusted machine)."""
 
-    def __init__(self, jid: str, password: str, *, db_path, masters=(), **kwargs) -> None:
+    def __init__(self, jid: str, password: str, *, db_path, masters=(),
+                 admission: AdmissionCheck | None = None, **kwargs) -> None:
         super().__init__(jid, password, **kwargs)
+        self.admission: AdmissionCheck = admission or Everyone()
         self.db_path = db_path
         self.masters = frozenset(bare(m) for m in masters)
         self.store: AsyncBlackboardStore | None = None
@@ -64,7 +69,15 @@ class BlackboardAgent(FipaAgent):
             await self.store.close()
             self.store = None
 
+    def _refusal(self, incoming: Incoming, action: str) -> Reply | None:
+        if self.admission.admitted(incoming.sender):
+            return None
+        return refuse(BbError(reason=BbErrorReason.UNAUTHORISED,
+                              detail=not_admitted(incoming.sender, action)))
+
     async def _on_query(self, incoming: Incoming) -> Reply:
+        if refusal := self._refusal(incoming, "read the Blackboard"):
+            return refusal
         match incoming.content:
             case BbQuery() as query:
                 return inform(fit_page(await self.store.query(query), query.offset))
@@ -73,6 +86,8 @@ class BlackboardAgent(FipaAgent):
                                       detail=f"{type(other).__name__} is not a bb-query"))
 
     async def _on_request(self, incoming: Incoming) -> Reply:
+        if refusal := self._refusal(incoming, "write the Blackboard"):
+            return refusal
         sender = bare(incoming.sender)
         match incoming.content:
             case BbCreateWork() | BbAssign() | BbRelease() as write:

@@ -132,6 +132,15 @@ class BlackboardStore:
                                                               f"{id_task}")
         return _row(found, with_result=True)
 
+    def result_blobs(self) -> set[str]:
+        """The SHA-256 of every tile a row's result names (the Repository keeps these)."""
+        found = set()
+        for (text,) in self._db.execute("SELECT result FROM tasks WHERE result IS NOT NULL"):
+            result = RENDERING.decode(text)
+            if isinstance(result, TileResult):
+                found.add(result.tile.sha256)
+        return found
+
     # --- writes ------------------------------------------------------------------------------
 
     def create_work(self, id_work: str, tasks: Iterable[BbTask]) -> tuple[BbRow, ...]:
@@ -289,6 +298,9 @@ class AsyncBlackboardStore:
 
     async def rows(self, id_work: str) -> tuple[BbRow, ...]:
         return await self._call(self._store.rows, id_work)
+
+    async def result_blobs(self) -> set[str]:
+        return await self._call(self._store.result_blobs)
 
     async def row(self, id_work: str, id_task: str) -> BbRow:
         return await self._call(self._store.row, id_work, id_task)

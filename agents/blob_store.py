@@ -12,7 +12,16 @@ Scenes, tiles, images and reports travel out of band (DESIGN section 3): an ACL 
   server names it). Uploads over the size limit get 413. PUT and POST answer the `blob-ref` as
   the magarro-rendering JSON term.
 - `BlobClient`: fetches a `blob-ref` and checks size and digest of what arrived (so a corrupt or
-  substituted blob is caught at both ends), and uploads.
+  substituted blob is caught at both ends), and uploads with the credential it was given.
+
+Who may write (docs/security.md): with `UploadCredentials`, PUT and POST need
+`Authorization: Bearer <credential>`, a credential the Repository agent issued to one admitted
+agent (`<bare JID>:<HMAC-SHA256(repository key, JID)>`, sent to it in the ACL parameter
+`X-upload-credential`, never in a content, so never in the trace), and its holder must still be
+admitted: anything else gets 401. Reads stay open to whoever knows a blob's SHA-256 (256 bits,
+content addressed). The store has a total quota (`max_total_bytes`; 507 Insufficient Storage
+beyond it, in-flight uploads counted), and `collect(keep, older_than)` drops every blob that no
+work references any more (the Repository agent runs it periodically with the farm's roots).
 
 Event loop: uploads are streamed in chunks of at most 256 KiB written straight to the temporary
 file (a page-cache write, microseconds); the flush to disk and the rename run in a worker thread.
@@ -26,6 +35,8 @@ import hashlib
 import os
 import re
 import secrets
+import threading
+import time
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
@@ -38,6 +49,7 @@ from magarro.ontology.language import ContentError
 from magarro.ontology.rendering import RENDERING, BlobRef
 
 DEFAULT_MAX_BLOB_BYTES = 1 << 30   # 1 GiB: a scene with its meshes, or a 8K float tile
+DEFAULT_MAX_TOTAL_BYTES = 8 << 30  # 8 GiB for everything a farm keeps
 CHUNK_BYTES = 256 * 1024
 _DIGEST = re.compile(r"^[0-9a-f]{64}$")
 
@@ -49,6 +61,8 @@ class BlobFault(StrEnum):
     DIGEST_MISMATCH = "digest-mismatch"    # the bytes do not hash to the name given
     SIZE_MISMATCH = "size-mismatch"
     UNAVAILABLE = "unavailable"            # the server did not answer or answered an error
+    QUOTA_EXCEEDED = "quota-exceeded"      # the store's total would pass its quota
+    UNAUTHORISED = "unauthorised"          # an upload without a valid credential
 
 
 class BlobError(Exception):
@@ -71,21 +85,33 @@ def check_digest(sha256: str) -> str:
 
 
 class BlobWriter:
-    """One blob being written: `write` chunks, then `commit` (or `abort`). Not thread-safe."""
+    """One blob being written: `write` chunks, then `commit` (or `abort`). Not thread-safe.
+
+    The bytes written are reserved in the store's quota as they come, unless the blob named by
+    `expected_sha256` is stored already (a re-upload of the same content costs nothing)."""
 
     def __init__(self, store: BlobStore, expected_sha256: str | None) -> None:
         self._store = store
         self._expected = check_digest(expected_sha256) if expected_sha256 else None
+        self._free = self._expected is not None and store.has(self._expected)
         self._hash = hashlib.sha256()
-        self._size = 0
+        self._size = 0   # bytes written
+        self._held = 0   # of which reserved in the store's quota
         self._path = store._tmp / f"{secrets.token_hex(8)}.part"
         self._file = open(self._path, "xb")
 
     def write(self, chunk: bytes) -> None:
-        self._size += len(chunk)
-        if self._size > self._store.max_blob_bytes:
+        if self._size + len(chunk) > self._store.max_blob_bytes:
             self.abort()
             raise BlobError(BlobFault.TOO_LARGE, f"more than {self._store.max_blob_bytes} bytes")
+        if not self._free:
+            if not self._store._reserve(len(chunk)):
+                self.abort()
+                raise BlobError(BlobFault.QUOTA_EXCEEDED,
+                                f"the store holds {self._store.used_bytes} of its "
+                                f"{self._store.max_total_bytes} bytes; this blob does not fit")
+            self._held += len(chunk)
+        self._size += len(chunk)
         self._hash.update(chunk)
         self._file.write(chunk)
 
@@ -101,13 +127,18 @@ class BlobWriter:
         self._file.close()
         final = self._store.path(digest)
         final.parent.mkdir(exist_ok=True)
+        replaced = final.is_file()
         os.replace(self._path, final)
         _fsync_dir(final.parent)
+        held, self._held = self._held, 0
+        self._store._settle(held, self._size, counted=not replaced)
         return StoredBlob(sha256=digest, size=self._size)
 
     def abort(self) -> None:
         if not self._file.closed:
             self._file.close()
+        held, self._held = self._held, 0
+        self._store._release(held)
         self._path.unlink(missing_ok=True)
 
 
@@ -116,15 +147,72 @@ class BlobStore:
     from a worker thread in an agent (`asyncio.to_thread`), except `writer().write`."""
 
     def __init__(self, root: str | os.PathLike, *,
-                 max_blob_bytes: int = DEFAULT_MAX_BLOB_BYTES) -> None:
-        if max_blob_bytes < 1:
-            raise ValueError(f"max_blob_bytes must be positive, got {max_blob_bytes}")
+                 max_blob_bytes: int = DEFAULT_MAX_BLOB_BYTES,
+                 max_total_bytes: int = DEFAULT_MAX_TOTAL_BYTES) -> None:
+        if max_blob_bytes < 1 or max_total_bytes < 1:
+            raise ValueError(f"max_blob_bytes and max_total_bytes must be positive, got "
+                             f"{max_blob_bytes} and {max_total_bytes}")
         self.root = Path(root)
         self.max_blob_bytes = max_blob_bytes
+        self.max_total_bytes = max_total_bytes
         self._tmp = self.root / ".tmp"
         self._tmp.mkdir(parents=True, exist_ok=True)
         for stale in self._tmp.glob("*.part"):  # left by a crash mid-write
             stale.unlink(missing_ok=True)
+        self._lock = threading.Lock()   # writers write on the loop and commit in a thread
+        self._reserved = 0              # bytes of uploads in flight
+        self.used_bytes = sum(size for _, size, _ in self._blobs())
+
+    # -- quota: committed bytes plus in-flight ones never pass max_total_bytes ---------------
+
+    def _reserve(self, size: int) -> bool:
+        with self._lock:
+            if self.used_bytes + self._reserved + size > self.max_total_bytes:
+                return False
+            self._reserved += size
+            return True
+
+    def _release(self, size: int) -> None:
+        with self._lock:
+            self._reserved = max(0, self._reserved - size)
+
+    def _settle(self, held: int, size: int, *, counted: bool) -> None:
+        with self._lock:
+            self._reserved = max(0, self._reserved - held)
+            if counted:
+                self.used_bytes += size
+
+    def _blobs(self):
+        """(sha256, size, mtime) of every stored blob."""
+        for folder in self.root.iterdir():
+            if len(folder.name) != 2 or not folder.is_dir():
+                continue
+            for path in folder.iterdir():
+                if _DIGEST.match(path.name):
+                    try:
+                        info = path.stat()
+                    except FileNotFoundError:
+                        continue
+                    yield path.name, info.st_size, info.st_mtime
+
+    def collect(self, keep: set[str] | frozenset[str], *, older_than: float,
+                now: float | None = None) -> tuple[StoredBlob, ...]:
+        """Removes the blobs not in `keep` last written more than `older_than` seconds ago (an
+        upload not yet referenced, e.g. a scene whose work-request is on its way, is younger);
+        returns what it removed."""
+        limit = (time.time() if now is None else now) - older_than
+        removed = []
+        for sha256, size, mtime in list(self._blobs()):
+            if sha256 in keep or mtime > limit:
+                continue
+            try:
+                self.path(sha256).unlink()
+            except FileNotFoundError:
+                continue
+            with self._lock:
+                self.used_bytes = max(0, self.used_bytes - size)
+            removed.append(StoredBlob(sha256=sha256, size=size))
+        return tuple(removed)
 
     def path(self, sha256: str) -> Path:
         check_digest(sha256)
@@ -186,11 +274,15 @@ def _fsync_dir(folder: Path) -> None:
 
 
 class BlobServer:
-    """The HTTP face of a `BlobStore`: `async with BlobServer(store) as server: server.base_url`."""
+    """The HTTP face of a `BlobStore`: `async with BlobServer(store) as server: server.base_url`.
+    With `credentials` (magarro.agents.upload_credentials), uploads need one of theirs (401
+    otherwise)."""
 
     def __init__(self, store: BlobStore, *, host: str = "127.0.0.1", port: int = 0,
-                 advertise_host: str | None = None) -> None:
+                 advertise_host: str | None = None,
+                 credentials=None) -> None:
         self.store = store
+        self.credentials = credentials
         self._host, self._port = host, port
         self._advertise = advertise_host or host
         self._runner: web.AppRunner | None = None
@@ -243,7 +335,20 @@ class BlobServer:
     async def _post(self, request: web.Request) -> web.Response:
         return await self._receive(request, None)
 
+    def _authorise(self, request: web.Request) -> None:
+        if self.credentials is None:
+            return
+        scheme, _, credential = request.headers.get("Authorization", "").partition(" ")
+        if scheme.lower() != "bearer" or self.credentials.holder(credential) is None:
+            raise web.HTTPUnauthorized(
+                headers={"WWW-Authenticate": 'Bearer realm="magarro-repository"'},
+                text=f"{BlobFault.UNAUTHORISED}: uploads need the credential the Repository "
+                     "agent issues to admitted agents (Authorization: Bearer ...); this one "
+                     + ("is missing" if not credential else "is not valid or its agent is no "
+                        "longer admitted"))
+
     async def _receive(self, request: web.Request, expected: str | None) -> web.Response:
+        self._authorise(request)
         limit = self.store.max_blob_bytes
         if request.content_length is not None and request.content_length > limit:
             raise web.HTTPRequestEntityTooLarge(max_size=limit,
@@ -262,6 +367,8 @@ class BlobServer:
             if error.fault is BlobFault.TOO_LARGE:
                 raise web.HTTPRequestEntityTooLarge(max_size=limit, actual_size=limit + 1,
                                                     text=str(error)) from None
+            if error.fault is BlobFault.QUOTA_EXCEEDED:
+                raise web.HTTPInsufficientStorage(text=str(error)) from None
             raise web.HTTPBadRequest(text=str(error)) from None
         except BaseException:
             writer.abort()
@@ -282,6 +389,12 @@ class BlobClient:
                  max_blob_bytes: int = DEFAULT_MAX_BLOB_BYTES) -> None:
         self._session = session
         self.max_blob_bytes = max_blob_bytes
+        self._credentials: dict[str, str] = {}
+
+    def remember_credential(self, base_url: str, credential: str | None) -> None:
+        """The upload credential to present to the Repository at `base_url`."""
+        if credential:
+            self._credentials[base_url.rstrip("/")] = credential
 
     async def fetch(self, ref: BlobRef) -> bytes:
         """The blob's bytes, checked; BlobError otherwise."""
@@ -337,11 +450,17 @@ class BlobClient:
                                                  f"{self.max_blob_bytes}")
         sha256 = hashlib.sha256(data).hexdigest()
         url = f"{base_url.rstrip('/')}/blobs/{sha256}"
+        credential = self._credentials.get(base_url.rstrip("/"))
+        headers = {"Authorization": f"Bearer {credential}"} if credential else {}
         try:
-            async with self._session.put(url, data=data) as response:
+            async with self._session.put(url, data=data, headers=headers) as response:
                 text = await response.text()
                 if response.status == 413:
                     raise BlobError(BlobFault.TOO_LARGE, f"{url}: {text}")
+                if response.status == 401:
+                    raise BlobError(BlobFault.UNAUTHORISED, f"{url}: {text}")
+                if response.status == 507:
+                    raise BlobError(BlobFault.QUOTA_EXCEEDED, f"{url}: {text}")
                 if response.status not in (200, 201):
                     raise BlobError(BlobFault.UNAVAILABLE, f"{url} answered {response.status}: "
                                                            f"{text}")

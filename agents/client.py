@@ -9,6 +9,9 @@ the AMS for the platform description (ap-description) to find the Master, the Bl
 the Model Repository, and the Repository for its HTTP blob server. It is a plain `FipaAgent`
 with a fresh JID (a reused JID after a restart loses messages on pyjabber), so any number of
 clients can use one platform at once.
+
+A client is admitted like any agent (docs/security.md): it registers with the AMS presenting the
+farm's join token (`token`), then asks the Repository, which answers with its upload credential.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from dataclasses import dataclass
 import aiohttp
 
 from magarro.agents.blob_store import BlobClient
+from magarro.agents.upload_credentials import upload_credential_of
 from magarro.ontology.agent_management import ApDescription, GetDescription
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbQuery, BbRows, TaskState
 from magarro.ontology.rendering import (
@@ -27,7 +31,7 @@ from magarro.ontology.rendering import (
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.launcher import PlatformError, start_agent
-from magarro.platform.membership import MembershipError, ask
+from magarro.platform.membership import MembershipError, ask, join
 from magarro.platform.xmpp_server import XmppEndpoint
 
 SERVICES = ("master", "blackboard", "repository")
@@ -62,10 +66,11 @@ class RenderClient:
     """A connected client of one platform: `jids` of its services, blob access, `render`."""
 
     def __init__(self, endpoint: XmppEndpoint, *, ams: str | None = None,
-                 password: str | None = None) -> None:
+                 token: str | None = None) -> None:
         self.endpoint = endpoint
         self.ams = ams or endpoint.jid("ams")
-        self.password = password
+        self.token = token
+        self.membership = None
         self.agent: FipaAgent | None = None
         self.session: aiohttp.ClientSession | None = None
         self.blobs: BlobClient | None = None
@@ -85,8 +90,7 @@ class RenderClient:
 
     async def _start(self) -> None:
         jid = self.endpoint.unique_jid("user")
-        self.agent = FipaAgent(jid, self.password or XmppEndpoint.password_for(jid),
-                               port=self.endpoint.port)
+        self.agent = FipaAgent(jid, XmppEndpoint.password_for(jid), port=self.endpoint.port)
         await start_agent(self.agent, self.endpoint)
         try:
             platform = await ask(self.agent, self.ams, GetDescription(),
@@ -96,6 +100,13 @@ class RenderClient:
         if not isinstance(platform, ApDescription):
             raise PlatformError(f"{self.ams} answered {type(platform).__name__}, "
                                 "not a platform description")
+        try:  # registered with the AMS, kept alive by the membership's heartbeat
+            self.membership = await join(self.agent, self.ams, token=self.token,
+                                         timeout=DISCOVERY_TIMEOUT_S)
+        except MembershipError as error:
+            raise PlatformError(f"the platform at {self.ams} did not admit this client: {error}"
+                                + ("" if self.token else " (no join token given: --token-file "
+                                   "or --token, as `magarro serve` printed)")) from None
         for kind in SERVICES:
             address = platform.address_of(kind)
             if address is None:
@@ -110,11 +121,18 @@ class RenderClient:
         self.repository_url = info.content.base_url
         self.session = aiohttp.ClientSession()
         self.blobs = BlobClient(self.session)
+        self.blobs.remember_credential(self.repository_url, upload_credential_of(info.message))
 
     async def close(self) -> None:
         if self.session is not None:
             await self.session.close()
             self.session = None
+        if self.membership is not None:
+            membership, self.membership = self.membership, None
+            try:
+                await asyncio.wait_for(membership.leave(), 3.0)
+            except Exception:  # noqa: BLE001 (closing: the AMS drops it when it goes silent)
+                pass
         if self.agent is not None:
             try:
                 await asyncio.wait_for(self.agent.stop(), 3.0)

@@ -36,7 +36,7 @@ def register(subparsers) -> None:
     parser.add_argument("--xmpp", metavar="HOST[:PORT]",
                         help="join the platform served there (`magarro serve`) and its agents")
     parser.add_argument("--ams", help="the AMS's JID on --xmpp (default ams@HOST)")
-    parser.add_argument("--password", help="password of the platform's agents on --xmpp")
+    _token_options(parser)
     parser.add_argument("--rules", type=Path, help="fuzzy rule file for the render agents")
     parser.add_argument("--state", type=Path,
                         help="folder of the Blackboard, Repository and Master state (a rerun "
@@ -52,6 +52,13 @@ def register(subparsers) -> None:
                              "the scene's settings) and report time saved and error paid")
     parser.set_defaults(run=run)
     register_serve(subparsers)
+
+
+def _token_options(parser) -> None:
+    parser.add_argument("--token", help="the served farm's join token, with --xmpp (visible to "
+                                        "`ps`: prefer --token-file or $MAGARRO_JOIN_TOKEN)")
+    parser.add_argument("--token-file", type=Path,
+                        help="owner-only file holding the join token (`magarro serve` names it)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -105,6 +112,8 @@ async def _render(args) -> int:
     from magarro.agents.client import RenderClient
     from magarro.agents.farm import RenderFarm
     from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
+    from magarro.platform.admission import TOKEN_ENV
+    from magarro.platform.credentials import SecretsError, read_token
     from magarro.platform.launcher import new_run_dir, parse_xmpp_address
     from magarro.platform.xmpp_server import XmppEndpoint
 
@@ -116,10 +125,15 @@ async def _render(args) -> int:
             # This process's messages; MAGARRO_TRACE set to the served platform's trace file
             # puts them beside everyone else's.
             trace_path = Path(os.environ.setdefault("MAGARRO_TRACE", str(run_dir / "trace.jsonl")))
+            try:
+                token = read_token(token=args.token, token_file=args.token_file, env=TOKEN_ENV)
+            except SecretsError as error:
+                print(f"magarro render: {error}", file=sys.stderr)
+                return 1
             client = await stack.enter_async_context(
-                RenderClient(endpoint, ams=args.ams, password=args.password))
+                RenderClient(endpoint, ams=args.ams, token=token))
             if args.agents:
-                extra = AgentProcesses(endpoint, client.ams, run_dir, password=args.password,
+                extra = AgentProcesses(endpoint, client.ams, run_dir, token=token,
                                        rules=args.rules, variant=args.variant)
                 stack.push_async_callback(extra.stop)
                 extra.start(args.agents, threads=args.threads)
@@ -349,11 +363,13 @@ def register_serve(subparsers) -> None:
     parser.add_argument("--threads", type=int, help="CPU threads for all agents together")
     parser.add_argument("--xmpp", metavar="HOST[:PORT]",
                         help="use this existing XMPP server instead of the embedded one")
-    parser.add_argument("--password", help="password of the platform's agents on --xmpp")
+    parser.add_argument("--password", help="password of the platform's own accounts on --xmpp, "
+                        "if an operator made them (default: generated, kept in the state folder)")
     parser.add_argument("--rules", type=Path, help="fuzzy rule file for the render agents")
     parser.add_argument("--variant", help="Mitsuba variant of the render agents")
     parser.add_argument("--state", type=Path, help="folder of the Blackboard, Repository and "
-                        "Master state, kept across restarts")
+                        "Master state and of the farm's secrets (join token), kept across "
+                        "restarts")
     parser.add_argument("--live", action="store_true", help="serve the live trace viewer")
     parser.set_defaults(run=run_serve)
 
@@ -362,7 +378,7 @@ def run_serve(args) -> int:
     import asyncio
 
     from magarro.agents.farm import RenderFarm
-    from magarro.platform.launcher import _run_async
+    from magarro.platform.launcher import _run_async, admission_lines
 
     async def main() -> int:
         async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
@@ -371,7 +387,9 @@ def run_serve(args) -> int:
             endpoint = farm.info.endpoint
             print(f"farm up: xmpp={endpoint.domain}:{endpoint.port} ams={farm.info.ams} "
                   f"master={farm.jids['master']} agents={args.agents} run={farm.info.run_dir} "
-                  f"trace={farm.info.trace_path}", flush=True)
+                  f"trace={farm.info.trace_path} token-file={farm.info.token_file} "
+                  f"certificate={farm.info.certificate or 'external'}", flush=True)
+            print(admission_lines(farm.info), flush=True)
             if farm.live is not None:
                 print(f"live trace viewer: {farm.live.url}", flush=True)
             try:

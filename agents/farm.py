@@ -14,6 +14,12 @@ one with `--xmpp`.
 
 On leaving, agent processes get SIGTERM, then SIGKILL, by process group; then the services and
 the platform stop.
+
+Trust (docs/security.md): the services' passwords and the farm's join token come from the
+platform's secrets in the state folder (owner-only); the AMS admits agents that present the
+token, and the DF, Master, Blackboard and Repository act only for admitted agents. The farm's
+own render agent processes get the token and their password in their environment, never on a
+command line; `join_token` is what `magarro serve` prints for agents on other machines.
 """
 
 from __future__ import annotations
@@ -29,10 +35,11 @@ import aiohttp
 from magarro.agents.analyst import AnalystAgent
 from magarro.agents.blackboard import BlackboardAgent
 from magarro.agents.agent_processes import AgentProcesses
-from magarro.agents.blob_store import BlobClient
+from magarro.agents.blob_store import DEFAULT_MAX_TOTAL_BYTES, BlobClient
 from magarro.agents.client import RenderClient
 from magarro.agents.master import MasterAgent, Services
 from magarro.agents.repository import RepositoryAgent
+from magarro.agents.upload_credentials import UploadCredentials
 from magarro.ontology.agent_management import ApService
 from magarro.platform.launcher import Platform, PlatformError, parse_xmpp_address, start_agent
 from magarro.platform.xmpp_server import DEFAULT_DOMAIN, XmppEndpoint
@@ -54,6 +61,9 @@ class RenderFarm:
     rules: Path | None = None
     variant: str | None = None
     live_view: bool = False             # serve the live trace viewer on a loopback port
+    max_store_bytes: int = DEFAULT_MAX_TOTAL_BYTES  # the Repository's total quota
+    ams_name: str = "ams"               # local parts of the AMS's and DF's JIDs (farms sharing
+    df_name: str = "df"                 # one server, as tests do, need their own)
     live: object = field(default=None, init=False)
     platform: Platform | None = field(default=None, init=False)
     info: object = field(default=None, init=False)
@@ -64,6 +74,8 @@ class RenderFarm:
     render_agents: AgentProcesses | None = field(default=None, init=False)
     jids: dict = field(default_factory=dict, init=False)
     scratch: Path | None = field(default=None, init=False)   # blobs of a farm without --state
+    _blackboard: object = field(default=None, init=False)
+    _master: object = field(default=None, init=False)
 
     async def __aenter__(self) -> RenderFarm:
         try:
@@ -86,6 +98,7 @@ class RenderFarm:
         # render agent given only the AMS's address finds them.
         self.platform = Platform(
             xmpp=self.xmpp, password=self.password, runs_root=self.runs_root, run_dir=self.run_dir,
+            state_dir=self.state_dir, ams_name=self.ams_name, df_name=self.df_name,
             extra_services=tuple(ApService(name=kind, type=kind, addresses=(jid,))
                                  for kind, jid in jids.items()))
         self.info = await self.platform.__aenter__()
@@ -97,36 +110,52 @@ class RenderFarm:
         state.mkdir(parents=True, exist_ok=True)
         self.session = aiohttp.ClientSession()
         self.blobs = BlobClient(self.session)
-        password = lambda jid: self.password or XmppEndpoint.password_for(jid)  # noqa: E731
+        secrets, ams = self.platform.secrets, self.platform.ams
+        password = lambda jid: self.password or secrets.password(jid)  # noqa: E731
         port = endpoint.port
         if self.state_dir is None:
             # Blobs (the scene, the tiles) of a one-off farm live in the cache and go with it:
             # runs/ keeps the image, the report and the logs, not a copy of the scene.
             from magarro.render.cache import run_folder
             self.scratch = run_folder("farm-blobs")
+        credentials = UploadCredentials(secrets.repository_key, admission=ams)
         self.repository = RepositoryAgent(jids["repository"], password(jids["repository"]),
-                                          root=self.scratch or state / "blobs", port=port)
+                                          root=self.scratch or state / "blobs", port=port,
+                                          max_total_bytes=self.max_store_bytes,
+                                          credentials=credentials, roots=self._referenced_blobs)
         await start_agent(self.repository, endpoint)
         self.services.append(self.repository)
+        # The services in this process upload (images, reports) as the Master.
+        self.blobs.remember_credential(self.repository.base_url, credentials.issue(jids["master"]))
         blackboard = BlackboardAgent(jids["blackboard"], password(jids["blackboard"]),
                                      db_path=state / "blackboard.sqlite3",
-                                     masters=(jids["master"],), port=port)
+                                     masters=(jids["master"],), port=port, admission=ams)
         analyst = AnalystAgent(jids["analyst"], password(jids["analyst"]), blobs=self.blobs,
                                variant=self.variant, port=port)
         master = MasterAgent(jids["master"], password(jids["master"]),
                              services=Services(df=self.info.df, analyst=jids["analyst"],
                                                blackboard=jids["blackboard"],
                                                repository_url=self.repository.base_url),
-                             blobs=self.blobs, state_dir=state, port=port)
+                             blobs=self.blobs, state_dir=state, port=port, admission=ams)
         for agent in (blackboard, analyst, master):
             await start_agent(agent, endpoint)
             self.services.append(agent)
         self.jids = jids
+        self._blackboard, self._master = blackboard, master
         self.render_agents = AgentProcesses(endpoint, self.info.ams, self.info.run_dir,
-                                            password=self.password, rules=self.rules,
+                                            token=self.info.join_token, rules=self.rules,
                                             variant=self.variant)
         self.render_agents.start(max(0, self.agents), threads=self.threads)
         await self._wait_for_agents(master, max(0, self.agents))
+
+    async def _referenced_blobs(self) -> set[str]:
+        """What the Repository keeps: the tiles the Blackboard's rows name and the scenes of
+        the works running now (images and reports are fetched by the client within the
+        Repository's grace period)."""
+        if self._blackboard is None or self._blackboard.store is None or self._master is None:
+            raise RuntimeError("the farm is not started: no roots, nothing may be collected")
+        keep = await self._blackboard.store.result_blobs()
+        return keep | {run.work.scene.sha256 for run in self._master.runs.values()}
 
     async def _wait_for_agents(self, master: MasterAgent, count: int) -> None:
         """Until the agents started here offer `render` at the DF, so that a work starts with all
@@ -171,7 +200,11 @@ class RenderFarm:
 
     def client(self) -> RenderClient:
         """A client of this farm's platform (an async context manager)."""
-        return RenderClient(self.info.endpoint, ams=self.info.ams, password=self.password)
+        return RenderClient(self.info.endpoint, ams=self.info.ams, token=self.info.join_token)
+
+    @property
+    def join_token(self) -> str:
+        return self.info.join_token
 
     def agent_processes(self) -> list[tuple[str, subprocess.Popen]]:
         return list(self.render_agents.processes) if self.render_agents else []

@@ -47,6 +47,7 @@ from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, ProfileReport,
     RenderTask, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
+from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Outcome as ConversationOutcome, Reply, agree, failure, inform, refuse
 
@@ -99,8 +100,11 @@ class MasterAgent(FipaAgent):
     """`MasterAgent(jid, password, services=Services(...), blobs=BlobClient, state_dir=...)`."""
 
     def __init__(self, jid: str, password: str, *, services: Services, blobs: BlobClient,
-                 state_dir: Path, max_agents: int | None = None, **kwargs) -> None:
+                 state_dir: Path, max_agents: int | None = None,
+                 admission: AdmissionCheck | None = None, **kwargs) -> None:
         super().__init__(jid, password, **kwargs)
+        # Works only from admitted clients, tiles only from admitted agents (docs/security.md).
+        self.admission: AdmissionCheck = admission or Everyone()
         self.services = services
         self.blobs = blobs
         self.state_dir = Path(state_dir)
@@ -111,6 +115,8 @@ class MasterAgent(FipaAgent):
         self.serve_requests(RENDERING, self._on_request)
 
     async def _on_request(self, incoming: Incoming) -> Reply:
+        if not self.admission.admitted(incoming.sender):
+            return refuse(not_admitted(incoming.sender, "ask the Master for a work"))
         match incoming.content:
             case WorkRequest() as work:
                 if work.work_id in self.runs:
@@ -217,7 +223,8 @@ class MasterAgent(FipaAgent):
         if not outcome.ok or not isinstance(outcome.content, Result):
             log.warning("DF search failed: %s %s", outcome.kind, outcome.reason)
             return []
-        names = sorted({item.name for item in outcome.content.items if item.name})
+        names = sorted({item.name for item in outcome.content.items
+                        if item.name and self.admission.admitted(item.name)})
         return names[: self.max_agents] if self.max_agents else names
 
     async def _announce(self, run: _Run) -> None:
@@ -394,6 +401,9 @@ class MasterAgent(FipaAgent):
     async def _on_result(self, run: _Run, incoming: Incoming) -> None:
         agent, progress = incoming.sender, run.progress
         match incoming.content:
+            case TileResult() as tile if not self.admission.admitted(agent):
+                await self._give_back(run, tile.task_id, agent, Outcome.FAILED,
+                                      "its agent is no longer admitted: tile refused")
             case TileResult() as tile if tile.work_id == run.work.work_id:
                 pixels, problem = await fetch_tile(self.blobs, tile)
                 if problem:

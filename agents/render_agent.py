@@ -45,6 +45,7 @@ from spade.behaviour import OneShotBehaviour
 from magarro.agents.adaptation import update_vcp
 from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost
 from magarro.agents.blob_store import BlobClient, BlobError, BlobFault
+from magarro.agents.upload_credentials import upload_credential_of
 from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_tile
 from magarro.ontology.agent_management import ApDescription, GetDescription, ServiceDescription
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
@@ -101,7 +102,8 @@ class _Join(OneShotBehaviour):
         agent: RenderAgent = self.agent
         try:
             agent.membership = await join(agent, agent.ams, services=(agent.service,),
-                                          lease=agent.lease, heartbeat=agent.heartbeat)
+                                          lease=agent.lease, heartbeat=agent.heartbeat,
+                                          token=agent.token)
         except Exception as error:  # noqa: BLE001 (told to whoever waits on `joined`)
             agent.log.error("could not join the platform: %s", error)
             if not agent.joined.done():
@@ -122,8 +124,9 @@ class RenderAgent(FipaAgent):
 
     def __init__(self, jid: str, password: str, *, ams: str, vcp: float, expert,
                  work_dir: Path, lease: float = 60.0, heartbeat: float = 2.0,
-                 threads: int | None = None, **kwargs) -> None:
+                 threads: int | None = None, token: str | None = None, **kwargs) -> None:
         super().__init__(jid, password, **kwargs)
+        self.token = token  # the farm's join token, presented to the AMS (admission)
         self.vcp = float(vcp)
         self.expert = expert
         self.work_dir = Path(work_dir)
@@ -433,6 +436,7 @@ class RenderAgent(FipaAgent):
             raise RenderFailure(FailureKind.STORE_FAILED, f"repository {address} answered "
                                 f"{outcome.kind} {outcome.reason}".strip())
         self._repository_url = outcome.content.base_url
+        self._blobs.remember_credential(self._repository_url, upload_credential_of(outcome.message))
         return self._repository_url
 
     async def _write_real(self, result: TileResult) -> None:

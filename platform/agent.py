@@ -304,14 +304,17 @@ class FipaAgent(Agent):
 
     async def request(self, to: str, content: Any, *, ontology: str,
                       timeout: float = DEFAULT_TIMEOUT,
-                      performative: Performative = P.REQUEST) -> Outcome:
-        """Runs fipa-request (or fipa-query for query-if/query-ref) with `to`."""
+                      performative: Performative = P.REQUEST,
+                      user_params: tuple[tuple[str, str], ...] = ()) -> Outcome:
+        """Runs fipa-request (or fipa-query for query-if/query-ref) with `to`; `user_params`
+        ("X-" parameters, e.g. a credential, which the trace does not record) go with it."""
         protocol = query.NAME if performative in (P.QUERY_IF, P.QUERY_REF) else request.NAME
         conversation_id = new_id("c-")
         opening = AclMessage(performative=performative, sender=self.address, receivers=(to,),
                              content=self._encode(content, ontology), ontology=ontology,
                              protocol=protocol, conversation_id=conversation_id,
-                             reply_with=new_id("w-"), reply_by=_utc_in(timeout))
+                             reply_with=new_id("w-"), reply_by=_utc_in(timeout),
+                             user_params=user_params)
 
         async def run(conv: _Conversation) -> Outcome:
             session = Session(table_for(protocol), Side.INITIATOR)
@@ -680,7 +683,7 @@ class FipaAgent(Agent):
             reply = Reply(answer, error_content(f"internal error: {error}"), ERROR_ONTOLOGY)
         while reply is not None:
             await self._reply_in(responder, msg, reply.performative, reply.content,
-                                 reply.ontology)
+                                 reply.ontology, reply.user_params)
             if reply.then is None:
                 return
             try:
@@ -691,7 +694,7 @@ class FipaAgent(Agent):
                               ERROR_ONTOLOGY)
 
     async def _reply_in(self, responder: _Responder, msg: AclMessage, performative: Performative,
-                        content: Any, ontology: str | None) -> None:
+                        content: Any, ontology: str | None, user_params=()) -> None:
         """Sends the reply to `msg` within its responder session (checked by the table)."""
         session = responder.sessions.get((msg.conversation_id, msg.sender))
         ontology_name = ontology or msg.ontology or responder.ontology
@@ -699,6 +702,8 @@ class FipaAgent(Agent):
         reply = msg.reply(performative, sender=self.address, content=text,
                           ontology=ontology_name if text else msg.ontology,
                           reply_with=new_id("w-") if performative is P.PROPOSE else "")
+        if user_params:
+            reply = reply.replace(user_params=tuple(user_params))
         if session is not None:
             move = session.sent(reply)
             self._log(move, reply, msg.sender, Side.RESPONDER)

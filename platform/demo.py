@@ -44,9 +44,11 @@ async def _provider(jid: str, port: int, ams: str) -> None:
     from magarro.ontology.agent_management import ServiceDescription
     from magarro.platform.agent import FipaAgent
     from magarro.platform.interaction import Incoming, failure, inform, propose, refuse
+    from magarro.platform.admission import TOKEN_ENV
     from magarro.platform.membership import join
+    from magarro.platform.xmpp_server import XmppEndpoint
 
-    agent = FipaAgent(jid, "pw-demo-provider", port=port)
+    agent = FipaAgent(jid, XmppEndpoint.password_for(jid), port=port)
 
     async def on_cfp(incoming: Incoming):
         match incoming.content:
@@ -66,7 +68,8 @@ async def _provider(jid: str, port: int, ams: str) -> None:
     await agent.start(auto_register=True)
     await join(agent, ams, services=(ServiceDescription(
         type=SERVICE_TYPE, name="square", protocols=("fipa-contract-net",),
-        ontologies=(DEMO.name,)),), lease=30.0, heartbeat=2.0)
+        ontologies=(DEMO.name,)),), lease=30.0, heartbeat=2.0,
+        token=os.environ.get(TOKEN_ENV))
     print("joined", flush=True)
     stop = asyncio.Event()
     asyncio.get_running_loop().add_signal_handler(signal.SIGTERM, stop.set)
@@ -79,15 +82,16 @@ async def demonstrate(up, *, number: int = 12, timeout: float = 20.0) -> None:
     from magarro.ontology.agent_management import DfAgentDescription, ServiceDescription
     from magarro.platform.agent import FipaAgent
     from magarro.platform.launcher import PlatformError, start_agent
-    from magarro.platform.membership import search_df
+    from magarro.platform.admission import TOKEN_ENV
+    from magarro.platform.membership import join, search_df
 
     provider_jid = up.endpoint.unique_jid("provider")
     provider = subprocess.Popen(
         [sys.executable, "-m", "magarro.platform.demo", "--jid", provider_jid, "--port",
          str(up.endpoint.port), "--ams", up.ams], stdout=subprocess.PIPE, text=True,
-        start_new_session=True, env=os.environ.copy())
-    client = FipaAgent(up.endpoint.unique_jid("client"), "pw-demo-client",
-                       port=up.endpoint.port)
+        start_new_session=True, env={**os.environ, TOKEN_ENV: up.join_token})
+    client_jid = up.endpoint.unique_jid("client")
+    client = FipaAgent(client_jid, up.endpoint.password_for(client_jid), port=up.endpoint.port)
     try:
         line = await asyncio.wait_for(asyncio.to_thread(provider.stdout.readline), timeout)
         if not line.startswith("joined"):
@@ -95,6 +99,7 @@ async def demonstrate(up, *, number: int = 12, timeout: float = 20.0) -> None:
         print(f"1. {provider_jid} (pid {provider.pid}) registered with {up.ams} and offers "
               f"{SERVICE_TYPE} at {up.df}", flush=True)
         await start_agent(client, up.endpoint)
+        await join(client, up.ams, token=up.join_token)  # the DF acts for admitted agents only
         found = await search_df(client, up.df, DfAgentDescription(services=(
             ServiceDescription(type=SERVICE_TYPE),)), max_results=5)
         if not found:

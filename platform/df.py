@@ -16,7 +16,9 @@ internal-error; in each case a `failure-reason` term.
 
 Only the agent itself (the request's sender) may modify or deregister its entry; the AMS is
 trusted to deregister the entries of agents that are gone. The sender is what the XMPP server
-says: Prosody stamps it, pyjabber does not check it (see magarro.platform.directory).
+says: both servers stamp it with the authenticated account (magarro.platform.xmpp_server).
+With an `admission` check (the AMS), the DF acts only for admitted agents: anyone else's
+request or subscription is refused `unauthorised` (magarro.platform.admission).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from magarro.ontology.agent_management import (
     ONTOLOGY_NAME, DfAgentDescription, DfNotification, Deregister, Done, Failed, FailureReason,
     Modify, NotificationEvent, Register, Result, Search,
 )
+from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent, Subscription
 from magarro.platform.directory import DirectoryRefusal, YellowPages, bare, matches
 from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, refuse
@@ -41,6 +44,10 @@ def answer_refusal(refusal: DirectoryRefusal) -> Reply:
     """FIPA's split: refuse before acting (not allowed, malformed), failure when acting failed."""
     content = Failed(reason=refusal.reason, detail=refusal.detail)
     return refuse(content) if refusal.reason in _REFUSALS else failure(content)
+
+
+def _unauthorised(sender: str, action: str) -> Reply:
+    return refuse(Failed(reason=FailureReason.UNAUTHORISED, detail=not_admitted(sender, action)))
 
 
 def unsupported(what: str) -> Reply:
@@ -56,8 +63,10 @@ class DfAgent(FipaAgent):
     """The platform's DF. `trusted`: JIDs (the AMS) allowed to act on any entry."""
 
     def __init__(self, jid: str, password: str, *, port: int = 5222, trusted=(),
-                 default_lease: float = 60.0, sweep_period: float = 0.25, **kwargs) -> None:
+                 default_lease: float = 60.0, sweep_period: float = 0.25,
+                 admission: AdmissionCheck | None = None, **kwargs) -> None:
         super().__init__(jid, password, port=port, **kwargs)
+        self.admission: AdmissionCheck = admission or Everyone()
         self.pages = YellowPages(trusted=frozenset(bare(j) for j in trusted),
                                  default_lease=default_lease)
         self.subscriptions: dict[tuple[str, str], tuple[Subscription, DfAgentDescription]] = {}
@@ -70,6 +79,8 @@ class DfAgent(FipaAgent):
 
     async def on_request(self, incoming: Incoming) -> Reply:
         sender, now, wall = incoming.sender, time.monotonic(), time.time()
+        if not self.admission.admitted(sender):
+            return _unauthorised(sender, f"{type(incoming.content).__name__.lower()} at the DF")
         try:
             match incoming.content:
                 case Register(description=DfAgentDescription() as d):
@@ -96,6 +107,8 @@ class DfAgent(FipaAgent):
             return answer_refusal(refusal)
 
     async def on_subscribe(self, incoming: Incoming, subscription: Subscription) -> Reply:
+        if not self.admission.admitted(incoming.sender):
+            return _unauthorised(incoming.sender, "subscribe to the DF")
         match incoming.content:
             case Search(description=DfAgentDescription() as template):
                 self.subscriptions[subscription.key] = (subscription, template)

@@ -51,14 +51,17 @@ class Reply:
     content: Any = None
     ontology: str | None = None
     then: Callable[[], Awaitable[Reply]] | None = None
+    # "X-" parameters of the reply (a credential: the trace records contents, not these).
+    user_params: tuple[tuple[str, str], ...] = ()
 
 
 def agree(content: Any = None, *, then: Callable[[], Awaitable[Reply]] | None = None) -> Reply:
     return Reply(Performative.AGREE, content, then=then)
 
 
-def inform(content: Any = None, *, ontology: str | None = None) -> Reply:
-    return Reply(Performative.INFORM, content, ontology)
+def inform(content: Any = None, *, ontology: str | None = None,
+           user_params: tuple[tuple[str, str], ...] = ()) -> Reply:
+    return Reply(Performative.INFORM, content, ontology, user_params=tuple(user_params))
 
 
 def refuse(content: Any = None, *, ontology: str | None = None) -> Reply:

@@ -11,8 +11,14 @@ then the AMS and the DF, and on leaving stops them and the server, within a few 
 The MAgarRO render command starts the platform the same way and adds its own services to the
 AMS's platform description (`extra_services`).
 
+Secrets (magarro.platform.credentials): the platform's account passwords and its join token are
+generated once and kept owner-only in `state_dir` (default: `RUN/state`): `secrets.json` and
+`join-token`. The AMS admits the agents that present the token, the DF acts only for
+admitted agents (magarro.platform.admission), and `magarro up` prints the token and the path of
+the embedded server's TLS certificate, which a client trusts to verify the server.
+
 Errors are `PlatformError`, one clear line each: a port in use, a server that does not answer,
-a wrong password.
+a wrong password, a server that offers no login method the client may use.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from magarro.platform.credentials import PlatformSecrets, SecretsError
 from magarro.platform.xmpp_server import (
     DEFAULT_DOMAIN, EmbeddedServer, ServerError, XmppEndpoint, wait_until_answering,
 )
@@ -67,19 +74,24 @@ class PlatformInfo:
     run_dir: Path
     trace_path: Path
     name: str
+    join_token: str = ""
+    token_file: Path | None = None
+    certificate: Path | None = None  # the embedded server's self-signed TLS certificate
 
 
 @dataclass(kw_only=True)
 class Platform:
     """The FIPA platform of one run: XMPP server (own or existing), AMS and DF.
 
-    `xmpp`: `HOST[:PORT]` of an existing server (then `password` is the AMS's and DF's);
-    otherwise the embedded server starts on loopback, on `port` (0: a free one).
+    `xmpp`: `HOST[:PORT]` of an existing server; otherwise the embedded server starts on
+    loopback, on `port` (0: a free one). `password`: the AMS's and DF's, for accounts an
+    operator made on `xmpp` (default: generated from the secrets in `state_dir`).
     `ams_name`/`df_name`: local parts of their JIDs (tests sharing a server use unique ones).
     `heartbeat_timeout`: an agent not heard from for this long is gone (pyjabber never tells).
     """
 
     run_dir: Path | str | None = None
+    state_dir: Path | str | None = None
     runs_root: Path | str = "runs"
     xmpp: str | None = None
     password: str | None = None
@@ -93,6 +105,8 @@ class Platform:
     extra_services: tuple = ()
     _server: EmbeddedServer | None = field(default=None, init=False)
     _agents: list = field(default_factory=list, init=False)
+    secrets: PlatformSecrets | None = field(default=None, init=False)
+    ams: object = field(default=None, init=False)
     info: PlatformInfo | None = field(default=None, init=False)
 
     async def __aenter__(self) -> PlatformInfo:
@@ -108,6 +122,11 @@ class Platform:
     async def _start(self) -> PlatformInfo:
         run_dir = Path(self.run_dir).resolve() if self.run_dir else new_run_dir(self.runs_root)
         run_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.secrets = PlatformSecrets.load_or_create(
+                Path(self.state_dir or run_dir / "state"))
+        except (SecretsError, OSError) as error:
+            raise PlatformError(str(error)) from None
         trace_path = run_dir / "trace.jsonl"
         os.environ["MAGARRO_TRACE"] = str(trace_path)  # inherited by agent processes
         from magarro.platform.tracing import TraceRecorder
@@ -129,12 +148,15 @@ class Platform:
                 raise PlatformError(str(error)) from None
         ams_jid, df_jid = endpoint.jid(self.ams_name), endpoint.jid(self.df_name)
         await self._start_services(endpoint, ams_jid, df_jid)
+        certificate = endpoint.certificate
         self.info = PlatformInfo(endpoint=endpoint, ams=ams_jid, df=df_jid, run_dir=run_dir,
-                                 trace_path=trace_path, name=self.name)
+                                 trace_path=trace_path, name=self.name,
+                                 join_token=self.secrets.join_token,
+                                 token_file=self.secrets.token_file, certificate=certificate)
         return self.info
 
     def _password(self, jid: str) -> str:
-        return self.password if self.password is not None else XmppEndpoint.password_for(jid)
+        return self.password if self.password is not None else self.secrets.password(jid)
 
     async def _start_services(self, endpoint: XmppEndpoint, ams_jid: str, df_jid: str) -> None:
         from magarro.platform.ams import AmsAgent
@@ -144,11 +166,13 @@ class Platform:
         services = (ApService(name="df", type="fipa-df", addresses=(df_jid,)),
                     ApService(name="ams", type="fipa-ams", addresses=(ams_jid,)),
                     *self.extra_services)
-        df = DfAgent(df_jid, self._password(df_jid), port=endpoint.port, trusted=(ams_jid,),
-                     default_lease=self.default_lease)
         ams = AmsAgent(ams_jid, self._password(ams_jid), port=endpoint.port, df=df_jid,
                        platform_name=self.name, services=services,
-                       heartbeat_timeout=self.heartbeat_timeout)
+                       heartbeat_timeout=self.heartbeat_timeout,
+                       join_token=self.secrets.join_token)
+        df = DfAgent(df_jid, self._password(df_jid), port=endpoint.port, trusted=(ams_jid,),
+                     default_lease=self.default_lease, admission=ams)
+        self.ams = ams
         for agent in (df, ams):
             await start_agent(agent, endpoint)
             self._agents.append(agent)
@@ -165,15 +189,56 @@ class Platform:
             await asyncio.to_thread(server.stop)
 
 
+def _watch_login(agent) -> dict:
+    """What the server said at login, filled in while `agent.start` connects: SPADE reports
+    every login failure as one `AuthenticationFailure`, and "wrong password" is only one cause.
+    slixmpp fires `no_auth` when the server offers no SASL mechanism it may use (it never sends
+    a password in clear over a stream without TLS), `failed_auth` with the server's condition."""
+    seen: dict = {}
+    connect = agent._async_connect
+
+    async def connect_and_watch() -> None:
+        client = agent.client
+        client.add_event_handler("no_auth", lambda _: seen.setdefault("no-mechanism", True))
+        client.add_event_handler("failed_auth", lambda stanza: seen.setdefault(
+            "condition", _condition(stanza)))
+        await connect()
+
+    agent._async_connect = connect_and_watch
+    return seen
+
+
+def _condition(stanza) -> str:
+    try:
+        return str(stanza["condition"]) or "not-authorized"
+    except (KeyError, TypeError):
+        return "not-authorized"
+
+
+def login_failure(agent, endpoint: XmppEndpoint, seen: dict) -> str:
+    """The one-line reason a login failed, from what `_watch_login` saw."""
+    where = f"{endpoint.domain}:{endpoint.port}"
+    if seen.get("no-mechanism"):
+        offered = sorted(getattr(agent.client.plugin.get("feature_mechanisms"), "mech_list",
+                                 ()) or ())
+        return (f"{agent.jid} cannot log in to {where}: no appropriate login method (the server "
+                f"offers {', '.join(offered) or 'none'}; without TLS the client will not send a "
+                "password in clear: enable TLS on the server, with a certificate for "
+                f"{endpoint.domain})")
+    condition = seen.get("condition") or "not-authorized"
+    return (f"wrong password for {agent.jid} on {where} (the server refused to authenticate it: "
+            f"{condition})")
+
+
 async def start_agent(agent, endpoint: XmppEndpoint, timeout: float = 15.0) -> None:
     """Starts a SPADE agent, turning SPADE's failures into one-line PlatformErrors."""
     from spade.agent import AuthenticationFailure, DisconnectedException
 
+    seen = _watch_login(agent)
     try:
         await asyncio.wait_for(agent.start(auto_register=True), timeout)
     except AuthenticationFailure:
-        raise PlatformError(f"wrong password for {agent.jid} on {endpoint.domain}:"
-                            f"{endpoint.port} (the server refused to authenticate it)") from None
+        raise PlatformError(login_failure(agent, endpoint, seen)) from None
     except DisconnectedException:
         raise PlatformError(f"the XMPP server at {endpoint.domain}:{endpoint.port} closed the "
                             f"connection of {agent.jid}") from None
@@ -203,6 +268,9 @@ def _platform_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", default="runs", help="folder of run folders (default: runs)")
     parser.add_argument("--ams-name", default="ams", help="local part of the AMS's JID")
     parser.add_argument("--df-name", default="df", help="local part of the DF's JID")
+    parser.add_argument("--state", type=Path,
+                        help="folder of the platform's secrets (secrets.json, join-token), kept "
+                             "across restarts (default: RUN/state)")
     parser.add_argument("--heartbeat-timeout", type=float, default=10.0,
                         help="seconds of silence after which an agent is gone (default 10)")
 
@@ -213,7 +281,7 @@ def _platform_from(args) -> Platform:
     if args.heartbeat_timeout <= 0:
         raise PlatformError("--heartbeat-timeout must be positive")
     return Platform(xmpp=args.xmpp, password=args.password, port=args.port,
-                    runs_root=args.runs, ams_name=args.ams_name, df_name=args.df_name,
+                    runs_root=args.runs, state_dir=getattr(args, "state", None), ams_name=args.ams_name, df_name=args.df_name,
                     heartbeat_timeout=args.heartbeat_timeout)
 
 
@@ -243,7 +311,10 @@ def run_up(args) -> int:
         platform = _platform_from(args)
         async with platform as up:
             print(f"platform up: xmpp={up.endpoint.domain}:{up.endpoint.port} ams={up.ams} "
-                  f"df={up.df} run={up.run_dir} trace={up.trace_path}", flush=True)
+                  f"df={up.df} run={up.run_dir} trace={up.trace_path} "
+                  f"token-file={up.token_file} certificate={up.certificate or 'external'}",
+                  flush=True)
+            print(admission_lines(up), flush=True)
             try:
                 await asyncio.Event().wait()
             finally:
@@ -251,6 +322,13 @@ def run_up(args) -> int:
         return 0
 
     return _run_async(main)
+
+
+def admission_lines(up: PlatformInfo) -> str:
+    """What `up` and `serve` print for the operator: the join token and how agents use it."""
+    return (f"join token: {up.join_token}\n"
+            f"  agents join with --token-file {up.token_file} (owner-only; or --token, or "
+            f"$MAGARRO_JOIN_TOKEN); whoever holds it may render for this farm and submit works")
 
 
 def run_demo(args) -> int:

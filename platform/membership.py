@@ -11,6 +11,10 @@ the agent's services with the DF under a lease, and starts a heartbeat that rene
 `modify` to the AMS every `heartbeat` seconds and a `modify` to the DF at half the lease.
 An agent whose process dies stops renewing, and the platform drops it within seconds; an agent
 that was dropped while alive (paused past the timeout) registers again at its next heartbeat.
+
+`token`: the farm's join token, sent with every `register` to the AMS in the ACL parameter
+`X-join-token` (magarro.platform.admission); without it the AMS of a farm refuses `unauthorised`
+and the DF then refuses the agent's services.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from magarro.ontology.agent_management import (
     Deregister, Done, FailureReason, GetDescription, Modify, Register, Result, Search, SearchConstraints,
     ServiceDescription,
 )
+from magarro.platform.admission import JOIN_TOKEN_PARAM
 from magarro.platform.agent import FipaAgent
 
 ONTOLOGY = AGENT_MANAGEMENT.name
@@ -45,9 +50,14 @@ def _not_registered(outcome) -> bool:
         getattr(outcome.content, "reason", None) is FailureReason.NOT_REGISTERED
 
 
-async def ask(agent: FipaAgent, to: str, action, *, timeout: float = 5.0):
+def token_params(token: str | None) -> tuple[tuple[str, str], ...]:
+    return ((JOIN_TOKEN_PARAM, token),) if token else ()
+
+
+async def ask(agent: FipaAgent, to: str, action, *, timeout: float = 5.0, user_params=()):
     """One fipa-request with the agent-management ontology; the inform's content or an error."""
-    outcome = await agent.request(to, action, ontology=ONTOLOGY, timeout=timeout)
+    outcome = await agent.request(to, action, ontology=ONTOLOGY, timeout=timeout,
+                                  user_params=user_params)
     if not outcome.ok:
         raise MembershipError(_explain(f"{type(action).__name__.lower()} at {to}", outcome))
     return outcome.content
@@ -85,6 +95,7 @@ class Membership:
     entry: DfAgentDescription | None
     lease: float
     heartbeat: float
+    token: str | None = None
     _beats: int = 0
     _behaviour: _Heartbeat | None = None
 
@@ -96,7 +107,7 @@ class Membership:
         if _not_registered(outcome):
             self.agent.log.warning("the AMS had dropped %s: registering again", me.name)
             await ask(self.agent, self.ams, Register(description=AmsAgentDescription(
-                name=self.agent.address)))
+                name=self.agent.address)), user_params=token_params(self.token))
         elif not outcome.ok:
             raise MembershipError(_explain(f"modify at {self.ams}", outcome))
         self._beats += 1
@@ -123,7 +134,8 @@ class Membership:
 
 
 async def join(agent: FipaAgent, ams: str, *, services: tuple[ServiceDescription, ...] = (),
-               lease: float = 30.0, heartbeat: float = 2.0, timeout: float = 5.0) -> Membership:
+               lease: float = 30.0, heartbeat: float = 2.0, timeout: float = 5.0,
+               token: str | None = None) -> Membership:
     platform = await ask(agent, ams, GetDescription(), timeout=timeout)
     if not isinstance(platform, ApDescription):
         raise MembershipError(f"get-description at {ams}: answered {type(platform).__name__}")
@@ -131,7 +143,7 @@ async def join(agent: FipaAgent, ams: str, *, services: tuple[ServiceDescription
     if df is None:
         raise MembershipError(f"the platform description from {ams} names no DF")
     await ask(agent, ams, Register(description=AmsAgentDescription(name=agent.address)),
-              timeout=timeout)
+              timeout=timeout, user_params=token_params(token))
     if agent.client is not None:
         agent.client.send_presence(pto=ams)  # the server will tell the AMS when we are gone
     entry = None
@@ -140,7 +152,7 @@ async def join(agent: FipaAgent, ams: str, *, services: tuple[ServiceDescription
             name=agent.address, services=tuple(services), lease_time=lease)), timeout=timeout)
         entry = done.description if isinstance(done, Done) else None
     membership = Membership(agent=agent, ams=ams, platform=platform, df=df, entry=entry,
-                            lease=lease, heartbeat=heartbeat)
+                            lease=lease, heartbeat=heartbeat, token=token)
     membership._behaviour = _Heartbeat(membership, heartbeat)
     agent.add_behaviour(membership._behaviour)
     await asyncio.sleep(0)

@@ -17,13 +17,18 @@ ports after a SIGKILL. So this module:
 
 Prosody (Debian's package) is started the same way from a generated configuration: loopback,
 free port, in-band registration, no s2s, Nagle off, a self-signed certificate for the host.
+
+Senders (RFC 6120 section 8.1.2.1: the server MUST stamp or refuse a client's `from`): Prosody
+stamps every stanza a client sends with the client's full JID; pyjabber 0.4.5 keeps any `from`
+the client wrote (a client could send as `ams@localhost`), so the child process here wraps
+pyjabber's client stanza handler to stamp it the same way (`stamp_senders`). On both servers an
+agent's sender is therefore the account it authenticated as. In-band registration stays open:
+an account is only an address, and admission to the platform needs the farm's join token
+(magarro.platform.admission, docs/security.md).
 Never run `prosody --version`: it starts a server from the system configuration.
 
 The JID domain is the server's host name (`localhost`): pyjabber silently drops messages between
 processes whose domain differs from its `--host`.
-
-Trust: pyjabber does not check senders (a client may send as `ams@localhost`); Prosody stamps
-`from` with the authenticated full JID. The AMS and DF are only as safe as the server.
 
 Run as a script, this module is the pyjabber child: `python -m magarro.platform.xmpp_server ...`.
 """
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -64,6 +70,7 @@ class XmppEndpoint:
     domain: str
     port: int
     kind: str = "external"  # "pyjabber", "prosody" or "external"
+    certificate: Path | None = None  # the server's self-signed TLS certificate, when we made it
 
     def jid(self, name: str) -> str:
         return f"{name}@{self.domain}"
@@ -74,8 +81,9 @@ class XmppEndpoint:
 
     @staticmethod
     def password_for(jid: str) -> str:
-        """The password the platform's own agents use on servers with in-band registration."""
-        return f"pw-{jid.split('@')[0]}"
+        """A new random password for a new account `jid` (its creator keeps it: nothing can
+        derive it). The platform's own accounts use `PlatformSecrets.password`."""
+        return secrets.token_urlsafe(18)
 
 
 def free_port(host: str = LOOPBACK) -> int:
@@ -145,7 +153,13 @@ class _ChildServer:
     def endpoint(self) -> XmppEndpoint:
         if not self.port:
             raise ServerError(f"{self.name} is not started")
-        return XmppEndpoint(domain=self.domain, port=self.port, kind=self.name)
+        return XmppEndpoint(domain=self.domain, port=self.port, kind=self.name,
+                            certificate=self.certificate)
+
+    @property
+    def certificate(self) -> Path:
+        """The server's self-signed TLS certificate (PEM): what a client trusts to verify it."""
+        return self.run_dir / f"{self.domain}_cert.pem"
 
     def _choose_port(self) -> int:
         if self.requested_port:
@@ -274,6 +288,7 @@ def self_signed_certificate(folder: Path, domain: str) -> tuple[Path, Path]:
         capture_output=True, text=True)
     if result.returncode != 0:
         raise ServerError(f"openssl could not make a certificate: {result.stderr.strip()}")
+    key.chmod(0o600)  # the private key: owner only (the certificate is public)
     return key, cert
 
 
@@ -308,6 +323,26 @@ VirtualHost "{domain}"
 # ------------------------------------------------------------------------------------------------
 # The pyjabber child process.
 
+def stamp_senders(handler_class) -> None:
+    """Makes pyjabber's client stanza handler stamp `from` with the stream's authenticated full
+    JID on every message, presence and iq (RFC 6120 8.1.2.1), whatever the client wrote.
+
+    `handler_class` is `pyjabber.stream.handlers.StanzaHandler` (one instance per client stream,
+    created after resource binding, holding the bound JID as `_jid`); its subclasses serve
+    server-to-server streams, whose senders are other servers' users, and are left alone."""
+    if getattr(handler_class, "_magarro_stamps", False):
+        return
+    original = handler_class.feed
+
+    async def feed(self, element):
+        if type(self) is handler_class:
+            element.attrib["from"] = str(self._jid)
+        return await original(self, element)
+
+    handler_class.feed = feed
+    handler_class._magarro_stamps = True
+
+
 def _serve_pyjabber(args: argparse.Namespace) -> int:
     import asyncio
 
@@ -329,6 +364,8 @@ def _serve_pyjabber(args: argparse.Namespace) -> int:
     # after resource binding (PluginManager builds HTTPFieldUpload(), a singleton that only
     # Server.__init__ can first construct), and no stanza is ever routed.
     server._http_server = None
+    from pyjabber.stream.handlers.StanzaHandler import StanzaHandler
+    stamp_senders(StanzaHandler)
 
     async def main() -> None:
         serving = asyncio.ensure_future(server.start())

@@ -1,6 +1,7 @@
 """The platform (AMS and DF, `magarro up`) in its own OS process on each test server, and
 helpers to start and SIGKILL other agent processes. Every process gets a new session and is
-stopped by process group."""
+stopped by process group. The platform's join token is read from the owner-only file that
+`magarro up` names (`token-file=`); agents made here are admitted with it unless asked not to."""
 
 from __future__ import annotations
 
@@ -69,6 +70,13 @@ class RunningPlatform:
     ams: str
     df: str
     process: Process
+    token: str = ""
+    certificate: str = ""   # the embedded server's TLS certificate ("external" on Prosody)
+
+
+def up_fields(line: str) -> dict[str, str]:
+    """`platform up: a=1 b=2` -> {"a": "1", "b": "2"}."""
+    return dict(part.split("=", 1) for part in line.split()[2:] if "=" in part)
 
 
 @pytest.fixture(scope="session")
@@ -79,8 +87,10 @@ def platform(xmpp, tmp_path_factory):
                        "--xmpp", f"{xmpp.domain}:{xmpp.port}", "--ams-name", f"ams-{tag}",
                        "--df-name", f"df-{tag}", "--heartbeat-timeout", str(HEARTBEAT_TIMEOUT),
                        "--runs", str(tmp_path_factory.mktemp("runs"))])
-    process.wait_for_line("platform up:")
-    yield RunningPlatform(xmpp, xmpp.jid(f"ams-{tag}"), xmpp.jid(f"df-{tag}"), process)
+    fields = up_fields(process.wait_for_line("platform up:"))
+    token = Path(fields["token-file"]).read_text().strip()
+    yield RunningPlatform(xmpp, xmpp.jid(f"ams-{tag}"), xmpp.jid(f"df-{tag}"), process, token,
+                          fields["certificate"])
     process.kill(signal.SIGTERM)
 
 
@@ -93,7 +103,8 @@ def start_member(platform):
         jid = platform.endpoint.unique_jid("member")
         process = Process([sys.executable, str(HERE / "member_process.py"), "--port",
                            str(platform.endpoint.port), "--jid", jid, "--ams", platform.ams,
-                           "--lease", str(lease), "--type", type])
+                           "--lease", str(lease), "--type", type],
+                          env={**os.environ, "MAGARRO_JOIN_TOKEN": platform.token})
         started.append(process)
         process.wait_for_line("joined")
         return jid, process
@@ -105,14 +116,19 @@ def start_member(platform):
 
 @pytest.fixture
 async def client(platform):
-    """A FipaAgent in the test process (another OS process than the AMS and DF)."""
+    """A FipaAgent in the test process (another OS process than the AMS and DF), admitted (joined
+    with the token, heartbeat 0.5 s) unless `admitted=False`."""
+    from magarro.platform.membership import join
+
     agents = []
 
-    async def make(prefix: str = "client") -> FipaAgent:
+    async def make(prefix: str = "client", *, admitted: bool = True) -> FipaAgent:
         jid = platform.endpoint.unique_jid(prefix)
-        agent = FipaAgent(jid, "pw-client", port=platform.endpoint.port)
+        agent = FipaAgent(jid, platform.endpoint.password_for(jid), port=platform.endpoint.port)
         await agent.start(auto_register=True)
         agents.append(agent)
+        if admitted:
+            await join(agent, platform.ams, token=platform.token, heartbeat=0.5)
         return agent
 
     yield make

@@ -2,13 +2,16 @@
 
     python member_process.py --port P --jid J --ams A [--lease S] [--heartbeat S] [--type T]
 
-Prints `joined <df-jid>` once registered with the AMS and the DF; runs until killed.
+Prints `joined <df-jid>` once registered with the AMS and the DF; runs until killed. The farm's
+join token comes from `$MAGARRO_JOIN_TOKEN` (the conftest's `start_member` sets it).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import os
+import secrets
 
 import uvloop
 
@@ -18,11 +21,11 @@ from magarro.platform.membership import join
 
 
 async def main(args) -> None:
-    agent = FipaAgent(args.jid, "pw-member", port=args.port)
+    agent = FipaAgent(args.jid, secrets.token_urlsafe(18), port=args.port)
     await agent.start(auto_register=True)
     membership = await join(agent, args.ams, services=(ServiceDescription(
         type=args.type, name=args.jid.split("@")[0], protocols=("fipa-contract-net",)),),
-        lease=args.lease, heartbeat=args.heartbeat)
+        lease=args.lease, heartbeat=args.heartbeat, token=os.environ.get("MAGARRO_JOIN_TOKEN"))
     print("joined", membership.df, flush=True)
     await asyncio.Event().wait()
 

@@ -53,10 +53,11 @@ async def test_df__duplicate_registration__failure_already_registered(platform, 
 
 
 async def test_ams__duplicate_registration__failure_already_registered(platform, client):
-    a = await client()
+    a = await client(admitted=False)
     action = Register(description=AmsAgentDescription(name=a.address))
-    assert (await a.request(platform.ams, action, ontology=ONTOLOGY)).ok
-    again = await a.request(platform.ams, action, ontology=ONTOLOGY)
+    token = (("X-join-token", platform.token),)
+    assert (await a.request(platform.ams, action, ontology=ONTOLOGY, user_params=token)).ok
+    again = await a.request(platform.ams, action, ontology=ONTOLOGY, user_params=token)
     assert again.kind == "failed" and again.content.reason is FailureReason.ALREADY_REGISTERED
 
 
@@ -169,9 +170,9 @@ async def test_member__dropped_by_the_platform_while_alive__registers_again_on_h
     from magarro.platform.membership import join
 
     kind = f"again-{time.monotonic_ns()}"
-    a = await client("a")
+    a = await client("a", admitted=False)
     membership = await join(a, platform.ams, services=(ServiceDescription(type=kind),),
-                            lease=0.6, heartbeat=0.3)
+                            lease=0.6, heartbeat=0.3, token=platform.token)
     template = DfAgentDescription(services=(ServiceDescription(type=kind),))
     observer = await client("observer")
     assert (await a.request(platform.df, Deregister(description=DfAgentDescription(

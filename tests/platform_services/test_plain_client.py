@@ -1,15 +1,20 @@
-"""Must show: a client written only from docs/acl-over-xmpp.md (plain slixmpp, see plain_client.py,
-no magarro import) registers a service with the DF, finds it again by search, and gets
-not-understood naming the problem for malformed content. The DF runs in a `magarro up` process."""
+"""Must show: a client written only from docs/acl-over-xmpp.md (its example client,
+docs/examples/acl_client.py: plain slixmpp, no magarro import), admitted with the join token,
+registers a service with the DF, finds it again by search, and gets not-understood naming the
+problem for malformed content. The DF runs in a `magarro up` process."""
 
 from __future__ import annotations
 
+import asyncio
 import json
+import sys
 import uuid
+from pathlib import Path
 
 import pytest
 
-from plain_client import PlainAclClient, content_of  # this folder (pytest prepends it)
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "docs" / "examples"))
+from acl_client import PlainAclClient, content_of  # noqa: E402 (the documented example)
 
 pytestmark = pytest.mark.slow
 
@@ -19,9 +24,14 @@ MANAGEMENT = "fipa-agent-management"
 @pytest.fixture
 async def plain(platform):
     jid = platform.endpoint.unique_jid("plain")
-    client = PlainAclClient(jid, "pw-plain")
-    await client.start(platform.endpoint.port)
+    client = PlainAclClient(jid, uuid.uuid4().hex, ca_file=str(platform.endpoint.certificate))
+    await client.start(platform.endpoint.domain, platform.endpoint.port)
+    joined = await client.request(platform.ams, {"@type": "register", "description": {
+        "@type": "ams-agent-description", "name": jid}}, **{"X-join-token": platform.token})
+    assert joined["performative"] == "inform"
+    beating = asyncio.ensure_future(client.heartbeat(platform.ams, period=0.5))
     yield client
+    beating.cancel()
     client.disconnect()
 
 
