@@ -99,6 +99,7 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
     from magarro.platform.launcher import PlatformError, start_agent
     from magarro.agents.agent_processes import PASSWORD_ENV
     from magarro.platform.credentials import SecretsError
+    from magarro.platform.xmpp_server import XmppEndpoint
     from magarro.render.variant import VariantError, select_variant
     from magarro.rules.expert import Expert
 

@@ -174,7 +174,16 @@ class Platform:
                      default_lease=self.default_lease, admission=ams)
         self.ams = ams
         for agent in (df, ams):
-            await start_agent(agent, endpoint)
+            try:
+                await start_agent(agent, endpoint)
+            except PlatformError as error:
+                if self.password is None and "wrong password" in str(error):
+                    raise PlatformError(
+                        f"{error}; the platform's passwords come from the secrets in "
+                        f"{self.secrets.path.parent}: an account an earlier farm made with "
+                        "other secrets keeps its password (start with that farm's --state, or "
+                        "choose other names)") from None
+                raise
             self._agents.append(agent)
 
     async def _stop(self) -> None:
@@ -219,11 +228,11 @@ def login_failure(agent, endpoint: XmppEndpoint, seen: dict) -> str:
     """The one-line reason a login failed, from what `_watch_login` saw."""
     where = f"{endpoint.domain}:{endpoint.port}"
     if seen.get("no-mechanism"):
-        offered = sorted(getattr(agent.client.plugin.get("feature_mechanisms"), "mech_list",
+        offered = sorted(getattr(agent.client.plugin.get("feature_mechanisms", None), "mech_list",
                                  ()) or ())
         return (f"{agent.jid} cannot log in to {where}: no appropriate login method (the server "
-                f"offers {', '.join(offered) or 'none'}; without TLS the client will not send a "
-                "password in clear: enable TLS on the server, with a certificate for "
+                f"offers {', '.join(offered) or 'none'}, none of which the client uses over a "
+                "stream without TLS: enable TLS on the server, with a certificate for "
                 f"{endpoint.domain})")
     condition = seen.get("condition") or "not-authorized"
     return (f"wrong password for {agent.jid} on {where} (the server refused to authenticate it: "

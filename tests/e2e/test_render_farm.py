@@ -148,10 +148,11 @@ def test_render__served_farm_on_prosody__render_joins_it_with_agents_in_processe
         line = serve.stdout.readline()
         assert line.startswith("farm up:"), line + serve.stdout.read()
         ams = line.split("ams=")[1].split()[0]
+        token_file = line.split("token-file=")[1].split()[0]  # owner-only, as serve printed
         out = tmp_path / "p.png"
         run = magarro("render", "cornell", "-o", str(out), "--width", "24", "--height", "24",
                       "--spp", "4", "--max-depth", "3", "--tasks", "3", "--no-reference",
-                      "--xmpp", address, "--ams", ams, cwd=tmp_path)
+                      "--xmpp", address, "--ams", ams, "--token-file", token_file, cwd=tmp_path)
         assert run.returncode == 0, run.stdout + run.stderr
         report = json.loads(out.with_suffix(".json").read_text())
         assert len(report["agents"]) == 2 and report["uncovered_pixels"] == 0

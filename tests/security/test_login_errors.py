@@ -1,0 +1,47 @@
+"""Issue 11, item 20: a login that fails for want of TLS says so, not "wrong password".
+
+A Prosody configured without a certificate offers SCRAM-SHA-1 only, over a stream without TLS,
+and SPADE's client (slixmpp) uses no mechanism there; SPADE reports every login failure as one
+`AuthenticationFailure`, and the launcher used to call it a wrong password.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from magarro.platform.agent import FipaAgent
+from magarro.platform.launcher import PlatformError, start_agent
+from magarro.platform.xmpp_server import ProsodyServer
+
+pytestmark = [pytest.mark.slow, pytest.mark.prosody]
+
+
+class ProsodyWithoutTls(ProsodyServer):
+    """The generated configuration without the tls module and the certificate."""
+
+    def _command(self) -> list[str]:
+        command = super()._command()
+        config = self.run_dir / "prosody.cfg.lua"
+        text = config.read_text().replace('"tls", ', "")
+        config.write_text("\n".join(line for line in text.splitlines() if "ssl =" not in line))
+        return command
+
+
+@pytest.fixture
+def plain_prosody(tmp_path):
+    if not ProsodyServer.available():
+        pytest.skip("prosody is not installed")
+    server = ProsodyWithoutTls(tmp_path)
+    try:
+        yield server.start()
+    finally:
+        server.stop()
+
+
+async def test_start_agent__server_without_tls__no_appropriate_login_method(plain_prosody):
+    agent = FipaAgent(plain_prosody.jid("lonely"), "a-good-password", port=plain_prosody.port)
+    with pytest.raises(PlatformError) as refused:
+        await start_agent(agent, plain_prosody, timeout=10)
+    text = str(refused.value)
+    assert "no appropriate login method" in text and "SCRAM-SHA-1" in text
+    assert "enable TLS" in text and "wrong password" not in text
