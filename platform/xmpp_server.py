@@ -313,7 +313,7 @@ modules_disabled = {{ "s2s", "offline" }}
 allow_registration = true
 authentication = "internal_hashed"
 storage = "internal"
-c2s_require_encryption = false
+c2s_require_encryption = true  -- the join token and passwords never cross in clear
 log = {{ info = "{log_path}" }}
 VirtualHost "{domain}"
     ssl = {{ key = "{key}", certificate = "{cert}" }}

@@ -8,6 +8,7 @@ server stamps `from` with the account that sent it; Prosody does, and the embedd
 
 from __future__ import annotations
 
+import asyncio
 import json
 import uuid
 
@@ -52,8 +53,9 @@ async def test_forged_from__stanza_to_another_client__arrives_stamped_with_real_
     # stranger -> victim, from="ams@domain/x": the victim sees the stranger's own full JID
     stranger, victim = await connect(), await connect()
     forged = f"ams@{victim.boundjid.domain}/platform"
-    _forged(stranger, str(victim.boundjid.bare), forged, {"@type": "get-description"})
-    message = await victim.inbox.get()
+    # to the full JID: a bare one is routed only once the victim's presence is processed
+    _forged(stranger, str(victim.boundjid.full), forged, {"@type": "get-description"})
+    message = await asyncio.wait_for(victim.inbox.get(), 5)
     assert message["sender"] == str(stranger.boundjid.bare)
 
 

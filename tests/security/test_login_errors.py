@@ -17,12 +17,14 @@ pytestmark = [pytest.mark.slow, pytest.mark.prosody]
 
 
 class ProsodyWithoutTls(ProsodyServer):
-    """The generated configuration without the tls module and the certificate."""
+    """The generated configuration without the tls module, the certificate and the demand for
+    encryption (as an operator's hand-made configuration might be)."""
 
     def _command(self) -> list[str]:
         command = super()._command()
         config = self.run_dir / "prosody.cfg.lua"
-        text = config.read_text().replace('"tls", ', "")
+        text = config.read_text().replace('"tls", ', "").replace(
+            "c2s_require_encryption = true", "c2s_require_encryption = false")
         config.write_text("\n".join(line for line in text.splitlines() if "ssl =" not in line))
         return command
 
