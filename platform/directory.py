@@ -13,8 +13,8 @@
 
 Owners: only the agent named by an entry may modify or deregister it; the platform's own agents
 (the AMS, telling the DF that an agent is gone) are trusted. The sender is the XMPP `from` of the
-request: Prosody stamps it with the authenticated JID, pyjabber does not check it, so on the
-embedded server any local client may act for any other.
+request, which both servers stamp with the authenticated account (magarro.platform.xmpp_server).
+Who may ask at all (admission) is decided before these tables (magarro.platform.admission).
 """
 
 from __future__ import annotations
