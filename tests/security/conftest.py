@@ -22,9 +22,10 @@ sys.path.insert(0, str(EXAMPLES))
 from acl_client import PlainAclClient  # noqa: E402 (docs/examples, put on the path above)
 
 
-@pytest_asyncio.fixture(scope="module", loop_scope="session")
+@pytest_asyncio.fixture(scope="package", loop_scope="session")
 async def farm(xmpp, tmp_path_factory):
-    """A farm on the session's server (both kinds), with its own AMS and DF names."""
+    """A farm on the session's server (both kinds), with its own AMS and DF names, shared by
+    the tests of this folder (each uses fresh names; what one changes it restores)."""
     from magarro.agents.farm import RenderFarm
 
     tag = uuid.uuid4().hex[:8]
