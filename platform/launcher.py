@@ -201,8 +201,9 @@ class Platform:
 def _watch_login(agent) -> dict:
     """What the server said at login, filled in while `agent.start` connects: SPADE reports
     every login failure as one `AuthenticationFailure`, and "wrong password" is only one cause.
-    slixmpp fires `no_auth` when the server offers no SASL mechanism it may use (it never sends
-    a password in clear over a stream without TLS), `failed_auth` with the server's condition."""
+    slixmpp fires `no_auth` when the server offers no SASL mechanism it will use (over a stream
+    without TLS it uses none), `failed_auth` with the server's condition otherwise. The agent's
+    `_async_connect` (where SPADE makes the client and connects) is wrapped to listen."""
     seen: dict = {}
     connect = agent._async_connect
 
