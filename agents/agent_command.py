@@ -1,7 +1,7 @@
 """`magarro agent`: one Render agent in this process, until its XMPP connection ends.
 
-    magarro agent --xmpp HOST:PORT --token-file FILE --ams ams@HOST --name render-1
-                  [--password P] [--threads N] [--rules FILE] [--variant V] [--cache-dir DIR]
+    magarro agent --xmpp HOST:PORT --token-file FILE --ca-file CERT --ams ams@HOST
+                  --name render-1 [--password P] [--threads N] [--rules FILE] [--variant V] [--cache-dir DIR]
                   [--lease S]
 
 It sets drjit's thread count, loads its rule file, benchmarks itself on first start (cached by
@@ -18,7 +18,8 @@ Admission (docs/security.md): the agent presents the farm's join token to the AM
 `$MAGARRO_JOIN_TOKEN`; without it the AMS refuses it and it exits 2 saying so. Its XMPP
 password is its own: `--password`, `$MAGARRO_XMPP_PASSWORD`, or one generated at its first start
 and kept owner-only in its cache folder (`agents/NAME/password`), so a restarted agent logs in to
-the account it registered.
+the account it registered. With `--ca-file` (the farm's certificate, which `magarro serve`
+prints) it verifies the server before it logs in; without, it does not (SPADE's default).
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ def register(subparsers) -> None:
     parser.add_argument("--xmpp", required=True, metavar="HOST[:PORT]",
                         help="the XMPP server (the host is the JID domain unless --domain)")
     parser.add_argument("--domain", help="JID domain (default: the host of --xmpp)")
+    parser.add_argument("--ca-file", type=Path, help="the server's certificate (PEM; `magarro "
+                        "serve` prints it): verify the server with it before sending the token")
     parser.add_argument("--ams", help="the AMS's JID (default: ams@DOMAIN)")
     parser.add_argument("--name", default="render-1", help="local part of this agent's JID")
     parser.add_argument("--token", help="the farm's join token (visible to `ps`: prefer "
@@ -79,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         host, port = parse_xmpp_address(args.xmpp)
         args.token = read_token(token=args.token, token_file=args.token_file, env=TOKEN_ENV)
+        if args.ca_file is not None and not args.ca_file.is_file():
+            raise PlatformError(f"--ca-file {args.ca_file}: no such file")
     except (PlatformError, SecretsError) as error:
         print(f"magarro agent: {error}", file=sys.stderr)
         return EXIT_JOIN_FAILED
@@ -125,7 +130,7 @@ async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
     agent = RenderAgent(jid, password, port=port, ams=args.ams or f"ams@{domain}", vcp=bench.vcp,
                         expert=expert, work_dir=cache_dir, lease=args.lease,
                         threads=args.threads, token=args.token)
-    endpoint = XmppEndpoint(domain=domain, port=port)
+    endpoint = XmppEndpoint(domain=domain, port=port, certificate=args.ca_file)
     try:
         await start_agent(agent, endpoint)
     except PlatformError as error:

@@ -44,6 +44,8 @@ class AgentProcesses:
             command = [sys.executable, "-m", "magarro.agents.cli", "agent",
                        "--xmpp", f"{self.endpoint.domain}:{self.endpoint.port}",
                        "--ams", self.ams, "--name", name, "--threads", str(share)]
+            if self.endpoint.certificate is not None:  # public: verify the server with it
+                command += ["--ca-file", str(self.endpoint.certificate)]
             env = {**os.environ, PASSWORD_ENV: XmppEndpoint.password_for(jid)}
             if self.token:
                 env[TOKEN_ENV] = self.token

@@ -55,6 +55,8 @@ def register(subparsers) -> None:
 
 
 def _token_options(parser) -> None:
+    parser.add_argument("--ca-file", type=Path, help="the --xmpp server's certificate (PEM, "
+                        "`magarro serve` prints it): verify the server with it")
     parser.add_argument("--token", help="the served farm's join token, with --xmpp (visible to "
                                         "`ps`: prefer --token-file or $MAGARRO_JOIN_TOKEN)")
     parser.add_argument("--token-file", type=Path,
@@ -120,7 +122,11 @@ async def _render(args) -> int:
     async with contextlib.AsyncExitStack() as stack:
         if args.xmpp:
             host, port = parse_xmpp_address(args.xmpp)
-            endpoint = XmppEndpoint(domain=host, port=port, kind="external")
+            if args.ca_file is not None and not args.ca_file.is_file():
+                print(f"magarro render: --ca-file {args.ca_file}: no such file", file=sys.stderr)
+                return 1
+            endpoint = XmppEndpoint(domain=host, port=port, kind="external",
+                                    certificate=args.ca_file)
             run_dir = new_run_dir("runs", prefix="render")
             # This process's messages; MAGARRO_TRACE set to the served platform's trace file
             # puts them beside everyone else's.
@@ -365,6 +371,8 @@ def register_serve(subparsers) -> None:
                         help="use this existing XMPP server instead of the embedded one")
     parser.add_argument("--password", help="password of the platform's own accounts on --xmpp, "
                         "if an operator made them (default: generated, kept in the state folder)")
+    parser.add_argument("--ca-file", type=Path, help="the --xmpp server's certificate (PEM): "
+                        "the farm's agents verify the server with it")
     parser.add_argument("--rules", type=Path, help="fuzzy rule file for the render agents")
     parser.add_argument("--variant", help="Mitsuba variant of the render agents")
     parser.add_argument("--state", type=Path, help="folder of the Blackboard, Repository and "
@@ -382,7 +390,7 @@ def run_serve(args) -> int:
 
     async def main() -> int:
         async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
-                              password=args.password, rules=args.rules, variant=args.variant,
+                              password=args.password, ca_file=args.ca_file, rules=args.rules, variant=args.variant,
                               state_dir=args.state, live_view=args.live) as farm:
             endpoint = farm.info.endpoint
             print(f"farm up: xmpp={endpoint.domain}:{endpoint.port} ams={farm.info.ams} "

@@ -55,6 +55,7 @@ class RenderFarm:
     threads: int | None = None          # CPU threads in all (default: all cores)
     xmpp: str | None = None
     password: str | None = None
+    ca_file: Path | None = None         # the certificate of the server at `xmpp`, to verify it
     runs_root: Path | str = "runs"
     run_dir: Path | None = None
     state_dir: Path | None = None       # Blackboard, Repository and Master state (kept across runs)
@@ -99,6 +100,7 @@ class RenderFarm:
         self.platform = Platform(
             xmpp=self.xmpp, password=self.password, runs_root=self.runs_root, run_dir=self.run_dir,
             state_dir=self.state_dir, ams_name=self.ams_name, df_name=self.df_name,
+            ca_file=self.ca_file,
             extra_services=tuple(ApService(name=kind, type=kind, addresses=(jid,))
                                  for kind, jid in jids.items()))
         self.info = await self.platform.__aenter__()

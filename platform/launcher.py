@@ -45,6 +45,14 @@ class PlatformError(RuntimeError):
     """The platform cannot start as asked; the message is one line for the user."""
 
 
+def _existing(path: Path | str | None) -> Path | None:
+    if path is None:
+        return None
+    if not Path(path).is_file():
+        raise PlatformError(f"--ca-file {path}: no such file")
+    return Path(path).resolve()
+
+
 def parse_xmpp_address(text: str) -> tuple[str, int]:
     """`HOST[:PORT]` -> (host, port); the host is also the JID domain."""
     host, _, port = text.strip().rpartition(":") if ":" in text else (text.strip(), "", "")
@@ -92,6 +100,7 @@ class Platform:
 
     run_dir: Path | str | None = None
     state_dir: Path | str | None = None
+    ca_file: Path | str | None = None   # the certificate of the server at `xmpp`, to verify it
     runs_root: Path | str = "runs"
     xmpp: str | None = None
     password: str | None = None
@@ -138,7 +147,8 @@ class Platform:
                 await asyncio.to_thread(wait_until_answering, host, port, 3.0)
             except ServerError as error:
                 raise PlatformError(str(error)) from None
-            endpoint = XmppEndpoint(domain=host, port=port, kind="external")
+            endpoint = XmppEndpoint(domain=host, port=port, kind="external",
+                                    certificate=_existing(self.ca_file))
         else:
             self._server = EmbeddedServer(run_dir, domain=self.domain, port=self.port)
             try:
@@ -198,20 +208,28 @@ class Platform:
             await asyncio.to_thread(server.stop)
 
 
-def _watch_login(agent) -> dict:
+def _watch_login(agent, certificate: Path | None) -> dict:
     """What the server said at login, filled in while `agent.start` connects: SPADE reports
     every login failure as one `AuthenticationFailure`, and "wrong password" is only one cause.
     slixmpp fires `no_auth` when the server offers no SASL mechanism it will use (over a stream
     without TLS it uses none), `failed_auth` with the server's condition otherwise. The agent's
-    `_async_connect` (where SPADE makes the client and connects) is wrapped to listen."""
+    `_async_connect` (where SPADE makes the client and connects) is wrapped to listen, and,
+    with a `certificate`, to make the client verify the server against it."""
     seen: dict = {}
     connect = agent._async_connect
 
+    def tls_failed(error) -> None:
+        seen.setdefault("tls", str(error))
+        agent.client.disconnect()  # slixmpp leaves that to whoever handles the event
+
     async def connect_and_watch() -> None:
         client = agent.client
+        if certificate is not None:
+            client.ssl_context.load_verify_locations(cafile=str(certificate))
         client.add_event_handler("no_auth", lambda _: seen.setdefault("no-mechanism", True))
         client.add_event_handler("failed_auth", lambda stanza: seen.setdefault(
             "condition", _condition(stanza)))
+        client.add_event_handler("ssl_invalid_chain", tls_failed)
         await connect()
 
     agent._async_connect = connect_and_watch
@@ -241,15 +259,23 @@ def login_failure(agent, endpoint: XmppEndpoint, seen: dict) -> str:
 
 
 async def start_agent(agent, endpoint: XmppEndpoint, timeout: float = 15.0) -> None:
-    """Starts a SPADE agent, turning SPADE's failures into one-line PlatformErrors."""
+    """Starts a SPADE agent, turning SPADE's failures into one-line PlatformErrors. When the
+    endpoint names the server's certificate, the agent verifies the server with it (TLS, host
+    name checked); otherwise, as SPADE does by default, it does not verify."""
     from spade.agent import AuthenticationFailure, DisconnectedException
 
-    seen = _watch_login(agent)
+    if endpoint.certificate is not None:
+        agent.verify_security = True
+    seen = _watch_login(agent, endpoint.certificate)
     try:
         await asyncio.wait_for(agent.start(auto_register=True), timeout)
     except AuthenticationFailure:
         raise PlatformError(login_failure(agent, endpoint, seen)) from None
     except DisconnectedException:
+        if "tls" in seen:
+            raise PlatformError(f"the XMPP server at {endpoint.domain}:{endpoint.port} is not "
+                                f"the one {endpoint.certificate} certifies: {seen['tls']}"
+                                ) from None
         raise PlatformError(f"the XMPP server at {endpoint.domain}:{endpoint.port} closed the "
                             f"connection of {agent.jid}") from None
     except asyncio.TimeoutError:
@@ -273,6 +299,8 @@ def _platform_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--xmpp", metavar="HOST[:PORT]",
                         help="use this existing XMPP server instead of the embedded one")
     parser.add_argument("--password", help="password of the AMS and DF on --xmpp")
+    parser.add_argument("--ca-file", type=Path, help="the --xmpp server's certificate (PEM): "
+                        "the platform's agents verify the server with it")
     parser.add_argument("--port", type=int, default=0,
                         help="client port of the embedded server (default: a free one)")
     parser.add_argument("--runs", default="runs", help="folder of run folders (default: runs)")
@@ -291,7 +319,8 @@ def _platform_from(args) -> Platform:
     if args.heartbeat_timeout <= 0:
         raise PlatformError("--heartbeat-timeout must be positive")
     return Platform(xmpp=args.xmpp, password=args.password, port=args.port,
-                    runs_root=args.runs, state_dir=getattr(args, "state", None), ams_name=args.ams_name, df_name=args.df_name,
+                    runs_root=args.runs, state_dir=getattr(args, "state", None),
+                    ca_file=getattr(args, "ca_file", None), ams_name=args.ams_name, df_name=args.df_name,
                     heartbeat_timeout=args.heartbeat_timeout)
 
 
