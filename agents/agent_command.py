@@ -1,8 +1,8 @@
 """`magarro agent`: one Render agent in this process, until its XMPP connection ends.
 
     magarro agent --xmpp HOST:PORT --token-file FILE --ca-file CERT --ams ams@HOST
-                  --name render-1 [--password P] [--threads N] [--rules FILE] [--variant V] [--cache-dir DIR]
-                  [--lease S]
+                  --name render-1 [--password P] [--threads N] [--rules FILE] [--variant V]
+                  [--cache-dir DIR] [--lease S]
 
 It sets drjit's thread count, loads its rule file, benchmarks itself on first start (cached by
 variant and threads under the cache folder) for its initial V_cp, connects (in-band

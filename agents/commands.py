@@ -390,7 +390,8 @@ def run_serve(args) -> int:
 
     async def main() -> int:
         async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
-                              password=args.password, ca_file=args.ca_file, rules=args.rules, variant=args.variant,
+                              password=args.password, ca_file=args.ca_file, rules=args.rules,
+                              variant=args.variant,
                               state_dir=args.state, live_view=args.live) as farm:
             endpoint = farm.info.endpoint
             print(f"farm up: xmpp={endpoint.domain}:{endpoint.port} ams={farm.info.ams} "
