@@ -83,7 +83,10 @@ def served_farm(tmp_path_factory):
         assert line.startswith("farm up:"), line + serve.stdout.read()
         address = line.split("xmpp=")[1].split()[0]
         ams = line.split("ams=")[1].split()[0]
-        yield folder, env, ["--xmpp", address, "--ams", ams]
+        token_file = line.split("token-file=")[1].split()[0]  # admission (docs/security.md)
+        certificate = line.split("certificate=")[1].split()[0]
+        yield folder, env, ["--xmpp", address, "--ams", ams, "--token-file", token_file,
+                            "--ca-file", certificate]
     finally:
         os.killpg(serve.pid, signal.SIGTERM)
         try:
