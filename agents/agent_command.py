@@ -7,8 +7,10 @@
 It sets drjit's thread count, loads its rule file, benchmarks itself on first start (cached by
 variant and threads under the cache folder) for its initial V_cp, connects (in-band
 registration), joins the platform (AMS, DF) and serves until it is stopped (SIGINT/SIGTERM: exit
-0) or its connection to the XMPP server drops (exit 3, so that a supervisor restarts it). A
-platform that does not let it join exits 2 with one line saying why.
+0). When its connection to the XMPP server drops (a server restart), it connects and joins again
+with back-off (1, 2, 4, ... 30 s between tries) for up to `--reconnect` seconds, then exits 3 so
+that a supervisor restarts it. A platform that does not let it join at the first try exits 2
+with one line saying why.
 
 SPADE connects to the JID's domain as the TCP host: `--domain` (default: the host of --xmpp)
 must resolve to the server from this machine.
@@ -61,6 +63,9 @@ def register(subparsers) -> None:
                                                        "TMP/magarro-cache)")
     parser.add_argument("--lease", type=float, default=60.0, help="DF lease in seconds "
                                                                   "(renewed at half of it)")
+    parser.add_argument("--reconnect", type=float, default=300.0,
+                        help="seconds to keep trying to connect and join again after the XMPP "
+                             "connection dropped (default 300; 0: exit 3 at once)")
     parser.add_argument("--log-level", default="warning",
                         choices=("debug", "info", "warning", "error"),
                         help="info logs one line per conversation state change")
@@ -95,7 +100,80 @@ def run(args: argparse.Namespace) -> int:
     return runner(_serve(args, args.domain or host, port))
 
 
+def backoff_delays(budget: float, *, first: float = 1.0, most: float = 30.0):
+    """Seconds to wait before each new try: 1, 2, 4, ... `most`, while they fit in `budget`."""
+    delay, spent = first, 0.0
+    while spent + delay <= budget:
+        yield delay
+        spent += delay
+        delay = min(most, delay * 2)
+
+
 async def _serve(args: argparse.Namespace, domain: str, port: int) -> int:
+    """`_serve_once`, and again with back-off after the connection dropped."""
+    code = await _serve_once(args, domain, port)
+    if code != EXIT_DISCONNECTED:
+        return code
+    for delay in backoff_delays(getattr(args, "reconnect", 0.0)):
+        print(f"magarro agent {args.name}: connecting again in {delay:g} s", file=sys.stderr,
+              flush=True)
+        try:
+            await asyncio.wait_for(_stop_requested().wait(), delay)
+            return 0            # stopped while waiting
+        except asyncio.TimeoutError:
+            pass
+        if not await _platform_answers(args, domain, port):
+            continue
+        code = await _serve_once(args, domain, port)
+        if code not in (EXIT_DISCONNECTED, EXIT_JOIN_FAILED):  # server not back yet: again
+            return code
+    print(f"magarro agent {args.name}: gave up reconnecting after {args.reconnect:g} s",
+          file=sys.stderr, flush=True)
+    return EXIT_DISCONNECTED
+
+
+async def _platform_answers(args: argparse.Namespace, domain: str, port: int) -> bool:
+    """Whether the AMS answers again, asked by a throwaway agent of its own fresh JID. The
+    render agent's own JID connects only then: pyjabber drops messages to a JID that
+    disconnected from it and connected again, so a try while the platform was still starting
+    would have left this agent deaf for good."""
+    from magarro.platform.agent import FipaAgent
+    from magarro.platform.launcher import PlatformError, start_agent
+    from magarro.platform.membership import MembershipError, ask
+    from magarro.platform.xmpp_server import XmppEndpoint
+    from magarro.ontology.agent_management import GetDescription
+
+    endpoint = XmppEndpoint(domain=domain, port=port)
+    jid = endpoint.unique_jid(f"{args.name}-probe")
+    probe = FipaAgent(jid, XmppEndpoint.password_for(jid), port=port, recorder=None)
+    try:
+        await start_agent(probe, endpoint, timeout=5.0)
+        await ask(probe, args.ams or f"ams@{domain}", GetDescription(), timeout=5.0)
+        return True
+    except (PlatformError, MembershipError, OSError):
+        return False
+    finally:
+        try:
+            await asyncio.wait_for(probe.stop(), 3.0)
+        except Exception:  # noqa: BLE001 (a probe: nothing to keep)
+            pass
+
+
+_STOP: asyncio.Event | None = None
+
+
+def _stop_requested() -> asyncio.Event:
+    """Set by SIGINT or SIGTERM (handlers installed once, for every try)."""
+    global _STOP
+    if _STOP is None:
+        _STOP = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, _STOP.set)
+    return _STOP
+
+
+async def _serve_once(args: argparse.Namespace, domain: str, port: int) -> int:
     import drjit as dr
 
     from magarro.agents.benchmark import benchmark, default_cache_dir
@@ -164,17 +242,14 @@ def own_password(folder: Path) -> str:
 
 
 async def _until_stopped_or_disconnected(agent) -> int:
-    loop = asyncio.get_running_loop()
-    stopped = asyncio.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stopped.set)
+    stopped = _stop_requested()
     disconnected = asyncio.ensure_future(agent.client.disconnected_event.wait())
     stop = asyncio.ensure_future(stopped.wait())
     done, pending = await asyncio.wait({disconnected, stop}, return_when=asyncio.FIRST_COMPLETED)
     for task in pending:
         task.cancel()
     if disconnected in done:
-        print(f"render agent {agent.address}: XMPP connection lost; exiting", file=sys.stderr,
+        print(f"render agent {agent.address}: XMPP connection lost", file=sys.stderr,
               flush=True)
         return EXIT_DISCONNECTED
     return 0

@@ -1,7 +1,9 @@
 """Render agent processes on this machine (`magarro agent`), started and stopped as a group.
 
-Each process runs in its own session (process group), so stopping it stops whatever it forked;
-its output goes to `<folder>/<name>.log`. The CPU threads are split between the processes.
+Each process runs in its own session (process group), so stopping it stops whatever it forked,
+and gets SIGTERM from the kernel when this process ends, even by SIGKILL
+(`magarro.platform.parent_death`); its output goes to `<folder>/<name>.log`. The CPU threads are
+split between the processes.
 Secrets travel in the environment, which only the same user can read (/proc/PID/environ), not
 on the command line, which anyone can (`ps`): the farm's join token (`MAGARRO_JOIN_TOKEN`) and a
 new random XMPP password per agent (`MAGARRO_XMPP_PASSWORD`).
@@ -20,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from magarro.platform.admission import TOKEN_ENV
+from magarro.platform.parent_death import die_with_parent
 from magarro.platform.xmpp_server import XmppEndpoint
 
 PASSWORD_ENV = "MAGARRO_XMPP_PASSWORD"
@@ -56,7 +59,8 @@ class AgentProcesses:
             self.log_folder.mkdir(parents=True, exist_ok=True)
             with open(self.log_folder / f"{name}.log", "wb") as log:
                 process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                                           start_new_session=True, env=env)
+                                           start_new_session=True, env=env,
+                                           preexec_fn=die_with_parent())
             self.processes.append((jid, process))
 
     async def stop(self, grace: float = 5.0) -> None:

@@ -22,7 +22,7 @@ from magarro.ontology.rendering import (
     ONTOLOGY_NAME, AnalyseScene, Analysis, Rectangle, TaskOutline,
 )
 from magarro.platform.agent import FipaAgent
-from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, refuse
+from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
 
 SCENES_KEPT = 2
 
@@ -63,18 +63,18 @@ class AnalystAgent(FipaAgent):
             case AnalyseScene() as job:
                 return agree(then=lambda: self._analyse(job))
             case other:
-                return refuse(f"{type(other).__name__} is not an analyse-scene request")
+                return refused_because(f"{type(other).__name__} is not an analyse-scene request")
 
     async def _analyse(self, job: AnalyseScene) -> Reply:
         started = time.perf_counter()
         try:
             scene = await self._scene(job)
         except (BlobError, ScenePackageError, ValueError) as error:
-            return failure(f"scene {job.scene.sha256[:12]} unavailable: {error}")
+            return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
         try:
             imap, parts = await asyncio.to_thread(self._partition, scene, job)
         except Exception as error:  # noqa: BLE001 (a Mitsuba error becomes a FIPA failure)
-            return failure(f"analysis of {scene.name} failed: {error}")
+            return failed_because(f"analysis of {scene.name} failed: {error}")
         return inform(Analysis(
             work_id=job.work_id, image_width=scene.width, image_height=scene.height,
             baseline_spp=scene.baseline.spp, baseline_max_depth=scene.baseline.max_depth,

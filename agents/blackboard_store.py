@@ -17,6 +17,10 @@ State table (anything absent is `wrong-state`; `unauthorised` where another agen
 | release | assigned | open (agent cleared) | the Master |
 | release, give-up | open; assigned | failed | the Master |
 
+A disk that is full (or read-only) is one `BlackboardError` (`internal-error`, "disk full: ...")
+per refused write, never a traceback: the transaction is rolled back and the table stays as it
+was, so the Master can stop the work with that reason instead of retrying.
+
 `BlackboardStore` is synchronous: each operation is one short transaction (`BEGIN IMMEDIATE`,
 WAL journal, `synchronous=FULL`, so a finished row survives a crash of the process the moment
 the call returns). `AsyncBlackboardStore` runs every call on one dedicated worker thread, which
@@ -240,7 +244,7 @@ class BlackboardStore:
     # --- internals ---------------------------------------------------------------------------
 
     def _transaction(self):
-        return _Transaction(self._db)
+        return _Transaction(self._db, self.path)
 
     def _update(self, id_work: str, id_task: str, **columns) -> None:
         names = ", ".join(f"{name} = ?" for name in columns)
@@ -252,19 +256,44 @@ class BlackboardStore:
 class _Transaction:
     """BEGIN IMMEDIATE ... COMMIT, or ROLLBACK on an exception; nested use joins the outer one."""
 
-    def __init__(self, db: sqlite3.Connection) -> None:
+    def __init__(self, db: sqlite3.Connection, path: str) -> None:
         self._db = db
+        self._path = path
         self._outer = False
 
     def __enter__(self):
         if not self._db.in_transaction:
-            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                self._db.execute("BEGIN IMMEDIATE")
+            except sqlite3.OperationalError as error:
+                raise _storage_error(error, self._path) from None
             self._outer = True
         return self
 
     def __exit__(self, kind, value, traceback) -> None:
-        if self._outer:
+        if not self._outer:
+            return
+        try:
             self._db.execute("ROLLBACK" if kind else "COMMIT")
+        except sqlite3.OperationalError as error:
+            if self._db.in_transaction:
+                self._db.execute("ROLLBACK")
+            raise _storage_error(error, self._path) from None
+        if isinstance(value, sqlite3.OperationalError):
+            raise _storage_error(value, self._path) from None
+
+
+_FULL = {sqlite3.SQLITE_FULL, sqlite3.SQLITE_IOERR, sqlite3.SQLITE_READONLY}
+
+
+def _storage_error(error: sqlite3.OperationalError, path: str) -> Exception:
+    """A write the disk refused, as a BlackboardError; other SQLite errors unchanged."""
+    code = getattr(error, "sqlite_errorcode", None)
+    if code is not None and (code & 0xFF) in _FULL:
+        what = "disk full" if code & 0xFF == sqlite3.SQLITE_FULL else "cannot write"
+        return BlackboardError(BbErrorReason.INTERNAL_ERROR,
+                               f"{what}: the Blackboard cannot write {path} ({error})")
+    return error
 
 
 def _row(r: tuple, *, with_result: bool) -> BbRow:

@@ -12,6 +12,12 @@ clients can use one platform at once.
 
 A client is admitted like any agent (docs/security.md): it registers with the AMS presenting the
 farm's join token (`token`), then asks the Repository, which answers with its upload credential.
+
+A server that does not answer is a `PlatformError` within `CONNECT_TIMEOUT_S`; a connection
+lost while a work runs ends `render` at once with `ConnectionLost` (a PlatformError), and so
+does a platform that stops answering (its farm process died on a server that lives on: the
+Blackboard, a service of the same farm as the Master, silent for `patience` seconds), instead of
+waiting out the work's timeout (24 h by default).
 """
 
 from __future__ import annotations
@@ -32,10 +38,16 @@ from magarro.ontology.rendering import (
 from magarro.platform.agent import FipaAgent
 from magarro.platform.launcher import PlatformError, start_agent
 from magarro.platform.membership import MembershipError, ask, join
-from magarro.platform.xmpp_server import XmppEndpoint
+from magarro.platform.xmpp_server import ServerError, XmppEndpoint, wait_until_answering
 
 SERVICES = ("master", "blackboard", "repository")
 DISCOVERY_TIMEOUT_S = 10.0
+CONNECT_TIMEOUT_S = 3.0
+PLATFORM_PATIENCE_S = 30.0   # the platform silent this long while a work runs: it is gone
+
+
+class ConnectionLost(PlatformError):
+    """The XMPP connection ended while the client waited for the platform."""
 
 
 @dataclass(frozen=True)
@@ -66,8 +78,9 @@ class RenderClient:
     """A connected client of one platform: `jids` of its services, blob access, `render`."""
 
     def __init__(self, endpoint: XmppEndpoint, *, ams: str | None = None,
-                 token: str | None = None) -> None:
+                 token: str | None = None, patience: float = PLATFORM_PATIENCE_S) -> None:
         self.endpoint = endpoint
+        self.patience = patience
         self.ams = ams or endpoint.jid("ams")
         self.token = token
         self.membership = None
@@ -89,6 +102,12 @@ class RenderClient:
         await self.close()
 
     async def _start(self) -> None:
+        try:
+            await asyncio.to_thread(wait_until_answering, self.endpoint.domain,
+                                    self.endpoint.port, CONNECT_TIMEOUT_S)
+        except ServerError:
+            raise PlatformError(f"no XMPP server answers at {self.endpoint.domain}:"
+                                f"{self.endpoint.port} (waited {CONNECT_TIMEOUT_S:g} s)") from None
         jid = self.endpoint.unique_jid("user")
         self.agent = FipaAgent(jid, XmppEndpoint.password_for(jid), port=self.endpoint.port)
         await start_agent(self.agent, self.endpoint)
@@ -155,11 +174,62 @@ class RenderClient:
         watcher = asyncio.ensure_future(self._watch(work.work_id, on_progress)) \
             if on_progress else None
         try:
-            return await self.agent.request(self.jids["master"], work, ontology=RENDERING,
-                                            timeout=timeout)
+            return await self.until_disconnected(self._while_platform_answers(
+                work.work_id, self.agent.request(self.jids["master"], work, ontology=RENDERING,
+                                                 timeout=timeout)))
         finally:
             if watcher:
                 watcher.cancel()
+
+    async def _while_platform_answers(self, work_id: str, awaitable):
+        """The result of `awaitable`, or ConnectionLost once the platform stays silent."""
+        task = asyncio.ensure_future(awaitable)
+        silence = asyncio.ensure_future(self._silence(work_id))
+        try:
+            await asyncio.wait({task, silence}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            silence.cancel()
+        if task.done():
+            return task.result()
+        task.cancel()
+        await asyncio.gather(task, return_exceptions=True)
+        raise ConnectionLost(silence.result())
+
+    async def _silence(self, work_id: str) -> str:
+        """Returns (why) once the Blackboard has answered nothing for `patience` seconds. Polled:
+        no XMPP event tells a client that an agent on a live server is gone (pyjabber sends no
+        presence at all)."""
+        check = max(0.5, min(10.0, self.patience / 3))
+        heard = time.monotonic()
+        while True:
+            outcome = await self.agent.query(self.jids["blackboard"],
+                                             BbQuery(id_work=work_id, limit=1),
+                                             ontology=BLACKBOARD, timeout=check)
+            now = time.monotonic()
+            if outcome.kind != "timed-out":
+                heard = now
+                await asyncio.sleep(check)
+            elif now - heard >= self.patience:
+                return (f"the platform at {self.ams} stopped answering: its Blackboard "
+                        f"{self.jids['blackboard']} was silent for {now - heard:.0f} s")
+
+    async def until_disconnected(self, awaitable):
+        """The result of `awaitable`, or ConnectionLost as soon as the connection ends."""
+        task = asyncio.ensure_future(awaitable)
+        event = getattr(self.agent.client, "disconnected_event", None)
+        if event is None:
+            return await task
+        lost = asyncio.ensure_future(event.wait())
+        try:
+            await asyncio.wait({task, lost}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            lost.cancel()
+        if task.done():
+            return task.result()
+        task.cancel()
+        await asyncio.gather(task, return_exceptions=True)
+        raise ConnectionLost(f"the connection to the XMPP server {self.endpoint.domain}:"
+                             f"{self.endpoint.port} was lost while waiting for the work")
 
     async def tasks(self, work_id: str):
         """The work's Blackboard rows (first page), or () when the Blackboard does not answer."""

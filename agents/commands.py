@@ -6,6 +6,12 @@ an existing platform (`--xmpp`), sends the work to the Master and waits, with a 
 Next to OUT.png it writes OUT.exr (linear), OUT.json (the report: phases, per task its agent,
 C, Nd, S, chosen Rl, Ls, Ibs, T_est and T_real, error against the reference next to the run
 time, what was left out), OUT.txt (the same, readable) and OUT.trace.jsonl (every ACL message).
+
+Every option is checked before anything starts (`magarro.agents.render_options`: exit 2, one
+line per problem); the images, then the report, are written all or nothing
+(`magarro.agents.output_files`). Exit status: 0 done, 1 the work or a write failed, 2 bad
+input or a platform that cannot start or was lost, 130/143 stopped by SIGINT/SIGTERM; `serve`
+exits 3 when its XMPP server or a service connection is gone.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import time
 from pathlib import Path
 
 LEVELS = ("VS", "S", "N", "B", "VB")
+EXIT_FARM_BROKEN = 3      # `serve`: its XMPP server or a service connection is gone
 
 
 def register(subparsers) -> None:
@@ -64,13 +71,20 @@ def _token_options(parser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from magarro.agents.render_options import OptionError, check_render
+
+    try:
+        check_render(args)
+    except OptionError as error:
+        print(f"magarro render: {error}", file=sys.stderr)
+        return 2
     if args.local:
         from magarro.render.commands import run_local
 
         return run_local(args)
     from magarro.platform.launcher import _run_async
 
-    return _run_async(lambda: _render(args))
+    return _run_async(lambda: _render(args), name="magarro render")
 
 
 def work_id_of(scene_sha256: str, args) -> str:
@@ -89,7 +103,10 @@ async def _render(args) -> int:
     from magarro.render.scene import SceneError, load_scene
     from magarro.render.variant import VariantError
 
-    out = args.output if args.output.suffix.lower() == ".png" else args.output.with_suffix(".png")
+    from magarro.agents.output_files import OutputError, write_files
+    from magarro.agents.render_options import output_paths
+
+    out, out_exr = output_paths(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     progress = ProgressLine(started)
@@ -174,9 +191,15 @@ async def _render(args) -> int:
             _copy_trace(trace_path, out)
             return 1
         result: WorkResult = outcome.content
-        out.write_bytes(await client.fetch(result.image_png))
-        out.with_suffix(".exr").write_bytes(await client.fetch(result.image_exr))
+        images = {out: await client.fetch(result.image_png),
+                  out_exr: await client.fetch(result.image_exr)}
         report = json.loads(await client.fetch(result.report))
+    try:
+        # Both images or neither: a full disk leaves no truncated EXR beside a good PNG.
+        await asyncio.to_thread(write_files, images)
+    except OutputError as error:
+        print(f"magarro render: {error}", file=sys.stderr)
+        return 1
     wall = time.perf_counter() - started
     report["wall_seconds"] = wall
     report["baseline"] = baseline_report(loaded, departures)
@@ -184,9 +207,14 @@ async def _render(args) -> int:
         _error_against_reference, args, out, loaded)
     _copy_trace(trace_path, out)
     report["trace"] = str(out.with_suffix(".trace.jsonl"))
-    out.with_suffix(".json").write_text(json.dumps(report, indent=2))
     summary = summary_text(report)
-    out.with_suffix(".txt").write_text(summary)
+    try:
+        await asyncio.to_thread(write_files, {
+            out.with_suffix(".json"): json.dumps(report, indent=2).encode(),
+            out.with_suffix(".txt"): summary.encode()})
+    except OutputError as error:
+        print(f"magarro render: {error}", file=sys.stderr)
+        return 1
     print(summary)
     return 0
 
@@ -265,7 +293,12 @@ def _error_against_reference(args, out: Path, loaded) -> tuple[dict | None, dict
 
 def _copy_trace(trace_path: Path, out: Path) -> None:
     if trace_path and Path(trace_path).is_file():
-        shutil.copyfile(trace_path, out.with_suffix(".trace.jsonl"))
+        try:
+            shutil.copyfile(trace_path, out.with_suffix(".trace.jsonl"))
+        except OSError as error:  # the trace stays in the run folder
+            out.with_suffix(".trace.jsonl").unlink(missing_ok=True)
+            print(f"magarro render: trace not copied beside the image ({error.strerror}); it "
+                  f"is {trace_path}", file=sys.stderr)
 
 
 class ProgressLine:
@@ -386,7 +419,14 @@ def run_serve(args) -> int:
     import asyncio
 
     from magarro.agents.farm import RenderFarm
+    from magarro.agents.render_options import OptionError, check_serve
     from magarro.platform.launcher import _run_async, admission_lines
+
+    try:
+        check_serve(args)
+    except OptionError as error:
+        print(f"magarro serve: {error}", file=sys.stderr)
+        return 2
 
     async def main() -> int:
         async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
@@ -402,9 +442,11 @@ def run_serve(args) -> int:
             if farm.live is not None:
                 print(f"live trace viewer: {farm.live.url}", flush=True)
             try:
-                await asyncio.Event().wait()
+                reason = await farm.broken()
             finally:
                 print("farm stopping", flush=True)
-        return 0
+        print(f"magarro serve: {reason}; stopping (exit {EXIT_FARM_BROKEN})", file=sys.stderr,
+              flush=True)
+        return EXIT_FARM_BROKEN
 
-    return _run_async(main)
+    return _run_async(main, name="magarro serve")

@@ -13,13 +13,20 @@ description so that render agents and clients find them from the AMS's address a
 one with `--xmpp`.
 
 On leaving, agent processes get SIGTERM, then SIGKILL, by process group; then the services and
-the platform stop.
+the platform stop. Should this process die without leaving (SIGKILL), its agent processes and
+its XMPP server get SIGTERM from the kernel (a parent-death signal, `AgentProcesses`).
 
 Trust (docs/security.md): the services' passwords and the farm's join token come from the
 platform's secrets in the state folder (owner-only); the AMS admits agents that present the
 token, and the DF, Master, Blackboard and Repository act only for admitted agents. The farm's
 own render agent processes get the token and their password in their environment, never on a
 command line; `join_token` is what `magarro serve` prints for agents on other machines.
+
+Faults (issue 11): the `state_dir` is locked for the farm's lifetime (`StateLock`: a second farm
+on it is refused at once, naming the owner); Mitsuba is imported and its variant chosen once,
+before any agent can use it from a worker thread; `broken()` returns, with the reason, as soon
+as the farm can no longer work (its XMPP server exited, or a service lost its connection), so
+that `magarro serve` exits non-zero instead of staying up with nothing behind it.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from magarro.agents.client import RenderClient
 from magarro.agents.master import MasterAgent, Services
 from magarro.agents.repository import RepositoryAgent
 from magarro.agents.upload_credentials import UploadCredentials
+from magarro.agents.state_lock import StateLock, StateLocked
 from magarro.ontology.agent_management import ApService
 from magarro.platform.launcher import Platform, PlatformError, parse_xmpp_address, start_agent
 from magarro.platform.xmpp_server import DEFAULT_DOMAIN, XmppEndpoint
@@ -77,6 +85,7 @@ class RenderFarm:
     scratch: Path | None = field(default=None, init=False)   # blobs of a farm without --state
     _blackboard: object = field(default=None, init=False)
     _master: object = field(default=None, init=False)
+    lock: StateLock | None = field(default=None, init=False)
 
     async def __aenter__(self) -> RenderFarm:
         try:
@@ -93,6 +102,12 @@ class RenderFarm:
 
     async def _start(self) -> None:
         domain = parse_xmpp_address(self.xmpp)[0] if self.xmpp else DEFAULT_DOMAIN
+        if self.state_dir is not None:
+            try:
+                self.lock = StateLock(self.state_dir).acquire()
+            except (StateLocked, OSError) as error:
+                raise PlatformError(str(error)) from None
+        await self._import_mitsuba()
         jids = {kind: f"{kind}-{uuid.uuid4().hex[:8]}@{domain}" for kind in
                 ("blackboard", "repository", "analyst", "master")}
         # The AMS names these services in its platform description (ap-description), so a
@@ -158,6 +173,20 @@ class RenderFarm:
             raise RuntimeError("the farm is not started: no roots, nothing may be collected")
         keep = await self._blackboard.store.result_blobs()
         return keep | {run.work.scene.sha256 for run in self._master.runs.values()}
+    async def _import_mitsuba(self) -> None:
+        """Imports Mitsuba and selects its variant here, in one thread, before any service can
+        (the Analyst and the Master load scenes and images in worker threads)."""
+        from magarro.render.variant import VariantError, select_variant
+
+        try:
+            await asyncio.to_thread(select_variant, self.variant)
+        except VariantError as error:
+            raise PlatformError(str(error)) from None
+
+    async def broken(self) -> str:
+        """Waits until the farm cannot work any more (its XMPP server exited, or the AMS, the
+        DF or a service lost its connection); the reason, in one line."""
+        return await self.platform.broken(also=self.services)
 
     async def _wait_for_agents(self, master: MasterAgent, count: int) -> None:
         """Until the agents started here offer `render` at the DF, so that a work starts with all
@@ -197,6 +226,9 @@ class RenderFarm:
         if self.scratch is not None:
             import shutil
             shutil.rmtree(self.scratch, ignore_errors=True)
+        if self.lock is not None:
+            self.lock.release()
+            self.lock = None
 
     # -- use ------------------------------------------------------------------------------------
 

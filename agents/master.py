@@ -17,6 +17,15 @@ analysis of each work under `state_dir`, so that a restarted Master with the sam
 the same tasks and the tiles the Blackboard says are done (nothing finished is rendered again).
 A task whose agent fails, stays silent past its deadline or leaves the DF goes back to auction;
 the work fails only once three different agents have failed one task.
+
+Faults (issue 11): a work id is reserved from the request on (a second identical request is
+refused while the first runs, also while it is being analysed); the first saved analysis of a
+work id wins (created exclusively: a second Master that analysed the same work meanwhile uses
+it), so the Blackboard's tasks and the saved analysis always agree; an agent must agree to an
+announcement within `AGREE_TIMEOUT_S` (a silent DF registrant no longer stalls profiling for
+the whole `ANNOUNCE_TIMEOUT_S`); an agent that left the DF and comes back (a hang that ended)
+is announced the work again and bids again; the report names every agent that took part; a
+Blackboard that cannot write (disk full) stops the work with that reason.
 """
 
 from __future__ import annotations
@@ -25,7 +34,10 @@ import asyncio
 import hashlib
 import json
 import logging
+import os
+import shutil
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,7 +51,8 @@ from magarro.ontology.agent_management import (
     ONTOLOGY_NAME as AGENT_MANAGEMENT, DfAgentDescription, Result, Search, ServiceDescription,
 )
 from magarro.ontology.blackboard import (
-    ONTOLOGY_NAME as BLACKBOARD, BbAssign, BbCreateWork, BbQuery, BbRelease, BbRows, BbTask,
+    ONTOLOGY_NAME as BLACKBOARD, BbAssign, BbCreateWork, BbErrorReason, BbQuery, BbRelease,
+    BbRows, BbTask,
     TaskState,
 )
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
@@ -49,17 +62,21 @@ from magarro.ontology.rendering import (
 )
 from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent
-from magarro.platform.interaction import Incoming, Outcome as ConversationOutcome, Reply, agree, failure, inform, refuse
+from magarro.platform.interaction import (
+    Incoming, Outcome as ConversationOutcome, Reply, agree, failure, inform, refused_because,
+)
 
 log = logging.getLogger("magarro.master")
 
 RENDER_SERVICE = "render"
 BID_DEADLINE_S = 5.0            # reply-by of a cfp
 ANNOUNCE_TIMEOUT_S = 600.0      # fetch the scene, load it, profile its tasks
+AGREE_TIMEOUT_S = 15.0          # an announced agent agrees at once (before fetching anything)
 ANALYSIS_TIMEOUT_S = 1800.0
 RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own deadlines act first
 LIVENESS_PERIOD_S = 2.0         # how often busy agents are looked up in the DF
 NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
+MIN_FREE_BYTES = 1 << 20        # less free space than this under the state folder: full
 
 
 class WorkError(Exception):
@@ -94,6 +111,9 @@ class _Run:
     phases: dict[str, float] = field(default_factory=dict)
     vcp: dict[str, float] = field(default_factory=dict)
     rounds: int = 0
+    took_part: set[str] = field(default_factory=set)  # every agent that profiled, ever
+    departed: set[str] = field(default_factory=set)   # left the DF: announced again on return
+    fatal: str = ""                                   # why the work must stop (disk full)
 
 
 class MasterAgent(FipaAgent):
@@ -109,7 +129,9 @@ class MasterAgent(FipaAgent):
         self.blobs = blobs
         self.state_dir = Path(state_dir)
         self.max_agents = max_agents
+        self.agree_timeout = AGREE_TIMEOUT_S
         self.runs: dict[str, _Run] = {}
+        self.reserved: set[str] = set()   # work ids requested and not finished (runs or not)
 
     async def setup(self) -> None:
         self.serve_requests(RENDERING, self._on_request)
@@ -119,11 +141,12 @@ class MasterAgent(FipaAgent):
             return refuse(not_admitted(incoming.sender, "ask the Master for a work"))
         match incoming.content:
             case WorkRequest() as work:
-                if work.work_id in self.runs:
-                    return refuse(f"work {work.work_id} is already running")
+                if work.work_id in self.reserved:
+                    return refused_because(f"work {work.work_id} is already running")
+                self.reserved.add(work.work_id)
                 return agree(then=lambda: self._work(work))
             case other:
-                return refuse(f"{type(other).__name__} is not a work-request")
+                return refused_because(f"{type(other).__name__} is not a work-request")
 
     # -- one work ------------------------------------------------------------------------------
 
@@ -137,6 +160,7 @@ class MasterAgent(FipaAgent):
                                       task_id=error.task_id, failures=error.failures[:16]))
         finally:
             self.runs.pop(work.work_id, None)
+            self.reserved.discard(work.work_id)
         return inform(result)
 
     async def _run_work(self, work: WorkRequest, started: float) -> WorkResult:
@@ -181,11 +205,15 @@ class MasterAgent(FipaAgent):
                                                 variant=work.variant),
             ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
         if not outcome.ok or not isinstance(outcome.content, Analysis):
-            raise WorkError(f"the Analyst did not analyse the scene: {outcome.kind} "
-                            f"{outcome.reason or outcome.content!r}"[:2000])
-        saved.parent.mkdir(parents=True, exist_ok=True)
-        saved.write_text(RENDERING_TERMS.encode(outcome.content))
-        return outcome.content
+            # The Analyst's failures carry a magarro-error term: its reason is the real one.
+            why = outcome.reason or (f"{outcome.kind}, {outcome.content!r}" if outcome.content
+                                     else outcome.kind)
+            raise WorkError(f"the Analyst could not analyse the scene: {why}"[:2000])
+        try:
+            return await asyncio.to_thread(_keep_first_analysis, saved, outcome.content)
+        except OSError as error:
+            raise WorkError(f"cannot save the analysis in {saved.parent}: "
+                            f"{error.strerror or error}") from None
 
     async def _create_on_blackboard(self, run: _Run) -> None:
         work_id = run.work.work_id
@@ -193,7 +221,13 @@ class MasterAgent(FipaAgent):
                       for t in run.analysis.tasks)
         created = await self._bb(BbCreateWork(id_work=work_id, tasks=tasks))
         if not created.ok:
-            raise WorkError(f"the Blackboard refused the work: {created.reason or created.content}")
+            detail = getattr(created.content, "detail", "") or created.reason or created.content
+            if getattr(created.content, "reason", None) is BbErrorReason.CONFLICT:
+                raise WorkError(
+                    f"the Blackboard holds work {work_id} with other tasks than its saved "
+                    f"analysis ({self.state_dir / 'works'}); this state folder was shared by "
+                    "another farm: render with another --state, or remove this one")
+            raise WorkError(f"the Blackboard refused the work: {detail}")
         offset: int | None = 0
         while offset is not None:
             page = await self.query(self.services.blackboard,
@@ -210,8 +244,25 @@ class MasterAgent(FipaAgent):
                                              reason="the Master restarted"))
             offset = page.content.next_offset
 
-    async def _bb(self, content):
-        return await self.request(self.services.blackboard, content, ontology=BLACKBOARD)
+    async def _bb(self, content, run: _Run | None = None):
+        """One Blackboard write. One that the Blackboard could not store (disk full) stops the
+        work (`run.fatal`): retrying cannot help, and each round would try again."""
+        outcome = await self.request(self.services.blackboard, content, ontology=BLACKBOARD)
+        if run is not None and not outcome.ok and \
+                getattr(outcome.content, "reason", None) is BbErrorReason.INTERNAL_ERROR:
+            run.fatal = run.fatal or f"the Blackboard failed: {outcome.content.detail}"
+            run.changed.set()
+        return outcome
+
+    def _storage_full(self) -> str:
+        """Why the state folder (Blackboard, Repository, analyses) cannot take writes, or ""."""
+        try:
+            free = shutil.disk_usage(self.state_dir).free
+        except OSError as error:
+            return f"the state folder {self.state_dir} is unreadable: {error.strerror}"
+        if free < MIN_FREE_BYTES:
+            return f"the disk of the state folder {self.state_dir} is full ({free} bytes free)"
+        return ""
 
     # -- agents --------------------------------------------------------------------------------
 
@@ -241,11 +292,13 @@ class MasterAgent(FipaAgent):
         shares = {a: tuple(t.task_id for t in pending[i::len(agents)]) for i, a in enumerate(agents)}
         outcomes = await self._announced(run, {
             agent: self.request(agent, self._announcement(run, shares[agent]),
-                                ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S)
+                                ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S,
+                                agree_timeout=self.agree_timeout)
             for agent in agents})
         for agent, outcome in zip(agents, outcomes):
             if outcome.ok and isinstance(outcome.content, ProfileReport):
                 run.agents.add(agent)
+                run.took_part.add(agent)
                 run.vcp[agent] = outcome.content.vcp
                 for cost in outcome.content.costs:
                     run.progress.costs[cost.task_id] = cost.cost
@@ -270,6 +323,7 @@ class MasterAgent(FipaAgent):
                         task.cancel()
                         pending.discard(task)
                         dropped.append(task)
+                        run.departed.add(agent)
         await asyncio.gather(*dropped, return_exceptions=True)
         gone = ConversationOutcome(kind="cancelled", reason="left the platform while profiling")
 
@@ -298,6 +352,10 @@ class MasterAgent(FipaAgent):
         rounds: set[asyncio.Task] = set()
         last_liveness, alone_since = 0.0, None
         while not progress.finished:
+            if run.fatal:
+                for task in rounds:
+                    task.cancel()
+                raise WorkError(run.fatal)
             verdict = progress.failure()
             if verdict is not None:
                 for task in rounds:
@@ -373,7 +431,7 @@ class MasterAgent(FipaAgent):
             # group of idle agents) does not award the same task while we wait.
             progress.award(award.task_id, award.agent, bid.t_est.get(award.task_id))
             assigned = await self._bb(BbAssign(id_work=run.work.work_id, id_task=award.task_id,
-                                               agent=award.agent))
+                                               agent=award.agent), run)
             if not assigned.ok:
                 progress.withdraw(award.task_id, award.agent)
                 progress.events.append(f"{award.task_id}: the Blackboard refused to assign it "
@@ -429,9 +487,12 @@ class MasterAgent(FipaAgent):
                         outcome.value, agent, reason)
             verdict = run.progress.failure()
             await self._bb(BbRelease(id_work=run.work.work_id, id_task=task_id,
-                                     reason=reason[:4000], give_up=verdict is not None))
+                                     reason=reason[:4000], give_up=verdict is not None), run)
+            if outcome is Outcome.FAILED and not run.fatal:
+                run.fatal = self._storage_full()  # a tile the Repository could not store
         if outcome is Outcome.VANISHED:
             run.agents.discard(agent)
+            run.departed.add(agent)
         run.changed.set()
 
     async def _check_liveness(self, run: _Run) -> None:
@@ -446,15 +507,40 @@ class MasterAgent(FipaAgent):
                                       "left the platform")
         for agent in run.agents - present:
             run.agents.discard(agent)
-        joined = present - run.agents - run.announced
+            run.departed.add(agent)
+        # New agents, and agents that left and came back (a hang that ended, a reconnect).
+        joined = (present - run.agents - run.announced) | (present & run.departed)
+        run.departed -= joined
         run.announced.update(joined)
         if joined:
             await asyncio.gather(*(self._join(run, a) for a in sorted(joined)))
 
     async def _join(self, run: _Run, agent: str) -> None:
         outcome = await self.request(agent, self._announcement(run, ()), ontology=RENDERING,
-                                     timeout=ANNOUNCE_TIMEOUT_S)
+                                     timeout=ANNOUNCE_TIMEOUT_S, agree_timeout=self.agree_timeout)
         if outcome.ok and isinstance(outcome.content, ProfileReport):
+            again = agent in run.took_part
             run.agents.add(agent)
+            run.took_part.add(agent)
             run.vcp[agent] = outcome.content.vcp
-            run.progress.events.append(f"{agent} joined the work")
+            run.progress.events.append(f"{agent} {'came back to' if again else 'joined'} the work")
+
+
+def _keep_first_analysis(saved: Path, analysis: Analysis) -> Analysis:
+    """Saves the work's analysis unless one was saved meanwhile; the one kept. Created by a
+    hard link of a complete temporary file, so it is never seen half written, and never
+    replaced: the Blackboard's tasks were created from the first."""
+    saved.parent.mkdir(parents=True, exist_ok=True)
+    part = saved.with_name(f".{saved.name}.{uuid.uuid4().hex[:8]}.part")
+    part.write_text(RENDERING_TERMS.encode(analysis))
+    try:
+        os.link(part, saved)
+    except FileExistsError:
+        kept = RENDERING_TERMS.decode(saved.read_text())
+        if isinstance(kept, Analysis):
+            log.info("work=%s: an analysis was saved meanwhile; using it", analysis.work_id)
+            return kept
+        os.replace(part, saved)
+    finally:
+        part.unlink(missing_ok=True)
+    return analysis

@@ -66,7 +66,7 @@ def work_report(run, composition, *, seconds: float) -> dict:
         "level": run.work.level, "optimisation": run.work.optimisation.value,
         "baseline": {"spp": run.work.spp or analysis.baseline_spp,
                      "max_depth": run.work.max_depth or analysis.baseline_max_depth},
-        "tasks": len(analysis.tasks), "agents": sorted(run.agents), "vcp": run.vcp,
+        "tasks": len(analysis.tasks), "agents": sorted(run.agents | run.took_part), "vcp": run.vcp,
         "auction_rounds": run.rounds, "phases_seconds": run.phases, "total_seconds": seconds,
         "per_task": per_task, "credits": credits, "events": progress.events,
         "left_out": _left_out(analysis, tiles),

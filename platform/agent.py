@@ -9,9 +9,15 @@ What it adds to `spade.agent.Agent`:
   conversation-id, else the responder registered for its protocol, else user behaviours whose
   template matches (SPADE's rule), else the catch-all, which answers not-understood with the
   reason. Nothing is dropped silently; a not-understood is never answered (no loops).
+  Behaviours without a template (sweepers, heartbeats) never get messages: before, a `cfp` to
+  the DF fell into its lease sweeper's mailbox, unanswered and growing for ever.
+- Flow control (`magarro.platform.flow_control`): messages that come over XMPP pass a
+  per-sender token bucket first; a flooding sender waits in its own bounded backlog, so that
+  others are served at once, and beyond the backlog its messages are dropped with one
+  not-understood now and then. Agents of this process (in-process delivery) have no limit.
 - Initiator helpers, each a thin SPADE behaviour driving a `magarro.platform.protocols` table
   (template on conversation-id, receive timeout from reply-by):
-  `await request(to, content, ontology=, timeout=) -> Outcome`,
+  `await request(to, content, ontology=, timeout=, agree_timeout=None) -> Outcome`,
   `await query(to, content, ontology=, ref=True, timeout=) -> Outcome`,
   `await contract_net(cfp_to, content, ontology=, evaluate=, deadline=, result_timeout=,
   iterated=False) -> ContractNetOutcome` (`evaluate(list[Proposal]) -> accepted JIDs | Iterate`),
@@ -44,6 +50,7 @@ from typing import Any
 
 from spade.agent import Agent
 from spade.behaviour import CyclicBehaviour, OneShotBehaviour
+from spade.message import Message
 from spade.template import Template
 from spade.trace import TraceStore
 
@@ -51,6 +58,7 @@ from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.language import ContentError, ontology_named
 from magarro.platform import codec
 from magarro.platform.acl import AclError, AclMessage, Performative, new_id
+from magarro.platform.flow_control import FlowControl
 from magarro.platform.interaction import (
     ContractNetOutcome, Incoming, Iterate, Outcome, Proposal, Reply,
 )
@@ -193,6 +201,8 @@ class FipaAgent(Agent):
         self.log = logging.getLogger(f"magarro.agent.{self.jid.user}")
         self.catch_all = _CatchAll()
         self.add_behaviour(self.catch_all)
+        self.flow = FlowControl.from_env()
+        self._releasing: asyncio.Future | None = None
 
     # -- identity -------------------------------------------------------------------------
 
@@ -223,6 +233,41 @@ class FipaAgent(Agent):
             self.traces.append(copy, category="send")
         return msg_id
 
+    def _message_received(self, stanza) -> list:
+        """SPADE's entry of a message that came over XMPP: flow control, then `dispatch`. The
+        sender is read from the raw stanza, so a message that waits or is dropped costs no
+        conversion (a flood is dropped at the cost of reading its `from`)."""
+        sender = str(stanza["from"].bare)
+        if self.flow is None or not sender:
+            return self.dispatch(Message.from_node(stanza))
+        now = time.monotonic()
+        verdict = self.flow.admit(sender, now, stanza)
+        if verdict == "pass":
+            return self.dispatch(Message.from_node(stanza))
+        if verdict == "wait":
+            if self._releasing is None or self._releasing.done():
+                self._releasing = asyncio.ensure_future(self._release_waiting())
+        elif self.flow.should_notice(sender, now):
+            self.log.warning("flow control: dropping messages from %s", sender)
+            return [self.submit(self._not_understood_raw(
+                Message.from_node(stanza),
+                f"{self.address} is dropping messages from {sender}: more than "
+                f"{self.flow.backlog} waiting (at most {self.flow.rate:g} per second are "
+                f"handled, after a burst of {self.flow.burst})"))]
+        return []
+
+    async def _release_waiting(self) -> None:
+        """Hands the messages that waited for their sender's turn on, at its rate."""
+        while True:
+            wait = self.flow.next_release(time.monotonic())
+            if wait is None:
+                return
+            await asyncio.sleep(wait)
+            if not self.is_alive():
+                return
+            for _, stanza in self.flow.release(time.monotonic()):
+                self.dispatch(Message.from_node(stanza))
+
     def dispatch(self, msg) -> list:
         """The one entry of every incoming message (XMPP and in-process)."""
         try:
@@ -234,7 +279,8 @@ class FipaAgent(Agent):
         if self.recorder is not None:
             self.recorder.record("recv", self.address, envelope.acl, envelope.msg_id)
         self.traces.append(msg, category="recv")
-        matched = [b for b in self.behaviours if b is not self.catch_all and b.match(msg)]
+        matched = [b for b in self.behaviours if b is not self.catch_all
+                   and b.template is not None and b.match(msg)]
         conversations = [b for b in matched if isinstance(b, _Conversation)]
         responders = [b for b in matched if isinstance(b, _Responder)]
         targets = conversations[:1] or responders[:1] or matched or [self.catch_all]
@@ -245,7 +291,8 @@ class FipaAgent(Agent):
             acl = codec.from_spade(spade_msg).acl
         except codec.CodecError as error:
             return str(error)
-        if acl.conversation_id and acl.performative not in self._openings(acl.protocol):
+        openings = self._openings(acl.protocol)
+        if acl.conversation_id and openings and acl.performative not in openings:
             return (f"no open conversation {acl.conversation_id!r} here for {acl.performative}"
                     " (it ended, timed out, or never existed): out of sequence")
         return (f"{self.address} serves no {acl.protocol or 'protocol-less'} "
@@ -305,9 +352,13 @@ class FipaAgent(Agent):
     async def request(self, to: str, content: Any, *, ontology: str,
                       timeout: float = DEFAULT_TIMEOUT,
                       performative: Performative = P.REQUEST,
-                      user_params: tuple[tuple[str, str], ...] = ()) -> Outcome:
+                      user_params: tuple[tuple[str, str], ...] = (),
+                      agree_timeout: float | None = None) -> Outcome:
         """Runs fipa-request (or fipa-query for query-if/query-ref) with `to`; `user_params`
-        ("X-" parameters, e.g. a credential, which the trace does not record) go with it."""
+        ("X-" parameters, e.g. a credential, which the trace does not record) go with it. With
+        `agree_timeout`, a responder that sent no answer at all (agree, or the result) within
+        that many seconds ends the conversation as timed out: a long `timeout` for the result
+        is then never spent waiting on an agent that is not there."""
         protocol = query.NAME if performative in (P.QUERY_IF, P.QUERY_REF) else request.NAME
         conversation_id = new_id("c-")
         opening = AclMessage(performative=performative, sender=self.address, receivers=(to,),
@@ -321,7 +372,9 @@ class FipaAgent(Agent):
             deadline = time.monotonic() + timeout
             self._log(session.sent(opening), opening, to)
             await self.send_acl(opening)
-            return await self._await_end(conv, session, opening, to, deadline, ontology)
+            return await self._await_end(
+                conv, session, opening, to, deadline, ontology,
+                answer_by=None if agree_timeout is None else time.monotonic() + agree_timeout)
 
         return await self._initiate(run, conversation_id)
 
@@ -334,13 +387,17 @@ class FipaAgent(Agent):
     async def _await_end(self, conv: _Conversation, session: Session, opening: AclMessage,
                          peer: str, deadline: float, ontology: str,
                          on_inform: Callable[[Incoming], Any] | None = None,
-                         handle: SubscriptionHandle | None = None) -> Outcome:
+                         handle: SubscriptionHandle | None = None,
+                         answer_by: float | None = None) -> Outcome:
         agreed = False
         while not session.done:
-            envelope = await conv.next_envelope(deadline)
+            first = answer_by is not None and not agreed and answer_by < deadline
+            envelope = await conv.next_envelope(answer_by if first else deadline)
             if envelope is None:
                 self._log(session.timeout(), opening, peer)
-                return Outcome("timed-out", None, None, agreed, "no answer before the deadline")
+                reason = "no agree nor any answer in time: not taking part" if first \
+                    else "no answer before the deadline"
+                return Outcome("timed-out", None, None, agreed, reason)
             msg = envelope.acl
             move = session.received(msg, time.time())
             self._log(move, msg, msg.sender)

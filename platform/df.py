@@ -8,6 +8,9 @@ later registration, modification or removal of a matching entry is sent as an `i
 
 State: the `YellowPages` table (magarro.platform.directory: all policy lives there, pure) and the
 open subscriptions. A sweeper removes entries whose lease ran out and notifies subscribers.
+Entries also end with their owner's presence: an owner that sent the DF directed presence
+(membership does, after registering) and whose session ends (`unavailable`, sent by the server)
+loses its entries at once; leases are capped at `max_lease` for owners that never tell.
 
 Answers follow SC00023: `inform` `done` (with the entry as held, its granted lease and
 `lease-expires`), `inform` `result` for a search; `refuse` for unauthorised, missing-parameter,
@@ -33,7 +36,7 @@ from magarro.ontology.agent_management import (
 )
 from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent, Subscription
-from magarro.platform.directory import DirectoryRefusal, YellowPages, bare, matches
+from magarro.platform.directory import MAX_LEASE_S, DirectoryRefusal, YellowPages, bare, matches
 from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, refuse
 
 _REFUSALS = {FailureReason.UNAUTHORISED, FailureReason.MISSING_PARAMETER,
@@ -63,12 +66,13 @@ class DfAgent(FipaAgent):
     """The platform's DF. `trusted`: JIDs (the AMS) allowed to act on any entry."""
 
     def __init__(self, jid: str, password: str, *, port: int = 5222, trusted=(),
-                 default_lease: float = 60.0, sweep_period: float = 0.25,
-                 admission: AdmissionCheck | None = None, **kwargs) -> None:
+                 default_lease: float = 60.0, max_lease: float = MAX_LEASE_S,
+                 sweep_period: float = 0.25, admission: AdmissionCheck | None = None,
+                 **kwargs) -> None:
         super().__init__(jid, password, port=port, **kwargs)
         self.admission: AdmissionCheck = admission or Everyone()
         self.pages = YellowPages(trusted=frozenset(bare(j) for j in trusted),
-                                 default_lease=default_lease)
+                                 default_lease=default_lease, max_lease=max_lease)
         self.subscriptions: dict[tuple[str, str], tuple[Subscription, DfAgentDescription]] = {}
         self.sweep_period = sweep_period
 
@@ -76,6 +80,14 @@ class DfAgent(FipaAgent):
         self.serve_requests(ONTOLOGY_NAME, self.on_request)
         self.serve_subscriptions(ONTOLOGY_NAME, self.on_subscribe, self.on_cancel)
         self.add_behaviour(_LeaseSweeper(period=self.sweep_period))
+        if self.client is not None:
+            self.client.add_event_handler("presence_unavailable", self._on_unavailable)
+
+    def _on_unavailable(self, presence) -> None:
+        name = str(presence["from"].bare)
+        if name in self.pages.entries:
+            self.log.info("presence unavailable: %s; its entry ends", name)
+            self.submit(self._remove((name,)))
 
     async def on_request(self, incoming: Incoming) -> Reply:
         sender, now, wall = incoming.sender, time.monotonic(), time.time()
@@ -130,7 +142,10 @@ class DfAgent(FipaAgent):
     async def expire_leases(self) -> None:
         expired = self.pages.expired(time.monotonic())
         if expired:
-            self.pages, removed = self.pages.without(expired)
-            for entry in removed:
-                self.log.info("lease expired: %s", entry.name)
-                await self._notify(NotificationEvent.DEREGISTERED, entry)
+            self.log.info("lease expired: %s", ", ".join(expired))
+            await self._remove(expired)
+
+    async def _remove(self, names) -> None:
+        self.pages, removed = self.pages.without(names)
+        for entry in removed:
+            await self._notify(NotificationEvent.DEREGISTERED, entry)

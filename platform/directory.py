@@ -30,7 +30,11 @@ from magarro.ontology.agent_management import (
 )
 
 DEFAULT_LEASE_S = 60.0
-MAX_LEASE_S = 24 * 3600.0
+# The longest lease the DF grants. An entry must end soon after its owner does, even when
+# nothing tells the DF (pyjabber sends no presence for a killed client; an agent registered at
+# the DF alone has no AMS liveness): a 24 h lease once outlived its owner by 15 minutes and
+# kept a silent entry in every work. Owners renew at half their lease (membership).
+MAX_LEASE_S = 120.0
 
 
 class DirectoryRefusal(Exception):
@@ -115,6 +119,7 @@ class YellowPages:
     expiry: Mapping[str, float] = field(default_factory=dict)
     trusted: frozenset[str] = frozenset()
     default_lease: float = DEFAULT_LEASE_S
+    max_lease: float = MAX_LEASE_S
 
     def _with(self, name: str, entry: DfAgentDescription | None, expires: float | None):
         entries, expiry = dict(self.entries), dict(self.expiry)
@@ -128,7 +133,9 @@ class YellowPages:
 
     def _stamped(self, description: DfAgentDescription, name: str, now: float,
                  wall_now: float) -> tuple[DfAgentDescription, float]:
-        lease = granted_lease(description.lease_time, default=self.default_lease)
+        lease = granted_lease(description.lease_time, default=min(self.default_lease,
+                                                                   self.max_lease),
+                              maximum=self.max_lease)
         entry = msgspec.structs.replace(description, name=name, lease_time=lease,
                                         lease_expires=round(wall_now + lease, 3))
         return entry, now + lease

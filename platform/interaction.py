@@ -28,7 +28,7 @@ from typing import Any
 from magarro.platform.acl import AclMessage, Performative
 
 __all__ = ["ContractNetOutcome", "Incoming", "Iterate", "Outcome", "Proposal", "Reply", "agree",
-           "failure", "inform", "propose", "refuse"]
+           "failed_because", "failure", "inform", "propose", "refuse", "refused_because"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,6 +74,23 @@ def failure(content: Any = None, *, ontology: str | None = None) -> Reply:
 
 def propose(content: Any = None, *, ontology: str | None = None) -> Reply:
     return Reply(Performative.PROPOSE, content, ontology)
+
+
+def refused_because(reason: str) -> Reply:
+    """refuse with a `magarro-error` term: a reason for people, decodable by any client (a bare
+    string as content is not JSON, and the receiver saw only "not valid JSON")."""
+    return _because(Performative.REFUSE, reason)
+
+
+def failed_because(reason: str) -> Reply:
+    """failure with a `magarro-error` term (see `refused_because`)."""
+    return _because(Performative.FAILURE, reason)
+
+
+def _because(performative: Performative, reason: str) -> Reply:
+    from magarro.ontology.errors import ERROR_ONTOLOGY, Error
+
+    return Reply(performative, Error(reason=str(reason)[:4000]), ERROR_ONTOLOGY)
 
 
 def _kind(state: str) -> str:

@@ -19,6 +19,8 @@ the embedded server's TLS certificate, which a client trusts to verify the serve
 
 Errors are `PlatformError`, one clear line each: a port in use, a server that does not answer,
 a wrong password, a server that offers no login method the client may use.
+`await platform.broken()` returns, with the reason, once the platform cannot work any more (its
+server exited, the AMS or DF lost its connection): `magarro up` then exits 3.
 """
 
 from __future__ import annotations
@@ -164,6 +166,21 @@ class Platform:
                                  join_token=self.secrets.join_token,
                                  token_file=self.secrets.token_file, certificate=certificate)
         return self.info
+
+    async def broken(self, also=(), period: float = 0.5) -> str:
+        """Waits until the platform cannot work any more: its embedded server exited, or the
+        AMS, the DF or one of `also` (agents) lost its XMPP connection; the reason, one line.
+        Polled: the server is a child process, whose exit no event of this loop reports."""
+        while True:
+            process = getattr(self._server, "process", None)
+            if process is not None and process.poll() is not None:
+                return (f"the embedded XMPP server exited with status {process.returncode}; "
+                        f"see {self._server.log_path}")
+            for agent in (*self._agents, *also):
+                event = getattr(agent.client, "disconnected_event", None)
+                if event is not None and event.is_set():
+                    return f"{agent.jid} lost its connection to the XMPP server"
+            await asyncio.sleep(period)
 
     def _password(self, jid: str) -> str:
         return self.password if self.password is not None else self.secrets.password(jid)
@@ -324,25 +341,41 @@ def _platform_from(args) -> Platform:
                     heartbeat_timeout=args.heartbeat_timeout)
 
 
-def _run_async(main) -> int:
-    """Runs `main()` on uvloop, with SIGINT/SIGTERM cancelling it; PlatformError -> exit 2."""
+def _run_async(main, name: str = "magarro") -> int:
+    """Runs `main()` on uvloop; PlatformError -> exit 2. SIGINT or SIGTERM cancels it (so its
+    `async with` blocks stop what they started) and the exit status is 128 + the signal (130,
+    143), with one line saying so."""
     import uvloop
+
+    stopped_by: list[int] = []
 
     async def guarded() -> int:
         task = asyncio.current_task()
         loop = asyncio.get_running_loop()
+
+        def stop(sig: int) -> None:
+            if not stopped_by:
+                stopped_by.append(sig)
+                task.cancel()
+
         for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, task.cancel)
+            loop.add_signal_handler(sig, stop, sig)
         try:
             return await main()
         except asyncio.CancelledError:
-            return 0
+            if not stopped_by:
+                raise
+            return 128 + stopped_by[0]
 
     try:
-        return uvloop.run(guarded())
+        code = uvloop.run(guarded())
     except PlatformError as error:
-        print(f"magarro: {error}", file=sys.stderr)
+        print(f"{name}: {error}", file=sys.stderr)
         return 2
+    if stopped_by:
+        print(f"{name}: stopped by {signal.Signals(stopped_by[0]).name}; everything it started "
+              "was stopped", file=sys.stderr, flush=True)
+    return code
 
 
 def run_up(args) -> int:
@@ -355,10 +388,11 @@ def run_up(args) -> int:
                   flush=True)
             print(admission_lines(up), flush=True)
             try:
-                await asyncio.Event().wait()
+                reason = await platform.broken()
             finally:
                 print("platform stopping", flush=True)
-        return 0
+        print(f"magarro up: {reason}; stopping (exit 3)", file=sys.stderr, flush=True)
+        return 3
 
     return _run_async(main)
 

@@ -151,6 +151,10 @@ async def join(agent: FipaAgent, ams: str, *, services: tuple[ServiceDescription
         done = await ask(agent, df, Register(description=DfAgentDescription(
             name=agent.address, services=tuple(services), lease_time=lease)), timeout=timeout)
         entry = done.description if isinstance(done, Done) else None
+        if agent.client is not None:
+            agent.client.send_presence(pto=df)  # the DF ends the entry with our session
+        if entry is not None and entry.lease_time:
+            lease = min(lease, entry.lease_time)  # renew within what the DF granted
     membership = Membership(agent=agent, ams=ams, platform=platform, df=df, entry=entry,
                             lease=lease, heartbeat=heartbeat, token=token)
     membership._behaviour = _Heartbeat(membership, heartbeat)

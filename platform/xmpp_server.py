@@ -13,7 +13,8 @@ ports after a SIGKILL. So this module:
 - chooses free ports, or checks the one asked for, and says so clearly when it is taken;
 - waits until the server accepts connections, and reports the server's own last log lines when
   it exits instead;
-- stops the whole process group (SIGTERM, then SIGKILL after a grace period).
+- stops the whole process group (SIGTERM, then SIGKILL after a grace period); the kernel sends
+  the server SIGTERM when the process that started it dies, however it dies (`parent_death`).
 
 Prosody (Debian's package) is started the same way from a generated configuration: loopback,
 free port, in-band registration, no s2s, Nagle off, a self-signed certificate for the host.
@@ -47,6 +48,8 @@ import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
+
+from magarro.platform.parent_death import die_with_parent
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_DOMAIN = "localhost"
@@ -95,6 +98,9 @@ def free_port(host: str = LOOPBACK) -> int:
 
 def check_port_free(port: int, host: str = LOOPBACK) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        # As the servers bind (asyncio, Prosody): connections of a server that just stopped,
+        # left in TIME_WAIT, do not keep a restarted one off its port.
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((host, port))
         except OSError as error:
@@ -183,7 +189,8 @@ class _ChildServer:
         try:
             self.process = subprocess.Popen(command, cwd=self.run_dir, stdout=log,
                                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                            start_new_session=True)
+                                            start_new_session=True,
+                                            preexec_fn=die_with_parent())
         finally:
             log.close()
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -366,6 +373,13 @@ def _serve_pyjabber(args: argparse.Namespace) -> int:
     server._http_server = None
     from pyjabber.stream.handlers.StanzaHandler import StanzaHandler
     stamp_senders(StanzaHandler)
+
+    def stop_group(*_) -> None:
+        # SIGTERM (from the launcher, or the kernel when it died): pyjabber's forked workers go
+        # with it, since they would hold the ports otherwise.
+        os.killpg(os.getpgrp(), signal.SIGKILL)
+
+    signal.signal(signal.SIGTERM, stop_group)
 
     async def main() -> None:
         serving = asyncio.ensure_future(server.start())

@@ -28,10 +28,12 @@ def select_variant(requested: str | None = None) -> str:
     """Select the variant in Mitsuba (once per process) and return its name.
 
     With no request and no environment variable, a variant already selected is kept.
+    The first `import mitsuba` happens under the lock: two threads importing it at once (the
+    first two works of a fresh farm) left one with a module without `variant` (issue 11, 9).
     """
-    import mitsuba as mi
-
     with _lock:
+        import mitsuba as mi
+
         wanted = requested or os.environ.get(ENV) or None
         current = mi.variant()
         if wanted is None and current is not None:

@@ -49,7 +49,8 @@ def test_up__sigterm__everything_stopped_within_seconds(tmp_path):
         assert accepts_connections("127.0.0.1", port)
         started = time.monotonic()
         process.send_signal(signal.SIGTERM)
-        assert process.wait(10) == 0
+        assert process.wait(10) == 128 + signal.SIGTERM   # 143, with a line saying so
+        assert "stopped by SIGTERM" in process.stderr.read()
         assert time.monotonic() - started < 5
         assert not accepts_connections("127.0.0.1", port)
         assert list(tmp_path.glob("run-*/trace.jsonl")) or list(tmp_path.glob("run-*"))
