@@ -143,7 +143,7 @@ async def _platform_answers(args: argparse.Namespace, domain: str, port: int) ->
     from magarro.platform.xmpp_server import XmppEndpoint
     from magarro.ontology.agent_management import GetDescription
 
-    endpoint = XmppEndpoint(domain=domain, port=port)
+    endpoint = XmppEndpoint(domain=domain, port=port, certificate=getattr(args, "ca_file", None))
     jid = endpoint.unique_jid(f"{args.name}-probe")
     probe = FipaAgent(jid, XmppEndpoint.password_for(jid), port=port, recorder=None)
     try:

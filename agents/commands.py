@@ -416,17 +416,17 @@ def register_serve(subparsers) -> None:
 
 
 def run_serve(args) -> int:
-    import asyncio
-
-    from magarro.agents.farm import RenderFarm
     from magarro.agents.render_options import OptionError, check_serve
-    from magarro.platform.launcher import _run_async, admission_lines
 
-    try:
+    try:  # before SPADE and the farm are even imported
         check_serve(args)
     except OptionError as error:
         print(f"magarro serve: {error}", file=sys.stderr)
         return 2
+    import asyncio
+
+    from magarro.agents.farm import RenderFarm
+    from magarro.platform.launcher import _run_async, admission_lines
 
     async def main() -> int:
         async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,

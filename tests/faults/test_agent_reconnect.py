@@ -26,10 +26,12 @@ def test_backoff_delays__double_up_to_30_s_within_the_budget():
     assert list(backoff_delays(0)) == []
 
 
-def _up(port: int, tag: str, runs) -> subprocess.Popen:
+def _up(port: int, tag: str, runs, state) -> subprocess.Popen:
+    # the same --state both times: the same secrets, so the agent's join token stays valid
     process = subprocess.Popen(
         [*MAGARRO, "up", "--xmpp", f"localhost:{port}", "--ams-name", f"ams-{tag}",
-         "--df-name", f"df-{tag}", "--runs", str(runs)], stdout=subprocess.PIPE,
+         "--df-name", f"df-{tag}", "--runs", str(runs), "--state", str(state)],
+        stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL, text=True, start_new_session=True)
     wait_for_line(process, "platform up:", timeout=30)
     return process
@@ -48,10 +50,12 @@ def test_agent__server_restarted__connects_and_joins_again(tmp_path):
     port, tag = free_port(), uuid.uuid4().hex[:6]
     server = EmbeddedServer(tmp_path / "server-1", port=port)
     server.start()
-    platform = _up(port, tag, tmp_path / "runs")
+    state = tmp_path / "state"
+    platform = _up(port, tag, tmp_path / "runs", state)
     agent = subprocess.Popen(
         [*MAGARRO, "agent", "--xmpp", f"localhost:{port}", "--ams", f"ams-{tag}@localhost",
-         "--name", f"render-{tag}", "--threads", "1", "--reconnect", "60"],
+         "--name", f"render-{tag}", "--threads", "1", "--reconnect", "60",
+         "--token-file", str(state / "join-token")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         wait_for_line(agent, "render agent ", timeout=120)
@@ -60,7 +64,7 @@ def test_agent__server_restarted__connects_and_joins_again(tmp_path):
         server = EmbeddedServer(tmp_path / "server-2", port=port)
         server.start()
         time.sleep(3)   # the agent's first tries find the server without a platform yet
-        platform = _up(port, tag, tmp_path / "runs")
+        platform = _up(port, tag, tmp_path / "runs", state)
         assert "up: V_cp" in wait_for_line(agent, "render agent ", timeout=60)   # joined again
         assert agent.poll() is None
     finally:

@@ -54,7 +54,8 @@ async def test_render_client__farm_services_gone__work_ends_within_its_patience(
         for agent in services.values():
             await agent.start(auto_register=True)
         try:
-            async with RenderClient(up.endpoint, ams=up.ams, patience=2.0) as client:
+            async with RenderClient(up.endpoint, ams=up.ams, token=up.join_token,
+                                    patience=2.0) as client:
                 rendering = asyncio.ensure_future(client.render(
                     WorkRequest(work_id="w-lost", scene=SCENE), timeout=3600))
                 await asyncio.sleep(2.5)

@@ -5,6 +5,7 @@ whose flow control is off (`MAGARRO_FLOW_RATE=0`) shows what it prevents."""
 
 from __future__ import annotations
 
+import asyncio
 import os
 import signal
 import subprocess
@@ -19,14 +20,17 @@ from magarro.ontology.agent_management import AGENT_MANAGEMENT, DfAgentDescripti
 from magarro.platform.acl import AclMessage, Performative as P, new_id
 from magarro.platform.agent import FipaAgent
 from magarro.platform.flow_control import BURST, RATE, FlowControl
+from magarro.platform.membership import join
 from magarro.platform.protocols import request
 from magarro.platform.tracing import read_trace
 
 FLOOD = 2000
+SETTLE_S = 0.5
 
 
-def _platform(xmpp, tmp_path, **env) -> tuple[subprocess.Popen, str, Path]:
-    """`magarro up` in its own process: (process, the DF's JID, its trace file)."""
+def _platform(xmpp, tmp_path, **env) -> tuple[subprocess.Popen, str, str, Path, str]:
+    """`magarro up` in its own process: (process, the AMS's and the DF's JIDs, its trace file,
+    its join token)."""
     tag = uuid.uuid4().hex[:8]
     process = subprocess.Popen(
         [sys.executable, "-m", "magarro.agents.cli", "up", "--xmpp",
@@ -35,7 +39,9 @@ def _platform(xmpp, tmp_path, **env) -> tuple[subprocess.Popen, str, Path]:
         text=True, start_new_session=True, env={**os.environ, **env})
     line = process.stdout.readline()
     assert line.startswith("platform up:")
-    return process, xmpp.jid(f"df-{tag}"), Path(line.split("trace=")[1].split()[0])
+    fields = dict(part.split("=", 1) for part in line.split()[2:] if "=" in part)
+    return (process, xmpp.jid(f"ams-{tag}"), xmpp.jid(f"df-{tag}"), Path(fields["trace"]),
+            Path(fields["token-file"]).read_text().strip())
 
 
 def _answered_before_last_search(trace: Path, df: str, asker: str) -> int:
@@ -50,11 +56,12 @@ def _answered_before_last_search(trace: Path, df: str, asker: str) -> int:
 async def _search_during_flood(xmpp, tmp_path, **env) -> tuple[float, float, int]:
     """(seconds of a DF search when idle, right after a flood of FLOOD requests, and how many of
     the flood's requests the DF had answered before it answered that search)."""
-    process, df, trace = _platform(xmpp, tmp_path, **env)
+    process, ams, df, trace, token = _platform(xmpp, tmp_path, **env)
     flooder = FipaAgent(xmpp.unique_jid("flood"), "pw", port=xmpp.port, recorder=None)
     asker = FipaAgent(xmpp.unique_jid("ask"), "pw", port=xmpp.port, recorder=None)
-    for agent in (flooder, asker):
+    for agent in (flooder, asker):   # both admitted: the DF serves only admitted agents
         await agent.start(auto_register=True)
+        await join(agent, ams, token=token)
     try:
         async def search() -> float:
             started = time.monotonic()
@@ -70,6 +77,7 @@ async def _search_during_flood(xmpp, tmp_path, **env) -> tuple[float, float, int
                 performative=P.REQUEST, sender=flooder.address, receivers=(df,),
                 content=content, ontology=AGENT_MANAGEMENT.name, protocol=request.NAME,
                 conversation_id=new_id("c-"), reply_with=new_id("w-")))
+        await asyncio.sleep(SETTLE_S)    # the flood is at the DF (not overtaken by the search)
         during = await search()
     finally:
         for agent in (flooder, asker):
@@ -90,10 +98,10 @@ async def test_df__flood_of_2000_from_one_sender__others_searches_stay_fast(xmpp
     print(f"DF search on {xmpp.kind}: {idle:.3f} s idle; right after a flood of {FLOOD}: "
           f"{during:.3f} s with flow control ({ahead} flood requests answered before it), "
           f"{unprotected:.3f} s without ({ahead_unprotected})")
-    assert ahead < BURST + RATE * (during + 1.0)    # the burst, then the sender's rate
-    # behind much of the flood (not all: the search overtakes the flood's tail, still on its
-    # way through the flooder's connection, on Prosody)
-    assert ahead_unprotected > max(FLOOD / 4, 2 * ahead)
+    assert ahead < BURST + RATE * (SETTLE_S + during + 1.0)   # the burst, then the rate
+    # without: behind all of the flood that had reached the DF (pyjabber relays all 2000 at
+    # once; Prosody paces a client, so part of the flood was still on its way there)
+    assert ahead_unprotected > 2 * ahead
 
 
 def test_flow_control__burst_then_rate__order_kept_and_others_unaffected():

@@ -24,6 +24,7 @@ from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, Analysis, BlobRef, ProfileReport, Rectangle, TaskOutline,
     WorkAnnouncement, WorkRequest,
 )
+from magarro.platform.acl import AclMessage, Performative as P
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Outcome
 
@@ -100,8 +101,10 @@ def test_report__agent_gone_at_the_end__still_counted(tmp_path):
 async def test_master__same_work_twice_at_once__second_refused_while_the_first_runs(tmp_path):
     master = _master(tmp_path)
     work = WorkRequest(work_id="w-twice", scene=SCENE)
-    first = await master._on_request(Incoming(message=None, content=work))
-    second = await master._on_request(Incoming(message=None, content=work))
+    msg = AclMessage(performative=P.REQUEST, sender="user-1@localhost",
+                     receivers=(master.address,))
+    first = await master._on_request(Incoming(message=msg, content=work))
+    second = await master._on_request(Incoming(message=msg, content=work))
     assert first.performative == "agree"
     assert second.performative == "refuse" and "already running" in second.content.reason
 

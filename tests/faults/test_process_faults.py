@@ -67,17 +67,16 @@ def test_served_farm__client_sigterm_then_server_death__each_noticed_in_seconds(
         up = wait_for_line(serve, "farm up:")
         address = re.search(r"xmpp=(\S+)", up).group(1)
         run_dir = Path(re.search(r"run=(\S+)", up).group(1))
+        join = ["--xmpp", address, "--token-file", re.search(r"token-file=(\S+)", up).group(1)]
         # 1. a client is stopped: exit 143 and a line saying why, at once
-        renders.append(_start(["render", "hetero", "-o", "a.png", "--xmpp", address, *SMALL],
-                              tmp_path))
+        renders.append(_start(["render", "hetero", "-o", "a.png", *join, *SMALL], tmp_path))
         wait_for_line(renders[-1], "work ")
         renders[-1].send_signal(signal.SIGTERM)
         assert renders[-1].wait(10) == 128 + signal.SIGTERM
         assert "magarro render: stopped by SIGTERM" in renders[-1].stderr.read()
         # 2. the XMPP server dies while a work waits (no agent yet): the client fails at once
         # with the reason, and `serve` exits non-zero instead of staying up with nothing
-        renders.append(_start(["render", "hetero", "-o", "b.png", "--xmpp", address, *SMALL],
-                              tmp_path))
+        renders.append(_start(["render", "hetero", "-o", "b.png", *join, *SMALL], tmp_path))
         wait_for_line(renders[-1], "work ")
         server = int((run_dir / "pyjabber.ready").read_text())
         killed = time.monotonic()
