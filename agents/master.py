@@ -138,7 +138,7 @@ class MasterAgent(FipaAgent):
 
     async def _on_request(self, incoming: Incoming) -> Reply:
         if not self.admission.admitted(incoming.sender):
-            return refuse(not_admitted(incoming.sender, "ask the Master for a work"))
+            return refused_because(not_admitted(incoming.sender, "ask the Master for a work"))
         match incoming.content:
             case WorkRequest() as work:
                 if work.work_id in self.reserved:
