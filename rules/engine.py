@@ -98,8 +98,6 @@ class FuzzyEngine:
                                np.array([t.shape.centroid() for t in v.terms]))
                               for v in rule_set.outputs]
         self._rule_ids = [rule.id for rule in rule_set.rules]
-        self._label_table = {v.name: [(t.label, t.shape, t.shape.centroid()) for t in v.terms]
-                             for v in rule_set.outputs}
         self._simulation = _build_simulation(rule_set, output_resolution)
         self._lock = threading.Lock()
 
@@ -136,7 +134,7 @@ class FuzzyEngine:
             rule_set=self.rule_set.name,
             inputs=tuple(zip(self.rule_set.input_names, values.tolist())),
             outputs=tuple(outputs),
-            labels=tuple((n, _best_label(self._label_table[n], x)) for n, x in outputs),
+            labels=tuple((n, self._label_of(j, x)) for j, (n, x) in enumerate(outputs)),
             fired=tuple((self._rule_ids[i], firing[i]) for i in order),
             clipped=clipped, defaulted=tuple(defaulted))
 
@@ -180,6 +178,10 @@ class FuzzyEngine:
             values.append(used)
         return np.array(values), tuple(clipped)
 
+    def _label_of(self, j: int, x: float) -> str:
+        """Output j's best label at x: the batch path's choice (one tie rule for both paths)."""
+        return str(self._labels[j][best_labels(np.array([x]), *self._label_shapes[j])[0]])
+
     def _assemble(self, checked, firing: np.ndarray, crisp: np.ndarray) -> list[Evaluation]:
         """Evaluations from firing degrees (N, R) and crisp outputs (N, O; NaN: none fired)."""
         names = self.rule_set.output_names
@@ -201,13 +203,6 @@ class FuzzyEngine:
                 clipped=clipped,
                 defaulted=tuple(n for j, n in enumerate(names) if defaulted[k, j])))
         return results
-
-
-def _best_label(table, value: float) -> str:
-    """The label with the highest degree at `value`; on a tie, the one whose centroid is nearer
-    (the same choice as mamdani.best_labels, for one value)."""
-    return max(table, key=lambda entry: (round(entry[1].membership(value), 12),
-                                         -abs(entry[2] - value)))[0]
 
 
 def _build_simulation(rule_set: RuleSet, output_resolution: int):

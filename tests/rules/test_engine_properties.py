@@ -52,3 +52,13 @@ def test_evaluate__four_threads_at_once__same_results_as_one_by_one(engine):
     for t in threads:
         t.join(timeout=30)
     assert all(results[k] == expected for k in range(4))
+
+
+def test_evaluate__output_on_a_crossing_of_two_labels__single_and_batch_name_the_same_label(engine):
+    # Nd = 0.3 puts Ibs at 0.375, where S and N hold it to the same degree: both paths once broke
+    # that tie differently (single N, batch S); now both use one tie rule.
+    row = {"C": 0.0, "Nd": 0.3, "S": 100.0, "Op": 2.0}
+    alone = engine.evaluate(row)
+    (together,) = engine.evaluate_many([row])
+    assert abs(alone.output("Ibs") - 0.375) < 1e-9
+    assert alone.labels == together.labels
