@@ -395,6 +395,8 @@ def summary_text(report: dict) -> str:
 
 
 def register_serve(subparsers) -> None:
+    from magarro.platform.launcher import bind_options
+
     parser = subparsers.add_parser(
         "serve", help="keep a render farm running: platform, MAgarRO services, render agents")
     parser.add_argument("--agents", type=int, default=0,
@@ -402,6 +404,7 @@ def register_serve(subparsers) -> None:
     parser.add_argument("--threads", type=int, help="CPU threads for all agents together")
     parser.add_argument("--xmpp", metavar="HOST[:PORT]",
                         help="use this existing XMPP server instead of the embedded one")
+    bind_options(parser)
     parser.add_argument("--password", help="password of the platform's own accounts on --xmpp, "
                         "if an operator made them (default: generated, kept in the state folder)")
     parser.add_argument("--ca-file", type=Path, help="the --xmpp server's certificate (PEM): "
@@ -430,8 +433,8 @@ def run_serve(args) -> int:
 
     async def main() -> int:
         async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
-                              password=args.password, ca_file=args.ca_file, rules=args.rules,
-                              variant=args.variant,
+                              bind=args.bind, advertise=args.advertise, password=args.password,
+                              ca_file=args.ca_file, rules=args.rules, variant=args.variant,
                               state_dir=args.state, live_view=args.live) as farm:
             endpoint = farm.info.endpoint
             print(f"farm up: xmpp={endpoint.domain}:{endpoint.port} ams={farm.info.ams} "

@@ -12,6 +12,11 @@ description so that render agents and clients find them from the AMS's address a
 `magarro serve` keeps one running; `magarro render` starts one for one work, or joins a served
 one with `--xmpp`.
 
+For render agents on other machines (docs/multi-host.md), `bind` is the address the embedded
+XMPP server and the Repository's HTTP server listen on, and `advertise` the host they are known
+by (magarro.platform.bind_address): the JID domain, the certificate's name and the host of the
+Repository URL that the AMS's platform description leads agents to.
+
 On leaving, agent processes get SIGTERM, then SIGKILL, by process group; then the services and
 the platform stop. Should this process die without leaving (SIGKILL), its agent processes and
 its XMPP server get SIGTERM from the kernel (a parent-death signal, `AgentProcesses`).
@@ -49,8 +54,9 @@ from magarro.agents.repository import RepositoryAgent
 from magarro.agents.upload_credentials import UploadCredentials
 from magarro.agents.state_lock import StateLock, StateLocked
 from magarro.ontology.agent_management import ApService
+from magarro.platform.bind_address import AddressError, resolve_bind
 from magarro.platform.launcher import Platform, PlatformError, parse_xmpp_address, start_agent
-from magarro.platform.xmpp_server import DEFAULT_DOMAIN, XmppEndpoint
+from magarro.platform.xmpp_server import XmppEndpoint
 
 # A new agent benchmarks itself once (cached) and joins the AMS and DF: seconds, more on a cold
 # machine where kernels compile.
@@ -62,6 +68,8 @@ class RenderFarm:
     agents: int = 2
     threads: int | None = None          # CPU threads in all (default: all cores)
     xmpp: str | None = None
+    bind: str | None = None             # the address this machine's servers listen on
+    advertise: str | None = None        # the host agents elsewhere dial (default: bind's)
     password: str | None = None
     ca_file: Path | None = None         # the certificate of the server at `xmpp`, to verify it
     runs_root: Path | str = "runs"
@@ -101,7 +109,11 @@ class RenderFarm:
     # -- start and stop -------------------------------------------------------------------------
 
     async def _start(self) -> None:
-        domain = parse_xmpp_address(self.xmpp)[0] if self.xmpp else DEFAULT_DOMAIN
+        try:
+            address = resolve_bind(self.bind, self.advertise)
+        except AddressError as error:
+            raise PlatformError(str(error)) from None
+        domain = parse_xmpp_address(self.xmpp)[0] if self.xmpp else address.host
         if self.state_dir is not None:
             try:
                 self.lock = StateLock(self.state_dir).acquire()
@@ -114,6 +126,7 @@ class RenderFarm:
         # render agent given only the AMS's address finds them.
         self.platform = Platform(
             xmpp=self.xmpp, password=self.password, runs_root=self.runs_root, run_dir=self.run_dir,
+            bind=self.bind, advertise=self.advertise,
             state_dir=self.state_dir, ams_name=self.ams_name, df_name=self.df_name,
             ca_file=self.ca_file,
             extra_services=tuple(ApService(name=kind, type=kind, addresses=(jid,))
@@ -138,6 +151,7 @@ class RenderFarm:
         credentials = UploadCredentials(secrets.repository_key, admission=ams)
         self.repository = RepositoryAgent(jids["repository"], password(jids["repository"]),
                                           root=self.scratch or state / "blobs", port=port,
+                                          host=address.bind, advertise_host=address.url_host,
                                           max_total_bytes=self.max_store_bytes,
                                           credentials=credentials, roots=self._referenced_blobs)
         await start_agent(self.repository, endpoint)

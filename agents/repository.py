@@ -3,8 +3,9 @@
 Role: fipa-query responder for `repository-query` (magarro-rendering): it answers a
 `repository-info` naming its HTTP blob server (`magarro.agents.blob_store`), where blobs are
 stored by PUT/POST and fetched by GET, addressed by SHA-256 and checked at both ends. Large
-payloads never travel in ACL. State owned: the blob folder and the HTTP server on loopback (or
-the address it is told to bind, for render agents on other machines).
+payloads never travel in ACL. State owned: the blob folder and the HTTP server on loopback, or
+on the address it is told to bind for render agents on other machines; `base_url` names
+`advertise_host` (default: the bound address), which those agents must reach.
 
 Who may write (docs/security.md): with `credentials` (magarro.agents.upload_credentials), the
 query is answered only to admitted agents (`admission`, the AMS; anyone else is refused
@@ -47,11 +48,11 @@ class _Collector(PeriodicBehaviour):
 
 
 class RepositoryAgent(FipaAgent):
-    """`RepositoryAgent(jid, password, root=folder, host="127.0.0.1", http_port=0)`; `base_url` is
-    set once the agent has started."""
+    """`RepositoryAgent(jid, password, root=folder, host="127.0.0.1", http_port=0,
+    advertise_host=None)`; `base_url` is set once the agent has started."""
 
     def __init__(self, jid: str, password: str, *, root: Path, host: str = "127.0.0.1",
-                 http_port: int = 0, max_blob_bytes: int = DEFAULT_MAX_BLOB_BYTES,
+                 http_port: int = 0, advertise_host: str | None = None, max_blob_bytes: int = DEFAULT_MAX_BLOB_BYTES,
                  max_total_bytes: int = DEFAULT_MAX_TOTAL_BYTES,
                  credentials: UploadCredentials | None = None,
                  roots: Callable[[], Awaitable[set[str]]] | None = None,
@@ -60,7 +61,8 @@ class RepositoryAgent(FipaAgent):
         self.store = BlobStore(Path(root), max_blob_bytes=max_blob_bytes,
                                max_total_bytes=max_total_bytes)
         self.credentials = credentials
-        self.server = BlobServer(self.store, host=host, port=http_port, credentials=credentials)
+        self.server = BlobServer(self.store, host=host, port=http_port, credentials=credentials,
+                                 advertise_host=advertise_host)
         self.max_blob_bytes = max_blob_bytes
         self.roots = roots
         self.gc_period, self.gc_grace = gc_period, gc_grace

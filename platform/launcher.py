@@ -2,7 +2,9 @@
 
 `Platform(...)` is an async context manager: it makes a run folder (under `runs/`), points the
 trace at `RUN/trace.jsonl` (`MAGARRO_TRACE`, inherited by every agent process started after it),
-starts the embedded XMPP server on loopback (or checks an existing one given by `xmpp=HOST[:PORT]`),
+starts the embedded XMPP server on loopback, or on the address `bind` names for agents on other
+machines (magarro.platform.bind_address: the JID domain is then the advertised host), or checks
+an existing one given by `xmpp=HOST[:PORT]`,
 then the AMS and the DF, and on leaving stops them and the server, within a few seconds:
 
     async with Platform() as up:
@@ -35,9 +37,10 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from magarro.platform.bind_address import AddressError, BindAddress, resolve_bind
 from magarro.platform.credentials import PlatformSecrets, SecretsError
 from magarro.platform.xmpp_server import (
-    DEFAULT_DOMAIN, EmbeddedServer, ServerError, XmppEndpoint, wait_until_answering,
+    EmbeddedServer, ServerError, XmppEndpoint, wait_until_answering,
 )
 
 DEFAULT_XMPP_PORT = 5222
@@ -87,6 +90,7 @@ class PlatformInfo:
     join_token: str = ""
     token_file: Path | None = None
     certificate: Path | None = None  # the embedded server's self-signed TLS certificate
+    address: BindAddress = BindAddress()  # where this machine's servers listen, and their host
 
 
 @dataclass(kw_only=True)
@@ -94,7 +98,8 @@ class Platform:
     """The FIPA platform of one run: XMPP server (own or existing), AMS and DF.
 
     `xmpp`: `HOST[:PORT]` of an existing server; otherwise the embedded server starts on
-    loopback, on `port` (0: a free one). `password`: the AMS's and DF's, for accounts an
+    `bind` (default loopback), on `port` (0: a free one), for the JID domain `advertise` or the
+    bound address (magarro.platform.bind_address). `password`: the AMS's and DF's, for accounts an
     operator made on `xmpp` (default: generated from the secrets in `state_dir`).
     `ams_name`/`df_name`: local parts of their JIDs (tests sharing a server use unique ones).
     `heartbeat_timeout`: an agent not heard from for this long is gone (pyjabber never tells).
@@ -107,7 +112,8 @@ class Platform:
     xmpp: str | None = None
     password: str | None = None
     port: int = 0
-    domain: str = DEFAULT_DOMAIN
+    bind: str | None = None
+    advertise: str | None = None
     ams_name: str = "ams"
     df_name: str = "df"
     name: str = "magarro"
@@ -130,7 +136,15 @@ class Platform:
     async def __aexit__(self, *exc) -> None:
         await self._stop()
 
+    @property
+    def address(self) -> BindAddress:
+        try:
+            return resolve_bind(self.bind, self.advertise)
+        except AddressError as error:
+            raise PlatformError(str(error)) from None
+
     async def _start(self) -> PlatformInfo:
+        address = self.address
         run_dir = Path(self.run_dir).resolve() if self.run_dir else new_run_dir(self.runs_root)
         run_dir.mkdir(parents=True, exist_ok=True)
         try:
@@ -152,7 +166,8 @@ class Platform:
             endpoint = XmppEndpoint(domain=host, port=port, kind="external",
                                     certificate=_existing(self.ca_file))
         else:
-            self._server = EmbeddedServer(run_dir, domain=self.domain, port=self.port)
+            self._server = EmbeddedServer(run_dir, domain=address.host, port=self.port,
+                                          bind=address.bind)
             try:
                 endpoint = await asyncio.to_thread(self._server.start)
             except ServerError as error:
@@ -164,7 +179,8 @@ class Platform:
         self.info = PlatformInfo(endpoint=endpoint, ams=ams_jid, df=df_jid, run_dir=run_dir,
                                  trace_path=trace_path, name=self.name,
                                  join_token=self.secrets.join_token,
-                                 token_file=self.secrets.token_file, certificate=certificate)
+                                 token_file=self.secrets.token_file, certificate=certificate,
+                                 address=address)
         return self.info
 
     async def broken(self, also=(), period: float = 0.5) -> str:
@@ -320,6 +336,7 @@ def _platform_options(parser: argparse.ArgumentParser) -> None:
                         "the platform's agents verify the server with it")
     parser.add_argument("--port", type=int, default=0,
                         help="client port of the embedded server (default: a free one)")
+    bind_options(parser)
     parser.add_argument("--runs", default="runs", help="folder of run folders (default: runs)")
     parser.add_argument("--ams-name", default="ams", help="local part of the AMS's JID")
     parser.add_argument("--df-name", default="df", help="local part of the DF's JID")
@@ -330,13 +347,23 @@ def _platform_options(parser: argparse.ArgumentParser) -> None:
                         help="seconds of silence after which an agent is gone (default 10)")
 
 
+def bind_options(parser: argparse.ArgumentParser) -> None:
+    """`--bind` and `--advertise`, shared by `up`, `demo` and `serve` (docs/multi-host.md)."""
+    parser.add_argument("--bind", metavar="ADDRESS", help="listen on this IPv4 address of this "
+                        "machine, for agents on other machines (default 127.0.0.1: this machine "
+                        "only); 0.0.0.0 needs --advertise")
+    parser.add_argument("--advertise", metavar="HOST", help="the host name or address agents "
+                        "dial (default: the --bind address); it is the JID domain, the name on "
+                        "the server's certificate and the host of blob URLs")
+
+
 def _platform_from(args) -> Platform:
     if args.port and not 0 < args.port < 65536:
         raise PlatformError(f"--port {args.port}: expected 1 to 65535, or 0 for a free port")
     if args.heartbeat_timeout <= 0:
         raise PlatformError("--heartbeat-timeout must be positive")
     return Platform(xmpp=args.xmpp, password=args.password, port=args.port,
-                    runs_root=args.runs, state_dir=getattr(args, "state", None),
+                    bind=args.bind, advertise=args.advertise, runs_root=args.runs, state_dir=getattr(args, "state", None),
                     ca_file=getattr(args, "ca_file", None), ams_name=args.ams_name, df_name=args.df_name,
                     heartbeat_timeout=args.heartbeat_timeout)
 

@@ -7,7 +7,8 @@ ports after a SIGKILL. So this module:
 
 - runs pyjabber in a child process of its own session (process group), on uvloop (a TLS
   handshake race hangs the stock loop under load), with a file database in a run folder, bound
-  to loopback only (pyjabber would also bind the machine's LAN address), with the HTTP upload and
+  to the one address it is given (loopback by default; pyjabber itself would bind its domain's
+  address and the machine's LAN address), with the HTTP upload and
   admin server (fixed port 9090) never started, and no offline message store (a message to an
   agent that is not connected is dropped, as with Prosody's mod_offline disabled here);
 - chooses free ports, or checks the one asked for, and says so clearly when it is taken;
@@ -16,8 +17,8 @@ ports after a SIGKILL. So this module:
 - stops the whole process group (SIGTERM, then SIGKILL after a grace period); the kernel sends
   the server SIGTERM when the process that started it dies, however it dies (`parent_death`).
 
-Prosody (Debian's package) is started the same way from a generated configuration: loopback,
-free port, in-band registration, no s2s, Nagle off, a self-signed certificate for the host.
+Prosody (Debian's package) is started the same way from a generated configuration: the bound
+address (loopback by default), free port, in-band registration, no s2s, Nagle off, a self-signed certificate for the host.
 
 Senders (RFC 6120 section 8.1.2.1: the server MUST stamp or refuse a client's `from`): Prosody
 stamps every stanza a client sends with the client's full JID; pyjabber 0.4.5 keeps any `from`
@@ -28,8 +29,9 @@ an account is only an address, and admission to the platform needs the farm's jo
 (magarro.platform.admission, docs/security.md).
 Never run `prosody --version`: it starts a server from the system configuration.
 
-The JID domain is the server's host name (`localhost`): pyjabber silently drops messages between
-processes whose domain differs from its `--host`.
+The JID domain is the server's host name (`localhost` on loopback; the advertised host of
+magarro.platform.bind_address otherwise): pyjabber silently drops messages between processes
+whose domain differs from its `--host`, and the certificate names that host.
 
 Run as a script, this module is the pyjabber child: `python -m magarro.platform.xmpp_server ...`.
 """
@@ -49,10 +51,10 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
+from magarro.platform.bind_address import LOOPBACK, LOOPBACK_DOMAIN, WILDCARD, is_ip_address
 from magarro.platform.parent_death import die_with_parent
 
-LOOPBACK = "127.0.0.1"
-DEFAULT_DOMAIN = "localhost"
+DEFAULT_DOMAIN = LOOPBACK_DOMAIN
 READY_FILE = "pyjabber.ready"
 START_TIMEOUT_S = 20.0
 STOP_GRACE_S = 3.0
@@ -147,9 +149,11 @@ class _ChildServer:
 
     name = "server"
 
-    def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0):
+    def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0,
+                 bind: str = LOOPBACK):
         self.run_dir = Path(run_dir).resolve()
         self.domain = domain
+        self.bind = bind  # the one address it listens on (0.0.0.0: all of them)
         self.requested_port = port
         self.port = 0
         self.process: subprocess.Popen | None = None
@@ -169,15 +173,15 @@ class _ChildServer:
 
     def _choose_port(self) -> int:
         if self.requested_port:
-            check_port_free(self.requested_port)
+            check_port_free(self.requested_port, self.bind)
             return self.requested_port
-        return free_port()
+        return free_port(self.bind)
 
     def _command(self) -> list[str]:
         raise NotImplementedError
 
     def _ready(self) -> bool:
-        return accepts_connections(LOOPBACK, self.port)
+        return accepts_connections(LOOPBACK if self.bind == WILDCARD else self.bind, self.port)
 
     def start(self) -> XmppEndpoint:
         if self.process is not None:
@@ -240,17 +244,18 @@ class EmbeddedServer(_ChildServer):
 
     name = "pyjabber"
 
-    def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0):
-        super().__init__(run_dir, domain=domain, port=port)
+    def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0,
+                 bind: str = LOOPBACK):
+        super().__init__(run_dir, domain=domain, port=port, bind=bind)
         self.db_path = self.run_dir / "pyjabber.db"
         self.s2s_port = 0
 
     def _command(self) -> list[str]:
-        self.s2s_port = free_port()
+        self.s2s_port = free_port(self.bind)
         (self.run_dir / READY_FILE).unlink(missing_ok=True)
         self_signed_certificate(self.run_dir, self.domain)
         return [sys.executable, "-m", "magarro.platform.xmpp_server",
-                "--domain", self.domain, "--client-port", str(self.port),
+                "--domain", self.domain, "--bind", self.bind, "--client-port", str(self.port),
                 "--server-port", str(self.s2s_port), "--database", str(self.db_path),
                 "--certs", str(self.run_dir), "--ready-file", str(self.run_dir / READY_FILE)]
 
@@ -275,14 +280,17 @@ class ProsodyServer(_ChildServer):
         key, cert = self_signed_certificate(self.run_dir, self.domain)
         config = self.run_dir / "prosody.cfg.lua"
         config.write_text(prosody_config(domain=self.domain, port=self.port, data_path=data,
-                                         key=key, cert=cert, log_path=self.log_path))
+                                         key=key, cert=cert, log_path=self.log_path,
+                                         bind=self.bind))
         return ["prosody", "-F", "--config", str(config)]
 
 
 def self_signed_certificate(folder: Path, domain: str) -> tuple[Path, Path]:
     """(key, certificate) for `domain` in `folder`, made with openssl unless already there.
 
-    Named as pyjabber looks for them (`{domain}_key.pem`, `{domain}_cert.pem`)."""
+    Named as pyjabber looks for them (`{domain}_key.pem`, `{domain}_cert.pem`). The certificate
+    names the domain as clients check it: an IP SAN for an address (`ams@10.0.0.5` dials
+    10.0.0.5 and checks that address), a DNS SAN for a name."""
     key, cert = folder / f"{domain}_key.pem", folder / f"{domain}_cert.pem"
     if key.exists() and cert.exists():
         return key, cert
@@ -291,7 +299,8 @@ def self_signed_certificate(folder: Path, domain: str) -> tuple[Path, Path]:
     result = subprocess.run(
         ["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
          "-nodes", "-days", "3650", "-subj", f"/CN={domain}",
-         "-addext", f"subjectAltName=DNS:{domain}", "-keyout", str(key), "-out", str(cert)],
+         "-addext", f"subjectAltName={'IP' if is_ip_address(domain) else 'DNS'}:{domain}",
+         "-keyout", str(key), "-out", str(cert)],
         capture_output=True, text=True)
     if result.returncode != 0:
         raise ServerError(f"openssl could not make a certificate: {result.stderr.strip()}")
@@ -300,14 +309,14 @@ def self_signed_certificate(folder: Path, domain: str) -> tuple[Path, Path]:
 
 
 def prosody_config(*, domain: str, port: int, data_path: Path, key: Path, cert: Path,
-                   log_path: Path) -> str:
-    """A Prosody 0.12 configuration for one loopback test server."""
+                   log_path: Path, bind: str = LOOPBACK) -> str:
+    """A Prosody 0.12 configuration for one server listening on `bind` (loopback by default)."""
     return f"""-- generated by magarro.platform.xmpp_server
 run_as_root = true
 pidfile = "{data_path}/prosody.pid"
 data_path = "{data_path}"
-interfaces = {{ "127.0.0.1" }}
-local_interfaces = {{ "127.0.0.1" }}
+interfaces = {{ "{bind}" }}
+local_interfaces = {{ "{bind}" }}
 c2s_ports = {{ {port} }}
 c2s_direct_tls_ports = {{ }}
 s2s_ports = {{ }}
@@ -365,7 +374,10 @@ def _serve_pyjabber(args: argparse.Namespace) -> int:
                         server_port=args.server_port, database_path=args.database,
                         cert_path=args.certs, message_persistence=False)
     server = Server(params)
-    server._public_ip = None  # loopback only: pyjabber also binds the LAN address otherwise
+    # One listening address, the one asked for: pyjabber binds its host name's address and the
+    # LAN address otherwise (Server.start: host=[_host, _public_ip]); `_host` is read only there.
+    server._public_ip = None
+    server._host = args.bind
     # The HTTP upload/admin server binds the fixed port 9090 on start: never started here. The
     # upload plugin itself must stay configured: without it every client stream dies silently
     # after resource binding (PluginManager builds HTTPFieldUpload(), a singleton that only
@@ -402,6 +414,7 @@ def _serve_pyjabber(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="pyjabber child of magarro.platform")
     parser.add_argument("--domain", default=DEFAULT_DOMAIN)
+    parser.add_argument("--bind", default=LOOPBACK)
     parser.add_argument("--client-port", type=int, required=True)
     parser.add_argument("--server-port", type=int, required=True)
     parser.add_argument("--database", required=True)
