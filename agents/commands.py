@@ -87,6 +87,14 @@ def run(args: argparse.Namespace) -> int:
     return _run_async(lambda: _render(args), name="magarro render")
 
 
+def blob_failure(what: str, error) -> str:
+    """One line for a `BlobError` of the farm's Repository, whose URL the farm handed out: when
+    it does not answer, the farm may name a host this machine does not reach."""
+    hint = " (a farm for other machines names its host with --bind ADDRESS or --advertise " \
+        "HOST: docs/multi-host.md)" if error.fault == "unavailable" else ""
+    return f"magarro render: {what}: {error}{hint}"
+
+
 def work_id_of(scene_sha256: str, args) -> str:
     """The same scene and settings give the same work id: a rerun resumes (Blackboard)."""
     key = json.dumps([scene_sha256, args.level, args.tasks, args.opt, args.spp, args.max_depth,
@@ -128,6 +136,7 @@ async def _render(args) -> int:
     progress.phase("starting agents")
     # The platform's modules (SPADE, aiohttp: seconds to import) only once the scene is good.
     from magarro.agents.agent_processes import AgentProcesses
+    from magarro.agents.blob_store import BlobError
     from magarro.agents.client import RenderClient
     from magarro.agents.farm import RenderFarm
     from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
@@ -173,7 +182,11 @@ async def _render(args) -> int:
             if farm.live is not None:
                 print(f"live trace viewer: {farm.live.url}", flush=True)
         progress.phase("storing the scene")
-        ref = await client.store(package)
+        try:
+            ref = await client.store(package)
+        except BlobError as error:
+            print(blob_failure("cannot store the scene", error), file=sys.stderr)
+            return 1
         work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
                            optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
@@ -191,9 +204,13 @@ async def _render(args) -> int:
             _copy_trace(trace_path, out)
             return 1
         result: WorkResult = outcome.content
-        images = {out: await client.fetch(result.image_png),
-                  out_exr: await client.fetch(result.image_exr)}
-        report = json.loads(await client.fetch(result.report))
+        try:
+            images = {out: await client.fetch(result.image_png),
+                      out_exr: await client.fetch(result.image_exr)}
+            report = json.loads(await client.fetch(result.report))
+        except BlobError as error:
+            print(blob_failure("cannot fetch the result", error), file=sys.stderr)
+            return 1
     try:
         # Both images or neither: a full disk leaves no truncated EXR beside a good PNG.
         await asyncio.to_thread(write_files, images)
@@ -405,6 +422,10 @@ def register_serve(subparsers) -> None:
     parser.add_argument("--xmpp", metavar="HOST[:PORT]",
                         help="use this existing XMPP server instead of the embedded one")
     bind_options(parser)
+    parser.add_argument("--port", type=int, default=0, help="client port of the embedded XMPP "
+                        "server (default: a free one; agents elsewhere and firewalls need it)")
+    parser.add_argument("--repository-port", type=int, default=0, help="HTTP port of the "
+                        "Repository, where agents fetch scenes and put tiles (default: a free one)")
     parser.add_argument("--password", help="password of the platform's own accounts on --xmpp, "
                         "if an operator made them (default: generated, kept in the state folder)")
     parser.add_argument("--ca-file", type=Path, help="the --xmpp server's certificate (PEM): "
@@ -431,14 +452,22 @@ def run_serve(args) -> int:
     from magarro.agents.farm import RenderFarm
     from magarro.platform.launcher import _run_async, admission_lines
 
+    for option, port in (("--port", args.port), ("--repository-port", args.repository_port)):
+        if not 0 <= port < 65536:
+            print(f"magarro: {option} {port}: expected 1 to 65535, or 0 for a free port",
+                  file=sys.stderr)
+            return 2
+
     async def main() -> int:
         async with RenderFarm(agents=args.agents, threads=args.threads, xmpp=args.xmpp,
-                              bind=args.bind, advertise=args.advertise, password=args.password,
+                              bind=args.bind, advertise=args.advertise, port=args.port,
+                              repository_port=args.repository_port, password=args.password,
                               ca_file=args.ca_file, rules=args.rules, variant=args.variant,
                               state_dir=args.state, live_view=args.live) as farm:
             endpoint = farm.info.endpoint
             print(f"farm up: xmpp={endpoint.domain}:{endpoint.port} ams={farm.info.ams} "
-                  f"master={farm.jids['master']} agents={args.agents} run={farm.info.run_dir} "
+                  f"master={farm.jids['master']} repository={farm.repository.base_url} "
+                  f"agents={args.agents} run={farm.info.run_dir} "
                   f"trace={farm.info.trace_path} token-file={farm.info.token_file} "
                   f"certificate={farm.info.certificate or 'external'}", flush=True)
             print(admission_lines(farm.info), flush=True)

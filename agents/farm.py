@@ -56,7 +56,7 @@ from magarro.agents.state_lock import StateLock, StateLocked
 from magarro.ontology.agent_management import ApService
 from magarro.platform.bind_address import AddressError, resolve_bind
 from magarro.platform.launcher import Platform, PlatformError, parse_xmpp_address, start_agent
-from magarro.platform.xmpp_server import XmppEndpoint
+from magarro.platform.xmpp_server import ServerError, XmppEndpoint, check_port_free
 
 # A new agent benchmarks itself once (cached) and joins the AMS and DF: seconds, more on a cold
 # machine where kernels compile.
@@ -70,6 +70,8 @@ class RenderFarm:
     xmpp: str | None = None
     bind: str | None = None             # the address this machine's servers listen on
     advertise: str | None = None        # the host agents elsewhere dial (default: bind's)
+    port: int = 0                       # the embedded XMPP server's client port (0: a free one)
+    repository_port: int = 0            # the Repository's HTTP port (0: a free one)
     password: str | None = None
     ca_file: Path | None = None         # the certificate of the server at `xmpp`, to verify it
     runs_root: Path | str = "runs"
@@ -126,7 +128,7 @@ class RenderFarm:
         # render agent given only the AMS's address finds them.
         self.platform = Platform(
             xmpp=self.xmpp, password=self.password, runs_root=self.runs_root, run_dir=self.run_dir,
-            bind=self.bind, advertise=self.advertise,
+            bind=self.bind, advertise=self.advertise, port=self.port,
             state_dir=self.state_dir, ams_name=self.ams_name, df_name=self.df_name,
             ca_file=self.ca_file,
             extra_services=tuple(ApService(name=kind, type=kind, addresses=(jid,))
@@ -148,10 +150,17 @@ class RenderFarm:
             # runs/ keeps the image, the report and the logs, not a copy of the scene.
             from magarro.render.cache import run_folder
             self.scratch = run_folder("farm-blobs")
+        if self.repository_port:
+            try:
+                check_port_free(self.repository_port, address.bind)
+            except ServerError as error:
+                raise PlatformError(f"the Repository's HTTP port: {error}".replace(
+                    "--port", "--repository-port")) from None
         credentials = UploadCredentials(secrets.repository_key, admission=ams)
         self.repository = RepositoryAgent(jids["repository"], password(jids["repository"]),
                                           root=self.scratch or state / "blobs", port=port,
                                           host=address.bind, advertise_host=address.url_host,
+                                          http_port=self.repository_port,
                                           max_total_bytes=self.max_store_bytes,
                                           credentials=credentials, roots=self._referenced_blobs)
         await start_agent(self.repository, endpoint)

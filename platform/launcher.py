@@ -15,7 +15,7 @@ AMS's platform description (`extra_services`).
 
 Secrets (magarro.platform.credentials): the platform's account passwords and its join token are
 generated once and kept owner-only in `state_dir` (default: `RUN/state`): `secrets.json` and
-`join-token`. The AMS admits the agents that present the token, the DF acts only for
+`join-token`, and the embedded server's TLS key and certificate in `tls/` there. The AMS admits the agents that present the token, the DF acts only for
 admitted agents (magarro.platform.admission), and `magarro up` prints the token and the path of
 the embedded server's TLS certificate, which a client trusts to verify the server.
 
@@ -147,9 +147,9 @@ class Platform:
         address = self.address
         run_dir = Path(self.run_dir).resolve() if self.run_dir else new_run_dir(self.runs_root)
         run_dir.mkdir(parents=True, exist_ok=True)
+        state_dir = Path(self.state_dir or run_dir / "state")
         try:
-            self.secrets = PlatformSecrets.load_or_create(
-                Path(self.state_dir or run_dir / "state"))
+            self.secrets = PlatformSecrets.load_or_create(state_dir)
         except (SecretsError, OSError) as error:
             raise PlatformError(str(error)) from None
         trace_path = run_dir / "trace.jsonl"
@@ -166,8 +166,10 @@ class Platform:
             endpoint = XmppEndpoint(domain=host, port=port, kind="external",
                                     certificate=_existing(self.ca_file))
         else:
+            # The certificate stays with the secrets: a farm restarted with the same --state
+            # keeps it, and the copies agents on other machines trust stay valid.
             self._server = EmbeddedServer(run_dir, domain=address.host, port=self.port,
-                                          bind=address.bind)
+                                          bind=address.bind, cert_dir=state_dir / "tls")
             try:
                 endpoint = await asyncio.to_thread(self._server.start)
             except ServerError as error:

@@ -150,10 +150,12 @@ class _ChildServer:
     name = "server"
 
     def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0,
-                 bind: str = LOOPBACK):
+                 bind: str = LOOPBACK, cert_dir: Path | str | None = None):
         self.run_dir = Path(run_dir).resolve()
         self.domain = domain
         self.bind = bind  # the one address it listens on (0.0.0.0: all of them)
+        # Kept across restarts when it is a state folder: agents elsewhere keep trusting a copy
+        self.cert_dir = Path(cert_dir).resolve() if cert_dir else self.run_dir
         self.requested_port = port
         self.port = 0
         self.process: subprocess.Popen | None = None
@@ -169,7 +171,7 @@ class _ChildServer:
     @property
     def certificate(self) -> Path:
         """The server's self-signed TLS certificate (PEM): what a client trusts to verify it."""
-        return self.run_dir / f"{self.domain}_cert.pem"
+        return self.cert_dir / f"{self.domain}_cert.pem"
 
     def _choose_port(self) -> int:
         if self.requested_port:
@@ -187,6 +189,7 @@ class _ChildServer:
         if self.process is not None:
             raise ServerError(f"{self.name} already started")
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.cert_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
         self.port = self._choose_port()
         command = self._command()
         log = open(self.log_path, "wb")
@@ -240,24 +243,24 @@ class _ChildServer:
 
 
 class EmbeddedServer(_ChildServer):
-    """pyjabber in a child process: file database and certificates in `run_dir`."""
+    """pyjabber in a child process: file database in `run_dir`, certificates in `cert_dir`."""
 
     name = "pyjabber"
 
     def __init__(self, run_dir: Path | str, *, domain: str = DEFAULT_DOMAIN, port: int = 0,
-                 bind: str = LOOPBACK):
-        super().__init__(run_dir, domain=domain, port=port, bind=bind)
+                 bind: str = LOOPBACK, cert_dir: Path | str | None = None):
+        super().__init__(run_dir, domain=domain, port=port, bind=bind, cert_dir=cert_dir)
         self.db_path = self.run_dir / "pyjabber.db"
         self.s2s_port = 0
 
     def _command(self) -> list[str]:
         self.s2s_port = free_port(self.bind)
         (self.run_dir / READY_FILE).unlink(missing_ok=True)
-        self_signed_certificate(self.run_dir, self.domain)
+        self_signed_certificate(self.cert_dir, self.domain)
         return [sys.executable, "-m", "magarro.platform.xmpp_server",
                 "--domain", self.domain, "--bind", self.bind, "--client-port", str(self.port),
                 "--server-port", str(self.s2s_port), "--database", str(self.db_path),
-                "--certs", str(self.run_dir), "--ready-file", str(self.run_dir / READY_FILE)]
+                "--certs", str(self.cert_dir), "--ready-file", str(self.run_dir / READY_FILE)]
 
     def _ready(self) -> bool:
         return (self.run_dir / READY_FILE).exists()
@@ -277,7 +280,7 @@ class ProsodyServer(_ChildServer):
             raise ServerError("prosody (and openssl) not found: apt-get install prosody")
         data = self.run_dir / "prosody-data"
         data.mkdir(exist_ok=True)
-        key, cert = self_signed_certificate(self.run_dir, self.domain)
+        key, cert = self_signed_certificate(self.cert_dir, self.domain)
         config = self.run_dir / "prosody.cfg.lua"
         config.write_text(prosody_config(domain=self.domain, port=self.port, data_path=data,
                                          key=key, cert=cert, log_path=self.log_path,

@@ -12,7 +12,7 @@ with `--bind 0.0.0.0 --advertise farm-X.test`, a host name both namespaces resol
 The agents host has its own loopback: the farm's XMPP server, AMS and Repository are reachable
 from it only at the veth address, so the work completes only if every address the farm hands out
 (JID domain, certificate name, Repository URL) names that address. Each host keeps its own trace
-file (as separate machines would); the farm's, and all of them together, check clean.
+file (as separate machines would); all of them together check clean.
 """
 
 from __future__ import annotations
@@ -72,8 +72,9 @@ def field(line: str, name: str) -> str:
 def test_agents_on_another_host__work_completes_over_the_veth_and_traces_check_clean(
         veth, tmp_path, named_by):
     host = veth.farm_ip if named_by == "address" else veth.farm_name
+    # the second also on the fixed ports a firewall would open (free: the namespace is new)
     listen = ["--bind", veth.farm_ip] if named_by == "address" else \
-        ["--bind", "0.0.0.0", "--advertise", host]
+        ["--bind", "0.0.0.0", "--advertise", host, "--port", "5222", "--repository-port", "8080"]
     farm_dir, agents_dir = tmp_path / "farm-host", tmp_path / "agents-host"
     farm_dir.mkdir(), agents_dir.mkdir()
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -84,6 +85,9 @@ def test_agents_on_another_host__work_completes_over_the_veth_and_traces_check_c
     up = read_until(serve, "farm up:", START_TIMEOUT_S)
     xmpp, trace = field(up, "xmpp"), Path(field(up, "trace"))
     assert xmpp.startswith(f"{host}:") and field(up, "ams") == f"ams@{host}"
+    assert field(up, "repository").startswith(f"http://{host}:")
+    if named_by == "host-name":
+        assert (xmpp, field(up, "repository")) == (f"{host}:5222", f"http://{host}:8080")
     # What an operator copies to the other machine: the token file and the certificate
     token, certificate = agents_dir / "join-token", agents_dir / "farm-cert.pem"
     token.write_text(Path(field(up, "token-file")).read_text())
@@ -129,7 +133,7 @@ def test_agents_on_another_host__work_completes_over_the_veth_and_traces_check_c
     merged = tmp_path / "all-hosts.trace.jsonl"
     merged.write_text(farm_trace + "".join(Path(e["MAGARRO_TRACE"]).read_text()
                                            for e in (*agent_envs, client_env)))
-    for checked in (trace, merged):
-        check = subprocess.run(magarro("trace", "check", str(checked)), capture_output=True,
-                               text=True, timeout=60)
-        assert check.returncode == 0, check.stdout + check.stderr
+    check = subprocess.run(magarro("trace", "check", str(merged)), capture_output=True,
+                           text=True, timeout=60)
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert ": 0 violations" in check.stdout, check.stdout

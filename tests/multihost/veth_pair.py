@@ -21,6 +21,7 @@ import secrets
 import shutil
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 NETNS_ETC = Path("/etc/netns")
@@ -93,8 +94,7 @@ class VethPair:
         return subprocess.CompletedProcess(process.args, process.returncode, out, err)
 
     def __exit__(self, *exc) -> None:
-        for process in reversed(self.processes):
-            stop(process)
+        stop(*reversed(self.processes))
         for ns in self.names.values():
             # Whatever still runs there was started by this test (a server's own session, say)
             listed = subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True,
@@ -110,17 +110,23 @@ class VethPair:
             shutil.rmtree(NETNS_ETC / ns, ignore_errors=True)
 
 
-def stop(process: subprocess.Popen, grace: float = 10.0) -> None:
-    """SIGTERM to the process's group, SIGKILL after `grace` seconds."""
-    if process.poll() is not None:
-        return
+def stop(*processes: subprocess.Popen, grace: float = 10.0) -> None:
+    """SIGTERM to each process's group at once, SIGKILL to what is left after `grace` seconds."""
+    running = [p for p in processes if p.poll() is None]
+    for process in running:
+        _signal_group(process, signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    for process in running:
+        try:
+            process.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+        _signal_group(process, signal.SIGKILL)
+        process.wait(timeout=5)
+
+
+def _signal_group(process: subprocess.Popen, sig: int) -> None:
     try:
-        os.killpg(process.pid, signal.SIGTERM)
-        process.wait(timeout=grace)
-    except (ProcessLookupError, subprocess.TimeoutExpired):
-        pass
-    try:
-        os.killpg(process.pid, signal.SIGKILL)
+        os.killpg(process.pid, sig)
     except ProcessLookupError:
         pass
-    process.wait(timeout=5)
