@@ -4,7 +4,7 @@ VENV    := .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
 APT_RUN := libllvm19
-APT_TEST:= libllvm19 prosody chromium
+APT_TEST:= libllvm19 prosody chromium iproute2
 
 .PHONY: demo test test-fast bench system-run system-test clean
 

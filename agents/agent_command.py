@@ -13,7 +13,9 @@ that a supervisor restarts it. A platform that does not let it join at the first
 with one line saying why.
 
 SPADE connects to the JID's domain as the TCP host: `--domain` (default: the host of --xmpp)
-must resolve to the server from this machine.
+must resolve to the server from this machine. A farm on another machine is started with
+`--bind`/`--advertise` so that its host (the JID domain) is one this machine reaches
+(docs/multi-host.md); then `--xmpp HOST:PORT --token-file F --ca-file C` is all it takes.
 
 Admission (docs/security.md): the agent presents the farm's join token to the AMS, from
 `--token-file` (owner-only, e.g. the `join-token` file `magarro serve` names), `--token`, or
