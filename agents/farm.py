@@ -115,6 +115,11 @@ class RenderFarm:
             address = resolve_bind(self.bind, self.advertise)
         except AddressError as error:
             raise PlatformError(str(error)) from None
+        if self.repository_port:  # refused before anything starts
+            try:
+                check_port_free(self.repository_port, address.bind, "--repository-port")
+            except ServerError as error:
+                raise PlatformError(f"the Repository's HTTP port: {error}") from None
         domain = parse_xmpp_address(self.xmpp)[0] if self.xmpp else address.host
         if self.state_dir is not None:
             try:
@@ -150,12 +155,6 @@ class RenderFarm:
             # runs/ keeps the image, the report and the logs, not a copy of the scene.
             from magarro.render.cache import run_folder
             self.scratch = run_folder("farm-blobs")
-        if self.repository_port:
-            try:
-                check_port_free(self.repository_port, address.bind)
-            except ServerError as error:
-                raise PlatformError(f"the Repository's HTTP port: {error}".replace(
-                    "--port", "--repository-port")) from None
         credentials = UploadCredentials(secrets.repository_key, admission=ams)
         self.repository = RepositoryAgent(jids["repository"], password(jids["repository"]),
                                           root=self.scratch or state / "blobs", port=port,

@@ -15,9 +15,10 @@ AMS's platform description (`extra_services`).
 
 Secrets (magarro.platform.credentials): the platform's account passwords and its join token are
 generated once and kept owner-only in `state_dir` (default: `RUN/state`): `secrets.json` and
-`join-token`, and the embedded server's TLS key and certificate in `tls/` there. The AMS admits the agents that present the token, the DF acts only for
-admitted agents (magarro.platform.admission), and `magarro up` prints the token and the path of
-the embedded server's TLS certificate, which a client trusts to verify the server.
+`join-token`, and the embedded server's TLS key and certificate in `tls/` there. The AMS admits
+the agents that present the token, the DF acts only for admitted agents
+(magarro.platform.admission), and `magarro up` prints the token and the path of the embedded
+server's TLS certificate, which a client trusts to verify the server.
 
 Errors are `PlatformError`, one clear line each: a port in use, a server that does not answer,
 a wrong password, a server that offers no login method the client may use.
@@ -90,7 +91,6 @@ class PlatformInfo:
     join_token: str = ""
     token_file: Path | None = None
     certificate: Path | None = None  # the embedded server's self-signed TLS certificate
-    address: BindAddress = BindAddress()  # where this machine's servers listen, and their host
 
 
 @dataclass(kw_only=True)
@@ -181,8 +181,7 @@ class Platform:
         self.info = PlatformInfo(endpoint=endpoint, ams=ams_jid, df=df_jid, run_dir=run_dir,
                                  trace_path=trace_path, name=self.name,
                                  join_token=self.secrets.join_token,
-                                 token_file=self.secrets.token_file, certificate=certificate,
-                                 address=address)
+                                 token_file=self.secrets.token_file, certificate=certificate)
         return self.info
 
     async def broken(self, also=(), period: float = 0.5) -> str:

@@ -98,7 +98,7 @@ def free_port(host: str = LOOPBACK) -> int:
         return sock.getsockname()[1]
 
 
-def check_port_free(port: int, host: str = LOOPBACK) -> None:
+def check_port_free(port: int, host: str = LOOPBACK, option: str = "--port") -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         # As the servers bind (asyncio, Prosody): connections of a server that just stopped,
         # left in TIME_WAIT, do not keep a restarted one off its port.
@@ -107,7 +107,7 @@ def check_port_free(port: int, host: str = LOOPBACK) -> None:
             sock.bind((host, port))
         except OSError as error:
             raise PortInUse(f"port {port} on {host} is in use ({error.strerror}); "
-                            "choose another with --port, or 0 for a free one") from None
+                            f"choose another with {option}, or 0 for a free one") from None
 
 
 def accepts_connections(host: str, port: int, timeout: float = 0.5) -> bool:

@@ -3,6 +3,7 @@ names in its JID and finds on the certificate and in blob URLs (magarro.platform
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 
@@ -97,3 +98,18 @@ def test_render_blob_failure__repository_unreachable__one_line_naming_bind_and_a
     assert "\n" not in unreachable
     mismatch = blob_failure("cannot fetch the result", BlobError(BlobFault.DIGEST_MISMATCH, "x"))
     assert "--advertise" not in mismatch
+
+
+@pytest.mark.slow
+def test_serve__repository_port_taken__refused_in_one_line_before_anything_starts(tmp_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        run = subprocess.run([sys.executable, "-m", "magarro.agents.cli", "serve",
+                              "--repository-port", str(port)], cwd=tmp_path, capture_output=True,
+                             text=True, timeout=60)
+    assert run.returncode == 2
+    assert f"port {port} on 127.0.0.1 is in use" in run.stderr and \
+        "--repository-port" in run.stderr and run.stderr.strip().count("\n") == 0, run.stderr
+    assert not list(tmp_path.glob("runs/*/pyjabber.log"))
