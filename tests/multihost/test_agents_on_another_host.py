@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import subprocess
 import sys
 import time
@@ -48,20 +47,26 @@ def magarro(*args: str) -> list[str]:
     return [sys.executable, "-m", "magarro.agents.cli", *args]
 
 
-def read_until(process: subprocess.Popen, prefix: str, timeout: float) -> str:
-    """The first stdout line of `process` starting with `prefix` (what came before, on failure)."""
-    seen, deadline = [], time.monotonic() + timeout
+def start(veth, side: str, argv: list[str], log: Path, **kwargs):
+    """`argv` in namespace `side`, its output to `log` (a pipe nobody reads would fill and
+    stall it): (process, log)."""
+    with open(log, "w") as out:
+        return veth.popen(side, argv, stdout=out, stderr=subprocess.STDOUT, **kwargs), log
+
+
+def line_of(started, prefix: str) -> str:
+    """The first line of a started process's log that starts with `prefix`, once written."""
+    process, log = started
+    deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
-        ready, _, _ = select.select([process.stdout], [], [], 0.5)
-        if ready:
-            line = process.stdout.readline()
+        for line in log.read_text().splitlines():
             if line.startswith(prefix):
                 return line
-            seen.append(line)
-            if not line and process.poll() is not None:
-                break
-    raise AssertionError(f"no {prefix!r} line within {timeout:g} s (exit {process.poll()}):\n"
-                         + "".join(seen))
+        if process.poll() is not None:
+            break
+        time.sleep(0.2)
+    raise AssertionError(f"no {prefix!r} line within {START_TIMEOUT_S:g} s (exit "
+                         f"{process.poll()}):\n{log.read_text()}")
 
 
 def field(line: str, name: str) -> str:
@@ -79,15 +84,16 @@ def test_agents_on_another_host__work_completes_over_the_veth_and_traces_check_c
     farm_dir.mkdir(), agents_dir.mkdir()
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     env.pop("MAGARRO_TRACE", None)
-    serve = veth.popen("farm", magarro("serve", *listen, "--state", str(farm_dir / "state")),
-                       cwd=farm_dir, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                       text=True)
-    up = read_until(serve, "farm up:", START_TIMEOUT_S)
+    up = line_of(start(veth, "farm", magarro("serve", *listen, "--state",
+                                             str(farm_dir / "state")),
+                       farm_dir / "serve.log", cwd=farm_dir, env=env), "farm up:")
     xmpp, trace = field(up, "xmpp"), Path(field(up, "trace"))
     assert xmpp.startswith(f"{host}:") and field(up, "ams") == f"ams@{host}"
     assert field(up, "repository").startswith(f"http://{host}:")
     if named_by == "host-name":
         assert (xmpp, field(up, "repository")) == (f"{host}:5222", f"http://{host}:8080")
+    # kept with the secrets: a restart with the same --state keeps what agents trust
+    assert Path(field(up, "certificate")) == farm_dir / "state" / "tls" / f"{host}_cert.pem"
     # What an operator copies to the other machine: the token file and the certificate
     token, certificate = agents_dir / "join-token", agents_dir / "farm-cert.pem"
     token.write_text(Path(field(up, "token-file")).read_text())
@@ -105,13 +111,12 @@ def test_agents_on_another_host__work_completes_over_the_veth_and_traces_check_c
     for name in names:
         agent_env = {**env, "MAGARRO_TRACE": str(agents_dir / f"{name}.trace.jsonl")}
         agent_envs.append(agent_env)
-        agents.append(veth.popen("agents", magarro(
+        agents.append(start(veth, "agents", magarro(
             "agent", "--xmpp", xmpp, "--token-file", str(token), "--ca-file", str(certificate),
-            "--name", name, "--threads", "1"),
-            cwd=agents_dir, env=agent_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True))
+            "--name", name, "--threads", "1"), agents_dir / f"{name}.log",
+            cwd=agents_dir, env=agent_env))
     for agent, name in zip(agents, names):
-        assert f"{name}@{host}" in read_until(agent, "render agent", START_TIMEOUT_S)
+        assert f"{name}@{host}" in line_of(agent, "render agent")
 
     out = agents_dir / "hetero.png"
     client_env = {**env, "MAGARRO_TRACE": str(agents_dir / "client.trace.jsonl")}
