@@ -36,15 +36,24 @@ def register(subparsers) -> None:
         "render", help="render a scene through the agents (or --local, in this process)")
     add_local_arguments(parser)
     parser.add_argument("--agents", type=int,
-                        help="render agent processes to start on this machine (default 2; "
-                             "with --xmpp 0: the agents already connected render)")
+                        help="render agent processes to start on this machine (default 1, "
+                             "using all its cores; with --xmpp 0: the agents already connected "
+                             "render)")
     parser.add_argument("--threads", type=int, help="CPU threads for all agents together")
     parser.add_argument("--opt", choices=LEVELS, default="N", help="optimisation level")
     parser.add_argument("--xmpp", metavar="HOST[:PORT]",
                         help="join the platform served there (`magarro serve`) and its agents")
     parser.add_argument("--ams", help="the AMS's JID on --xmpp (default ams@HOST)")
     _token_options(parser)
-    parser.add_argument("--rules", type=Path, help="fuzzy rule file for the render agents")
+    parser.add_argument("--rules", default="samples", metavar="samples|paper|FILE",
+                        help="samples (default): samples per task where they lower the error "
+                             "most, the scene's depth (unbiased); paper: the paper's fuzzy rules "
+                             "(fewer samples and less depth, bands: biased); FILE: a fuzzy rule "
+                             "file used as the paper's")
+    parser.add_argument("--time", type=float, metavar="SECONDS", dest="time_budget",
+                        help="wall-time budget of the work (from its request to the image)")
+    parser.add_argument("--target-error", type=float, metavar="RELMSE",
+                        help="stop at this relMSE, estimated from the samples' own variance")
     parser.add_argument("--state", type=Path,
                         help="folder of the Blackboard, Repository and Master state (a rerun "
                              "with the same state and work renders nothing twice)")
@@ -70,12 +79,27 @@ def _token_options(parser) -> None:
                         help="owner-only file holding the join token (`magarro serve` names it)")
 
 
+def rule_choice(value: str) -> tuple[str, Path | None]:
+    """`--rules`: (rule set name, fuzzy rule file for the agents or None for the shipped one)."""
+    if value in ("samples", "paper"):
+        return value, None
+    path = Path(value)
+    if not path.is_file():
+        raise ValueError(f"--rules {value}: neither samples, paper nor a rule file")
+    return "paper", path
+
+
 def run(args: argparse.Namespace) -> int:
     from magarro.agents.render_options import OptionError, check_render
 
     try:
         check_render(args)
     except OptionError as error:
+        print(f"magarro render: {error}", file=sys.stderr)
+        return 2
+    try:
+        args.rule_set, args.rule_file = rule_choice(str(args.rules))
+    except ValueError as error:
         print(f"magarro render: {error}", file=sys.stderr)
         return 2
     if args.local:
@@ -98,7 +122,11 @@ def blob_failure(what: str, error) -> str:
 def work_id_of(scene_sha256: str, args) -> str:
     """The same scene and settings give the same work id: a rerun resumes (Blackboard)."""
     key = json.dumps([scene_sha256, args.level, args.tasks, args.opt, args.spp, args.max_depth,
-                      args.variant], sort_keys=True)
+                      args.variant] + ([] if getattr(args, "rule_set", "samples") == "samples"
+                                       and not getattr(args, "time_budget", None)
+                                       and not getattr(args, "target_error", None) else
+                                       [args.rule_set, args.time_budget, args.target_error]),
+                     sort_keys=True)
     return "w-" + hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
@@ -139,7 +167,7 @@ async def _render(args) -> int:
     from magarro.agents.blob_store import BlobError
     from magarro.agents.client import RenderClient
     from magarro.agents.farm import RenderFarm
-    from magarro.ontology.rendering import Level, WorkFailed, WorkRequest, WorkResult
+    from magarro.ontology.rendering import Level, RuleSet, WorkFailed, WorkRequest, WorkResult
     from magarro.platform.admission import TOKEN_ENV
     from magarro.platform.credentials import SecretsError, read_token
     from magarro.platform.launcher import new_run_dir, parse_xmpp_address
@@ -166,15 +194,15 @@ async def _render(args) -> int:
                 RenderClient(endpoint, ams=args.ams, token=token))
             if args.agents:
                 extra = AgentProcesses(endpoint, client.ams, run_dir, token=token,
-                                       rules=args.rules, variant=args.variant)
+                                       rules=args.rule_file, variant=args.variant)
                 stack.push_async_callback(extra.stop)
                 extra.start(args.agents, threads=args.threads)
             agents = f"the platform's agents at {args.xmpp}" + (
                 f" and {args.agents} more" if args.agents else "")
         else:
-            count = 2 if args.agents is None else args.agents
+            count = 1 if args.agents is None else args.agents
             farm = await stack.enter_async_context(RenderFarm(
-                agents=count, threads=args.threads, rules=args.rules, variant=args.variant,
+                agents=count, threads=args.threads, rules=args.rule_file, variant=args.variant,
                 state_dir=args.state, live_view=args.live))
             client = await stack.enter_async_context(farm.client())
             run_dir, trace_path = farm.info.run_dir, farm.info.trace_path
@@ -190,7 +218,8 @@ async def _render(args) -> int:
         work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
                            optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
-                           variant=args.variant)
+                           variant=args.variant, rules=RuleSet(args.rule_set),
+                           time_budget=args.time_budget, target_error=args.target_error)
         progress.end()
         print(f"work {work.work_id}: {args.scene} at level {args.level}, --opt {args.opt}, "
               f"{agents}; run folder {run_dir}", flush=True)
@@ -369,8 +398,14 @@ def summary_text(report: dict) -> str:
              f"{report['tasks']} tasks on {len(report['agents'])} agents, "
              f"{report['auction_rounds']} auction rounds"]
     phases = ", ".join(f"{k} {v:.2f}s" for k, v in report["phases_seconds"].items())
+    estimated = report.get("estimated_relmse")
     lines.append(f"time: {report.get('wall_seconds', report['total_seconds']):.2f}s wall "
-                 f"({phases})")
+                 f"({phases})" + (f"; estimated relMSE {estimated:.4g}" if estimated else ""))
+    if report.get("rules"):
+        lines.append(f"rules: {report['rules']}" + ("; biased: " + "; ".join(report["biased"])
+                                                    if report.get("biased") else "; unbiased"))
+    if report.get("kernels") is not None:
+        lines.append(f"kernels compiled per agent: {report['kernels']}")
     base = report.get("baseline") or {}
     if "integrator" in base:
         lines.append(f"baseline: {base['spp']} spp, {_depth_text(base['max_depth'])}, rr_depth "

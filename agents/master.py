@@ -44,7 +44,8 @@ from pathlib import Path
 from magarro.agents import auction
 from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.credits import Outcome
-from magarro.agents.master_composition import compose_work, fetch_tile
+from magarro.agents.bidding import profile_spp
+from magarro.agents.master_composition import compose_work, fetch_sums, fetch_tile
 from magarro.agents.master_report import work_report
 from magarro.agents.work_progress import WorkProgress
 from magarro.ontology.agent_management import (
@@ -58,7 +59,8 @@ from magarro.ontology.blackboard import (
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, ProfileReport,
-    RenderTask, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
+    RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest,
+    WorkResult,
 )
 from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent
@@ -114,6 +116,17 @@ class _Run:
     took_part: set[str] = field(default_factory=set)  # every agent that profiled, ever
     departed: set[str] = field(default_factory=set)   # left the DF: announced again on return
     fatal: str = ""                                   # why the work must stop (disk full)
+    started: float = 0.0                              # perf_counter at the work-request
+    pilot: object = None                              # SumsAccumulator of the pilots' sums
+    pilot_spp: int = 0
+    filter_factor: float = 1.0
+    profiles: dict = field(default_factory=dict)      # task id -> TaskCost
+    allocation: object = None                         # rules.sample_allocation.Allocation
+    kernels: dict[str, int] = field(default_factory=dict)   # agent -> kernels compiled
+
+    @property
+    def by_samples(self) -> bool:
+        return self.work.rules is RuleSet.SAMPLES
 
 
 class MasterAgent(FipaAgent):
@@ -168,20 +181,24 @@ class MasterAgent(FipaAgent):
         analysis = await self._analysis(work)
         phases = {"analysis": time.perf_counter() - t0}
         progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks})
-        run = _Run(work, analysis, progress, phases=phases)
+        run = _Run(work, analysis, progress, phases=phases, started=started)
         self.runs[work.work_id] = run
         await self._create_on_blackboard(run)
         if not progress.finished:
             t0 = time.perf_counter()
             await self._announce(run)
             phases["profiling"] = time.perf_counter() - t0
+            if run.by_samples:
+                self._allocate(run)
             t0 = time.perf_counter()
             await self._auction_until_done(run)
             phases["rendering"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         try:
             image_exr, image_png, composed = await compose_work(
-                self.blobs, self.services.repository_url, analysis, progress, run.pixels)
+                self.blobs, self.services.repository_url, analysis, progress, run.pixels,
+                pilot=run.pilot if run.by_samples else None, pilot_spp=run.pilot_spp,
+                filter_factor=run.filter_factor)
         except (BlobError, ValueError) as error:
             raise WorkError(f"composition failed: {error}") from None
         phases["composition"] = time.perf_counter() - t0
@@ -300,8 +317,11 @@ class MasterAgent(FipaAgent):
                 run.agents.add(agent)
                 run.took_part.add(agent)
                 run.vcp[agent] = outcome.content.vcp
+                run.kernels[agent] = run.kernels.get(agent, 0) + outcome.content.kernels
                 for cost in outcome.content.costs:
                     run.progress.costs[cost.task_id] = cost.cost
+                    run.profiles[cost.task_id] = cost
+                await self._add_pilot(run, agent, outcome.content)
             else:
                 run.progress.events.append(f"{agent} did not take part: {outcome.kind} "
                                            f"{outcome.reason}"[:300])
@@ -336,14 +356,65 @@ class MasterAgent(FipaAgent):
 
         return [outcome(t) for t in tasks.values()]
 
+    async def _add_pilot(self, run: _Run, agent: str, report: ProfileReport) -> None:
+        """The agent's pilot sums into the work's image (rules samples); a pilot that cannot
+        be used is left out and said (its tasks then take the median figures)."""
+        from magarro.render.rect import Rect
+        from magarro.render.sample_sums import SumsAccumulator
+
+        if report.pilot is None or report.pilot_region is None:
+            return
+        sums, problem = await fetch_sums(self.blobs, report.pilot, report.pilot_region,
+                                         f"pilot of {agent}")
+        if problem or report.pilot_spp != run.pilot_spp:
+            run.progress.events.append((problem or f"pilot of {agent}: {report.pilot_spp} spp, "
+                                        f"not {run.pilot_spp}") + ": left out"[:300])
+            for cost in report.costs:
+                run.profiles.pop(cost.task_id, None)
+            return
+        a = run.analysis
+        if run.pilot is None:
+            run.pilot = SumsAccumulator(a.image_width, a.image_height)
+        r = report.pilot_region
+        run.pilot.add(Rect(r.x, r.y, r.width, r.height), sums)
+        run.filter_factor = report.filter_factor
+
+    def _allocate(self, run: _Run) -> None:
+        """Rules samples: the samples per task for the budget (rules/sample_allocation)."""
+        from magarro.agents.sample_plan import render_budget, task_figures
+        from magarro.rules.sample_allocation import allocate, level_budget
+
+        work, a = run.work, run.analysis
+        pending = [t for t in a.tasks if t.task_id not in run.progress.done]
+        if not pending:
+            return
+        figures = task_figures(pending, run.profiles,
+                               run.pilot.data if run.pilot is not None else None,
+                               pilot_spp=run.pilot_spp, filter_factor=run.filter_factor)
+        baseline = work.spp or a.baseline_spp
+        budget = None
+        if work.time_budget is not None:
+            budget = render_budget(time_budget=work.time_budget,
+                                   elapsed=time.perf_counter() - run.started,
+                                   agents=max(1, len(run.agents)))
+        elif work.target_error is None:
+            budget = level_budget(work.optimisation.value, figures, baseline)
+        run.allocation = allocate(figures, baseline_spp=baseline, budget_seconds=budget,
+                                  target_error=work.target_error)
+        log.info("work=%s samples allocated: budget %s s, estimated relMSE %.5f (uniform %.5f)",
+                 work.work_id, f"{budget:.2f}" if budget is not None else "-",
+                 run.allocation.estimated_error, run.allocation.uniform_error)
+
     def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
         a = run.analysis
+        baseline = run.work.spp or a.baseline_spp
+        run.pilot_spp = run.pilot_spp or profile_spp(baseline)
         return WorkAnnouncement(
             work_id=run.work.work_id, scene=run.work.scene, image_width=a.image_width,
             image_height=a.image_height, baseline_spp=run.work.spp or a.baseline_spp,
             baseline_max_depth=run.work.max_depth or a.baseline_max_depth,
             optimisation=run.work.optimisation, tasks=a.tasks, profile=profile,
-            variant=run.work.variant)
+            variant=run.work.variant, pilot_spp=run.pilot_spp)
 
     # -- auctions ------------------------------------------------------------------------------
 
@@ -454,7 +525,19 @@ class MasterAgent(FipaAgent):
             complexity=outline.complexity, neighbour_difference=outline.neighbour_difference,
             baseline_spp=work.spp or a.baseline_spp,
             baseline_max_depth=work.max_depth or a.baseline_max_depth,
-            optimisation=work.optimisation, seed=seed, variant=work.variant)
+            optimisation=work.optimisation, seed=seed, variant=work.variant,
+            spp=self._samples_to_render(run, outline.task_id))
+
+    @staticmethod
+    def _samples_to_render(run: _Run, task_id: str) -> int | None:
+        """Rules samples: the allocation less the pilot's samples already in the image."""
+        if not run.by_samples or run.allocation is None:
+            return None
+        total = run.allocation.spp.get(task_id)
+        if total is None:
+            return None
+        done = run.pilot_spp if task_id in run.profiles else 0
+        return max(1, min(total - done, 1 << 20))
 
     async def _on_result(self, run: _Run, incoming: Incoming) -> None:
         agent, progress = incoming.sender, run.progress
@@ -468,6 +551,7 @@ class MasterAgent(FipaAgent):
                     await self._give_back(run, tile.task_id, agent, Outcome.FAILED, problem)
                 elif progress.finish(tile.task_id, agent, tile, tile.t_real, tile.t_est):
                     run.pixels[tile.task_id] = pixels
+                    run.kernels[agent] = run.kernels.get(agent, 0) + tile.kernels
                     log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,
                              tile.task_id, agent, tile.t_real)
             case TaskFailed() as failed if failed.work_id == run.work.work_id:

@@ -1,49 +1,92 @@
-"""The Master's composition step (workflow step 7): tiles from the Repository into one image.
+"""The Master's composition step (workflow step 7): sample sums from the Repository into one image.
 
-A tile is fetched and checked as soon as its result arrives (`fetch_tile`): a tile that cannot
-be fetched, has the wrong shape or holds NaN/Inf is a failed task and is rendered again, so
-composition only ever blends good tiles (`magarro.render.interpolation_band`). The image goes
-back to the Repository as EXR (linear) and PNG (sRGB).
+Every task ships the exact sample sums of its pixels (render/sample_sums.py), fetched and checked
+as soon as its result arrives (`fetch_sums`): sums that cannot be fetched, have the wrong shape or
+hold NaN/Inf are a failed task and are rendered again, so composition only adds good sums.
+
+- Rules `samples` (every task unbiased, no band): the pilots' sums and every task's sums are
+  added into one full-image accumulator and divided once: exact, seamless, no band, no margin.
+- Rules `paper` (tasks rendered with different depths and samples: biased, and unequal): each
+  task's sums are resolved over its rectangle grown by its band and blended across the bands
+  (`magarro.render.interpolation_band`), as in the paper; the pilots are left out (the tasks are
+  other estimators than the pilot's), and the report says so.
+
+The image goes back to the Repository as EXR (linear) and PNG (sRGB).
 """
 
 from __future__ import annotations
 
 import asyncio
 import tempfile
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from magarro.agents.blob_store import BlobClient, BlobError
-from magarro.ontology.rendering import Analysis, BlobRef, TileResult
+from magarro.ontology.rendering import Analysis, BlobRef, Rectangle, TileResult
+
+
+@dataclass(frozen=True, eq=False)
+class Composed:
+    """What the report needs of the composition (besides the image blobs)."""
+
+    image: np.ndarray
+    mode: str                       # "sums" or "bands"
+    uncovered_pixels: int
+    rejected: tuple = ()
+    band_seconds: float = 0.0       # what blending across bands cost (mode "bands")
+    estimated_error: float | None = None
+
+
+def _rect(r: Rectangle):
+    from magarro.render.rect import Rect
+
+    return Rect(r.x, r.y, r.width, r.height)
+
+
+async def fetch_sums(blobs: BlobClient, ref: BlobRef, region: Rectangle,
+                     what: str) -> tuple[np.ndarray | None, str]:
+    """The sums of `region` and "", or None and what is wrong with them."""
+    from magarro.render.sample_sums import sums_from_npy
+
+    try:
+        data = await blobs.fetch(ref)
+        sums = await asyncio.to_thread(sums_from_npy, data, shape=(region.height, region.width))
+    except (BlobError, ValueError) as error:
+        return None, f"{what} unusable: {error}"
+    bad = int((~np.isfinite(sums)).any(axis=-1).sum())
+    if bad:
+        return None, f"{what} has {bad} NaN/Inf pixels"
+    return sums, ""
 
 
 async def fetch_tile(blobs: BlobClient, tile: TileResult) -> tuple[np.ndarray | None, str]:
-    """The tile's pixels and "" , or None and what is wrong with it."""
-    from magarro.render.tile import pixels_from_npy
-
-    grown = tile.spec.tile
-    try:
-        data = await blobs.fetch(tile.tile)
-        pixels = await asyncio.to_thread(pixels_from_npy, data,
-                                         shape=(grown.height, grown.width, 3))
-    except (BlobError, ValueError) as error:
-        return None, f"tile {tile.task_id} unusable: {error}"
-    bad = int((~np.isfinite(pixels)).any(axis=-1).sum())
-    if bad:
-        return None, f"tile {tile.task_id} has {bad} NaN/Inf pixels"
-    return pixels, ""
+    """The task's sums and "", or None and what is wrong with them."""
+    spec = tile.spec
+    grown = spec.tile
+    region = tile.sums_region
+    inside = (region.x <= grown.x and region.y <= grown.y
+              and region.x + region.width >= grown.x + grown.width
+              and region.y + region.height >= grown.y + grown.height
+              and region.fits(spec.image_width, spec.image_height))
+    if not inside:
+        return None, f"tile {tile.task_id}: its region does not hold its rectangle"
+    return await fetch_sums(blobs, tile.tile, region, f"tile {tile.task_id}")
 
 
-def _render_tile(tile: TileResult, pixels: np.ndarray):
-    from magarro.render.rect import Rect
+def _band_tile(tile: TileResult, sums: np.ndarray):
+    from magarro.render.sample_sums import resolve
     from magarro.render.tile import TileResult as Tile, TileSettings
 
-    spec = tile.spec
-    r, g = spec.rect, spec.tile
+    spec, region = tile.spec, _rect(tile.sums_region)
+    grown = _rect(spec.tile)
+    image = resolve(sums)
+    top, left = grown.y - region.y, grown.x - region.x
+    pixels = np.ascontiguousarray(image[top:top + grown.h, left:left + grown.w])
     return Tile(task_id=int(tile.task_id) if tile.task_id.isdigit() else hash(tile.task_id),
-                rect=Rect(r.x, r.y, r.width, r.height), grown=Rect(g.x, g.y, g.width, g.height),
-                pixels=pixels, seconds=tile.t_real,
+                rect=_rect(spec.rect), grown=grown, pixels=pixels, seconds=tile.t_real,
                 settings=TileSettings(spp=spec.spp, max_depth=max(1, spec.max_depth)
                                       if spec.max_depth != -1 else -1, band=spec.band,
                                       seed=spec.seed),
@@ -51,16 +94,39 @@ def _render_tile(tile: TileResult, pixels: np.ndarray):
                 width=spec.image_width, height=spec.image_height)
 
 
-def _compose_and_write(tiles, width: int, height: int):
-    from magarro.render.image_io import write_exr, write_png
+def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height: int, *,
+                 pilot=None, samples=None, filter_factor: float = 1.0) -> Composed:
+    """Pure: the image of the tasks' sums (plus `pilot`, a SumsAccumulator, when given).
+    `samples` (h, w): samples per pixel, for the estimated error; None: not estimated."""
     from magarro.render.interpolation_band import compose
+    from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
 
-    composition = compose(tiles, width, height)
+    if any(t.spec.band > 0 for t, _ in tiles):
+        started = time.perf_counter()
+        composition = compose([_band_tile(t, s) for t, s in tiles], width, height)
+        return Composed(image=composition.image, mode="bands",
+                        uncovered_pixels=composition.uncovered_pixels,
+                        rejected=composition.rejected, band_seconds=time.perf_counter() - started)
+    total = SumsAccumulator(width, height)
+    if pilot is not None:
+        total.data += pilot.data
+    for tile, sums in tiles:
+        total.add(_rect(tile.sums_region), sums)
+    error = None
+    if samples is not None:
+        error = estimated_relmse(total.data, samples, filter_factor=filter_factor)
+    return Composed(image=total.image(), mode="sums", uncovered_pixels=int(total.uncovered.sum()),
+                    estimated_error=error)
+
+
+def _write(composed: Composed):
+    from magarro.render.image_io import write_exr, write_png
+
     with tempfile.TemporaryDirectory(prefix="magarro-compose-") as folder:
         exr, png = Path(folder) / "image.exr", Path(folder) / "image.png"
-        write_exr(exr, composition.image)
-        write_png(png, composition.image)
-        return composition, exr.read_bytes(), png.read_bytes()
+        write_exr(exr, composed.image)
+        write_png(png, composed.image)
+        return exr.read_bytes(), png.read_bytes()
 
 
 def rebased(ref: BlobRef, repository_url: str) -> BlobRef:
@@ -71,23 +137,29 @@ def rebased(ref: BlobRef, repository_url: str) -> BlobRef:
 
 
 async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysis, progress,
-                       pixels: dict) -> tuple[BlobRef, BlobRef, object]:
-    """Blend every done task's tile; upload EXR and PNG. Tiles reused from an earlier run are
-    fetched (and checked) here."""
+                       sums: dict, *, pilot=None, pilot_spp: int = 0,
+                       filter_factor: float = 1.0) -> tuple[BlobRef, BlobRef, Composed]:
+    """Add (or blend) every done task's sums; upload EXR and PNG. Sums reused from an earlier
+    run are fetched (and checked) here."""
     import msgspec
 
     tiles = []
+    samples = np.full((analysis.image_height, analysis.image_width),
+                      float(pilot_spp if pilot is not None else 0))
     for task_id, finished in sorted(progress.done.items()):
         tile = finished.result
-        data = pixels.get(task_id)
+        data = sums.get(task_id)
         if data is None:
             moved = msgspec.structs.replace(tile, tile=rebased(tile.tile, repository_url))
             data, problem = await fetch_tile(blobs, moved)
             if problem:
                 raise ValueError(f"reused {problem}")
-        tiles.append(_render_tile(tile, data))
-    composition, exr, png = await asyncio.to_thread(
-        _compose_and_write, tiles, analysis.image_width, analysis.image_height)
+        tiles.append((tile, data))
+        samples[_rect(tile.spec.rect).slices] += tile.spec.spp
+    composed = await asyncio.to_thread(
+        compose_sums, tiles, analysis.image_width, analysis.image_height, pilot=pilot,
+        samples=samples, filter_factor=filter_factor)
+    exr, png = await asyncio.to_thread(_write, composed)
     exr_ref = await blobs.upload(repository_url, exr)
     png_ref = await blobs.upload(repository_url, png)
-    return exr_ref, png_ref, composition
+    return exr_ref, png_ref, composed

@@ -39,6 +39,21 @@ def sample_note(fewer: int, tiles, baseline_spp: int, pixels: int) -> str:
             f"{100 * max(0.0, 1 - share):.0f}% saved")
 
 
+def _biased(run, tiles) -> list[str]:
+    """Why the image is biased (empty: every task unbiased, at the baseline's depth)."""
+    baseline_depth = run.work.max_depth or run.analysis.baseline_max_depth
+    outlines = {t.task_id: t for t in run.analysis.tasks}
+    shallow = [t for t in tiles if 0 < t.spec.max_depth < baseline_depth
+               and not outlines[t.task_id].background_only]
+    notes = []
+    if shallow:
+        notes.append(f"{len(shallow)} tasks rendered with max_depth below the scene's "
+                     f"{baseline_depth} (paths cut: darker, no sample count removes it)")
+    if any(t.spec.band > 0 for t in tiles):
+        notes.append("tasks blended across interpolation bands")
+    return notes
+
+
 def work_report(run, composition, *, seconds: float) -> dict:
     analysis, progress = run.analysis, run.progress
     outlines = {t.task_id: t for t in analysis.tasks}
@@ -72,4 +87,26 @@ def work_report(run, composition, *, seconds: float) -> dict:
         "left_out": _left_out(analysis, tiles),
         "rejected_tiles": [{"task": r.task_id, "reason": r.reason} for r in composition.rejected],
         "uncovered_pixels": composition.uncovered_pixels,
+        **_render_path(run, composition, tiles),
+    }
+
+
+def _render_path(run, composition, tiles) -> dict:
+    """The render path's figures: rule set, bias, composition, pilot, allocation, kernels."""
+    allocation = getattr(run, "allocation", None)
+    pilot = getattr(run, "pilot", None) is not None and run.by_samples
+    return {
+        "rules": run.work.rules.value,
+        "biased": _biased(run, tiles),
+        "composition": getattr(composition, "mode", "bands"),
+        "band_seconds": round(getattr(composition, "band_seconds", 0.0), 4),
+        "estimated_relmse": getattr(composition, "estimated_error", None),
+        "time_budget": run.work.time_budget, "target_error": run.work.target_error,
+        "pilot": {"spp": run.pilot_spp, "added": pilot,
+                  "tasks": len(run.profiles)} if run.pilot_spp else None,
+        "allocation": None if allocation is None else {
+            "estimated_relmse": allocation.estimated_error,
+            "uniform_relmse": allocation.uniform_error, "seconds": allocation.seconds},
+        "kernels": dict(sorted(run.kernels.items())),
+        "rendered_samples": sum(t.spec.spp * t.spec.tile.size for t in tiles),
     }

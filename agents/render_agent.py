@@ -46,13 +46,13 @@ from magarro.agents.adaptation import update_vcp
 from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost
 from magarro.agents.blob_store import BlobClient, BlobError, BlobFault
 from magarro.agents.upload_credentials import upload_credential_of
-from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_tile
+from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_samples, plan_tile
 from magarro.ontology.agent_management import ApDescription, GetDescription, ServiceDescription
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, ProfileReport, RenderTask,
-    TaskCost, TaskFailed, TileResult, WorkAnnouncement,
+    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, ProfileReport, Rectangle,
+    RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.membership import Membership, MembershipError, ask, join
@@ -218,39 +218,52 @@ class RenderAgent(FipaAgent):
         while len(self.works) > MAX_WORKS:
             self.works.popitem(last=False)
         tasks = {t.task_id: t for t in announcement.tasks}
-        spp = profile_spp(announcement.baseline_spp)
+        spp = announcement.pilot_spp or profile_spp(announcement.baseline_spp)
+        spp = min(spp, announcement.baseline_spp)
+        depth, rr = announcement.baseline_max_depth, scene.baseline.rr_depth
+        chosen = [tasks[t] for t in announcement.profile if t in tasks]
+        for task_id in set(announcement.profile) - set(tasks):
+            self.log.warning("work %s: asked to profile unknown task %s", announcement.work_id,
+                             task_id)
+        try:
+            pilot = await asyncio.to_thread(self._pilot, scene, announcement.work_id, chosen,
+                                            spp, depth, rr)
+        except Exception as error:  # noqa: BLE001 (a Mitsuba error fails the profiling)
+            detail = f"{FailureKind.RENDER_ERROR.value}: pilot pass: {type(error).__name__}: {error}"
+            return failure(error_content(detail), ontology=ERROR_ONTOLOGY)
         costs = []
-        for n, task_id in enumerate(announcement.profile):
-            outline = tasks.get(task_id)
-            if outline is None:
-                self.log.warning("work %s: asked to profile unknown task %s",
-                                 announcement.work_id, task_id)
-                continue
-            try:
-                seconds = await asyncio.to_thread(self._profile, scene, outline.rect, spp,
-                                                  announcement.baseline_max_depth, n)
-            except Exception as error:  # noqa: BLE001 (a Mitsuba error fails the profiling)
-                detail = f"{FailureKind.RENDER_ERROR.value}: profiling task {task_id}: {error}"
-                return failure(error_content(detail), ontology=ERROR_ONTOLOGY)
+        for outline, seconds in zip(chosen, pilot.seconds):
             cost = profiled_cost(seconds, spp=spp, baseline_spp=announcement.baseline_spp,
                                  vcp=self.vcp)
-            work.costs[task_id] = cost
-            costs.append(TaskCost(task_id=task_id, cost=min(cost, 1e7),
+            work.costs[outline.task_id] = cost
+            costs.append(TaskCost(task_id=outline.task_id, cost=min(cost, 1e7),
                                   profile_seconds=max(seconds, 1e-9), profile_spp=spp))
+        pilot_ref, region = None, None
+        if pilot.region is not None:
+            try:
+                pilot_ref = await self._store(await asyncio.to_thread(pilot.to_npy))
+            except RenderFailure as error:
+                self.log.warning("work %s: pilot sums not stored (%s): they are not added",
+                                 announcement.work_id, error)
+            region = Rectangle(x=pilot.region.x, y=pilot.region.y, width=pilot.region.w,
+                               height=pilot.region.h)
         await self._write_estimates(announcement.work_id, costs)
-        return inform(ProfileReport(work_id=announcement.work_id, costs=tuple(costs),
-                                    vcp=self.vcp))
+        return inform(ProfileReport(
+            work_id=announcement.work_id, costs=tuple(costs), vcp=self.vcp, pilot=pilot_ref,
+            pilot_region=region if pilot_ref else None, pilot_spp=spp if pilot_ref else None,
+            filter_factor=pilot.filter_factor, kernels=pilot.kernels))
 
     @staticmethod
-    def _profile(scene, rect, spp: int, max_depth: int, n: int) -> float:
-        """Seconds of one profiling render (the first compiles the crop's kernel: not timed)."""
+    def _pilot(scene, work_id: str, outlines, spp: int, max_depth: int, rr_depth: int):
+        """The pilot pass of each task (timed, summed; the kernel is compiled on one pixel first,
+        untimed, so the times are rendering only)."""
+        from magarro.render.pilot import pilot_pass
+
         from magarro.render.rect import Rect
 
-        crop = Rect(rect.x, rect.y, rect.width, rect.height)
-        scene.render(crop, spp=spp, max_depth=max_depth, seed=2 * n)
-        started = time.perf_counter()
-        scene.render(crop, spp=spp, max_depth=max_depth, seed=2 * n + 1)
-        return time.perf_counter() - started
+        rects = [(o.task_id, Rect(o.rect.x, o.rect.y, o.rect.width, o.rect.height)) for o in outlines]
+        return pilot_pass(scene, work_id, rects, spp=spp,
+                          max_depth=max_depth, rr_depth=rr_depth)
 
     async def _scene(self, ref: BlobRef):
         """The loaded scene of blob `ref` (fetched, checked and loaded once; RenderFailure)."""
@@ -357,8 +370,8 @@ class RenderAgent(FipaAgent):
         return scene.variant if scene is not None else ""
 
     async def _render(self, task: RenderTask) -> Reply:
+        from magarro.render.pixel_kernel import count_kernels
         from magarro.render.rect import Rect
-        from magarro.render.tile import pixels_to_npy, render_tile
 
         plan = None
         try:
@@ -369,30 +382,43 @@ class RenderAgent(FipaAgent):
                 outline = next((t for t in work.announcement.tasks
                                 if t.task_id == task.task_id), None)
                 scene_has_delta = any(t.specular_fraction > 0 for t in work.announcement.tasks)
-            plan = plan_tile(task, outline, self.expert, scene_sha256=task.scene.sha256,
-                             variant=scene.variant, rr_depth=scene.baseline.rr_depth,
-                             scene_has_delta=scene_has_delta)
+            if task.spp is not None:   # rules `samples`: the Master allocated the samples
+                plan = plan_samples(task, outline, scene_sha256=task.scene.sha256,
+                                    variant=scene.variant, rr_depth=scene.baseline.rr_depth)
+            else:
+                plan = plan_tile(task, outline, self.expert, scene_sha256=task.scene.sha256,
+                                 variant=scene.variant, rr_depth=scene.baseline.rr_depth,
+                                 scene_has_delta=scene_has_delta)
             rect = Rect(task.rect.x, task.rect.y, task.rect.width, task.rect.height)
+            grown = rect.grown(plan.settings.band, scene.width, scene.height)
+            s = plan.settings
+            count_kernels()
             try:
-                tile = await asyncio.to_thread(render_tile, scene, rect, plan.settings)
+                tile = await asyncio.to_thread(scene.render_sums, [grown], spp=s.spp,
+                                               seed=s.seed, max_depth=s.max_depth,
+                                               rr_depth=s.rr_depth)
             except Exception as error:  # noqa: BLE001 (Mitsuba raises RuntimeError and others)
                 raise RenderFailure(FailureKind.RENDER_ERROR, f"{type(error).__name__}: "
                                     f"{error}") from None
+            kernels = count_kernels()
             if tile.nonfinite:
                 raise RenderFailure(FailureKind.NONFINITE_PIXELS, f"{tile.nonfinite} of "
-                                    f"{tile.grown.area} pixels are NaN or Inf; not shipped")
-            data = await asyncio.to_thread(pixels_to_npy, tile.pixels)
+                                    f"{tile.region.area} pixels are NaN or Inf; not shipped")
+            data = await asyncio.to_thread(tile.to_npy)
             ref = await self._store(data)
         except RenderFailure as error:
             return self._failed(task, plan, error.kind, error.detail)
         except ValueError as error:  # rules refusing the task's inputs
             return self._failed(task, plan, FailureKind.INTERNAL_ERROR, str(error))
         t_real = max(tile.seconds, 1e-6)
-        t_est = self._estimate(task, work, plan, tile.grown.area)
+        t_est = self._estimate(task, work, plan, grown.area)
+        region = Rectangle(x=tile.region.x, y=tile.region.y, width=tile.region.w,
+                           height=tile.region.h)
         result = TileResult(work_id=task.work_id, task_id=task.task_id, spec=plan.spec,
-                            tile=ref, t_real=t_real, t_est=t_est, rl=plan.rl, ls=plan.ls,
-                            ibs=plan.ibs, nonfinite_pixels=0,
-                            left_out=plan.left_out)
+                            tile=ref, region=region, t_real=t_real, t_est=t_est, rl=plan.rl,
+                            ls=plan.ls, ibs=plan.ibs, nonfinite_pixels=0,
+                            left_out=plan.left_out[:8],
+                            kernels=kernels.compiled if kernels else 0)
         await self._write_real(result)
         if t_est is not None:
             before, self.vcp = self.vcp, update_vcp(self.vcp, t_est=t_est, t_real=t_real)

@@ -28,6 +28,8 @@ from pathlib import Path
 
 from magarro.ontology.rendering import MAX_TASKS as ONTOLOGY_MAX_TASKS
 
+RULE_SETS = ("samples", "paper")   # `magarro render --rules`: a rule set's name, or a rule file
+
 AGENT_BYTES = 400 * 2**20     # a render agent with Mitsuba and a scene loaded
 AGENTS_PER_CORE = 4
 BYTES_PER_PIXEL = 64
@@ -132,8 +134,13 @@ def check_render(args, *, memory: int | None = None, cores: int | None = None) -
             c.problems.append(
                 f"--spp {args.spp} at {args.width}x{args.height}: {pixels * args.spp:,} samples "
                 f"in one render, Mitsuba's limit is {WAVEFRONT_LIMIT:,}")
-    if args.rules is not None and not Path(args.rules).is_file():
-        c.problems.append(f"--rules {args.rules}: no such file")
+    if args.rules is not None and str(args.rules) not in RULE_SETS \
+            and not Path(args.rules).is_file():
+        c.problems.append(f"--rules {args.rules}: neither {' nor '.join(RULE_SETS)} nor a file")
+    for flag, value in (("--time", getattr(args, "time_budget", None)),
+                        ("--target-error", getattr(args, "target_error", None))):
+        if value is not None and not (math.isfinite(value) and 0 < value < 1e7):
+            c.problems.append(f"{flag} {value}: expected a positive number")
     if getattr(args, "reference", None) is not None and not Path(args.reference).is_file():
         c.problems.append(f"--reference {args.reference}: no such file")
     if args.xmpp:

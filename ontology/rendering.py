@@ -45,8 +45,20 @@ Seed = Annotated[int, Meta(ge=0, le=2**32 - 1)]  # Mitsuba seeds are 32-bit
 Seconds = Annotated[float, Meta(gt=0, le=1e7)]
 Unit = Annotated[float, Meta(ge=0, le=1)]        # normalised complexity, neighbour difference
 Variant = Annotated[str, Meta(pattern=r"^(scalar|llvm|cuda)_[a-z_]+$")]
+Ratio = Annotated[float, Meta(ge=0, le=1e12)]     # a non-negative figure (variance, error)
+Kernels = Annotated[int, Meta(ge=0, le=1 << 20)]
 Text = Annotated[str, Meta(max_length=4096)]
 MAX_TASKS = 256  # a work of 256 tasks announces in about 46 KB, under the 64 KiB ACL limit
+
+
+class RuleSet(StrEnum):
+    """Who decides the render settings. `samples`: the Master allocates samples per task from
+    the pilot (error-minimal for the budget), depth and roulette stay the scene's (unbiased);
+    `paper`: each agent's fuzzy rules lower samples and depth and choose bands (the paper's,
+    biased)."""
+
+    SAMPLES = "samples"
+    PAPER = "paper"
 
 
 class Level(StrEnum):
@@ -114,6 +126,7 @@ class TileSpec(_Value, tag="tile-spec", kw_only=True):
     max_depth: Depth
     seed: Seed
     variant: Variant
+    rr_depth: Annotated[int, Meta(ge=0, le=1024)] = 0   # where Russian roulette starts (0: the scene's)
 
     def __post_init__(self) -> None:
         _check_fits(self.rect, self.image_width, self.image_height, "rectangle")
@@ -164,6 +177,9 @@ class WorkRequest(_Value, tag="work-request", kw_only=True):
     max_depth: Depth | None = None
     reference: BlobRef | None = None     # an image to report the error against
     variant: Variant | None = None       # None: each agent's default
+    rules: RuleSet = RuleSet.SAMPLES
+    time_budget: Seconds | None = None   # wall seconds from the request to the image
+    target_error: Annotated[float, Meta(gt=0, le=1e3)] | None = None  # estimated relMSE to reach
 
 
 class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
@@ -179,6 +195,7 @@ class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
     tasks: Annotated[tuple[TaskOutline, ...], Meta(max_length=MAX_TASKS)]
     profile: Annotated[tuple[Id, ...], Meta(max_length=MAX_TASKS)] = ()  # tasks this agent profiles
     variant: Variant | None = None
+    pilot_spp: Samples | None = None     # samples per pixel of each profiled task's pilot pass
 
     def __post_init__(self) -> None:
         for task in self.tasks:
@@ -187,7 +204,8 @@ class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
 
 class TaskCost(_Value, tag="task-cost", kw_only=True):
     """A profiled task: its cost in reference seconds (what a V_cp = 1 agent would take at the
-    baseline settings), measured from about 5% of the final samples."""
+    baseline settings), measured from its pilot pass (1-2% of the baseline samples, through the
+    same kernel as the final render; those samples are kept in the image)."""
 
     task_id: Id
     cost: Seconds
@@ -196,11 +214,22 @@ class TaskCost(_Value, tag="task-cost", kw_only=True):
 
 
 class ProfileReport(_Value, tag="profile-report", kw_only=True):
-    """A render agent's answer to a work-announcement: the scene is loaded, these are its costs."""
+    """A render agent's answer to a work-announcement: the scene is loaded, these are its costs.
+
+    `pilot`: the sample sums (float32 `.npy`, (h, w, 5): R, G, B, weight, luminance^2) of its
+    pilot passes over `pilot_region`, `pilot_spp` samples per pixel of each profiled task; the
+    Master adds them into the image and reads each task's variance from them.
+    `filter_factor`: the film filter's variance factor (1 for a box; see render/sample_sums).
+    `kernels`: kernels this agent compiled for the work so far."""
 
     work_id: Id
     costs: Annotated[tuple[TaskCost, ...], Meta(max_length=MAX_TASKS)] = ()
     vcp: Annotated[float, Meta(gt=0, le=1e6)] = 1.0
+    pilot: BlobRef | None = None
+    pilot_region: Rectangle | None = None
+    pilot_spp: Samples | None = None
+    filter_factor: Annotated[float, Meta(gt=0, le=1)] = 1.0
+    kernels: Kernels = 0
 
 
 class AnalyseScene(_Value, tag="analyse-scene", kw_only=True):
@@ -274,6 +303,9 @@ class RenderTask(_Value, tag="render-task", kw_only=True):
     optimisation: Level
     seed: Seed
     variant: Variant | None = None
+    spp: Samples | None = None           # the samples the Master's allocation asks for (rules
+                                         # `samples`): at the baseline's depth, no band; None:
+                                         # the agent's fuzzy rules choose (rules `paper`)
 
     def __post_init__(self) -> None:
         _check_fits(self.rect, self.image_width, self.image_height, f"task {self.task_id}")
@@ -285,12 +317,16 @@ class BidRejected(_Value, tag="bid-rejected", kw_only=True):
 
 
 class TileResult(_Value, tag="tile-result", kw_only=True):
-    """A rendered tile (inform): float32 linear RGB of `spec.tile`, stored as a blob."""
+    """A rendered task (inform): its exact sample sums over `region`, stored as a blob (float32
+    `.npy`, (region.height, region.width, 5): filter-weighted R, G, B, the weight, luminance^2).
+    `region` is `spec.tile` grown by the film filter's reach (None: `spec.tile` itself): the
+    Master adds the sums."""
 
     work_id: Id
     task_id: Id
     spec: TileSpec
     tile: BlobRef
+    region: Rectangle | None = None
     t_real: Seconds
     t_est: Seconds | None = None
     rl: Level | None = None              # the labels the agent's rules chose
@@ -298,6 +334,11 @@ class TileResult(_Value, tag="tile-result", kw_only=True):
     ibs: Level | None = None
     nonfinite_pixels: Annotated[int, Meta(ge=0)] = 0
     left_out: Annotated[tuple[Text, ...], Meta(max_length=8)] = ()  # e.g. "band 3 -> 0: ..."
+    kernels: Kernels = 0                 # kernels compiled for this task (0: all reused)
+
+    @property
+    def sums_region(self) -> Rectangle:
+        return self.region or self.spec.tile
 
 
 class FailureKind(StrEnum):

@@ -7,6 +7,7 @@ render changes the film's crop through `mi.traverse`: it is safe to call from wo
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -123,6 +124,13 @@ class LoadedScene:
         top, left = rect.y - crop.y, rect.x - crop.x
         return np.ascontiguousarray(pixels[top:top + rect.h, left:left + rect.w])
 
+    def render_sums(self, rects, *, spp: int, seed: int, max_depth: int, rr_depth: int):
+        """Exact sample sums of `rects` through the one kernel of (max_depth, rr_depth)
+        (render/pixel_kernel.py): a `SampleSums`."""
+        from magarro.render.pixel_kernel import render_sums
+
+        return render_sums(self, rects, spp=spp, seed=seed, max_depth=max_depth, rr_depth=rr_depth)
+
     def surface_masks(self, width: int, height: int) -> SurfaceMasks:
         """One camera ray through each pixel centre of a `width` x `height` grid over the image."""
         import drjit as dr
@@ -173,6 +181,22 @@ class LoadedScene:
         self._params["film.crop_offset"] = [crop.x, crop.y]
         self._params["film.crop_size"] = [crop.w, crop.h]
         self._params.update()
+
+    @property
+    def mi_scene(self):
+        """The Mitsuba scene (render through `whole_film()` so no crop is left set)."""
+        return self._scene
+
+    @property
+    def filter_radius(self) -> float:
+        return float(self._sensor.film().rfilter().radius())
+
+    @contextlib.contextmanager
+    def whole_film(self):
+        """The scene's lock held, the film's crop the whole image (for the pixel kernel)."""
+        with self._lock:
+            self._set_crop(Rect(0, 0, self.width, self.height))
+            yield self
 
     def integrator(self, max_depth: int, rr_depth: int):
         """The integrator to draw samples with: the scene's own object when (max_depth, rr_depth)

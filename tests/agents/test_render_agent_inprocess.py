@@ -33,7 +33,7 @@ from magarro.platform.agent import FipaAgent
 from magarro.platform.ams import AmsAgent
 from magarro.platform.df import DfAgent
 from magarro.platform.membership import search_df
-from magarro.render.tile import pixels_from_npy
+from magarro.render.sample_sums import resolve, sums_from_npy
 from magarro.rules.expert import Expert
 from magarro.scenes import Baseline
 
@@ -167,9 +167,19 @@ async def test_render_agent__announce_auction_render__tile_in_repository(platfor
     tile = result.results[platform["render"].address].content
     assert isinstance(tile, TileResult) and tile.task_id == "t1" and tile.nonfinite_pixels == 0
     assert tile.rl is not None and tile.t_real > 0 and tile.t_est is not None
-    pixels = pixels_from_npy(await platform["blobs"].fetch(tile.tile),
-                             shape=(tile.spec.tile.height, tile.spec.tile.width, 3))
-    assert np.isfinite(pixels).all() and pixels.mean() > 0
+    region = tile.sums_region
+    sums = sums_from_npy(await platform["blobs"].fetch(tile.tile),
+                         shape=(region.height, region.width))
+    pixels = resolve(sums)
+    assert np.isfinite(sums).all() and pixels.mean() > 0
+    # the sums cover the task (and its filter's reach): every pixel of the task has weight
+    inner = sums[tile.spec.rect.y - region.y:, tile.spec.rect.x - region.x:][
+        :tile.spec.rect.height, :tile.spec.rect.width, 3]
+    assert (inner > 0).all()
+    # the pilot's sums are in the Repository, and cover the profiled tasks
+    pilot = sums_from_npy(await platform["blobs"].fetch(report.pilot),
+                          shape=(report.pilot_region.height, report.pilot_region.width))
+    assert report.pilot_spp == 1 and (pilot[..., 3] > 0).mean() > 0.9
     assert tile.spec.scene_sha256 == platform["scene"].sha256 and tile.spec.seed == 11
     row = (await platform["master"].query(platform["bb"], BbQuery(id_work="w-flow",
                                                                   id_task="t1"),
@@ -231,8 +241,12 @@ class _NanScene:
     class baseline:  # noqa: N801 (shaped like magarro.scenes.Baseline)
         rr_depth = 5
 
-    def render(self, rect, *, spp, max_depth, seed, rr_depth=None):
-        return np.full((rect.h, rect.w, 3), np.nan, dtype=np.float32)
+    def render_sums(self, rects, *, spp, max_depth, seed, rr_depth):
+        from magarro.render.sample_sums import CHANNELS, SampleSums
+
+        r = rects[0]
+        return SampleSums(region=r, data=np.full((r.h, r.w, CHANNELS), np.nan, dtype=np.float32),
+                          width=W, height=H, spp=spp)
 
 
 async def test_render_agent__nan_tile__failure_nonfinite_not_shipped(platform):

@@ -1,0 +1,71 @@
+"""The pilot pass: profiling that is part of the image.
+
+Each profiled task gets a few samples per pixel (1-2% of the baseline) through the same kernel
+as its final render (render/pixel_kernel.py). Its time gives the task's cost per sample, its sums
+(with the squared luminance) give each pixel's variance, and the sums themselves are added into
+the final image by the Master: nothing is rendered twice, nothing is thrown away. The kernel is
+compiled on one pixel first (untimed, reused by every later pass), so the times are rendering.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from magarro.render.rect import Rect
+from magarro.render.sample_sums import CHANNELS, array_to_npy
+
+
+def pilot_seed(work_id: str, task_id: str) -> int:
+    """The pilot's seed of a task: stable, and unlike every final render's seed (those hash
+    `work/task/attempt`), so the pilot's samples are independent of the final ones."""
+    digest = hashlib.sha256(f"pilot/{work_id}/{task_id}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+@dataclass(frozen=True, eq=False)
+class Pilot:
+    seconds: tuple[float, ...]          # per task, in the order given
+    region: Rect | None                 # what `data` covers (None: no task)
+    data: np.ndarray | None             # sums (region.h, region.w, 5)
+    spp: int
+    filter_factor: float
+    kernels: int                        # kernels compiled (history on), 0 when all were reused
+
+    def to_npy(self) -> bytes:
+        return array_to_npy(self.data)
+
+
+def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rect]], *, spp: int,
+               max_depth: int, rr_depth: int) -> Pilot:
+    from magarro.render.pixel_kernel import (
+        count_kernels, filter_factor, kernel_history_on, render_sums,
+    )
+
+    kernel_history_on()
+    count_kernels()
+    factor = filter_factor(scene.sensor.film().rfilter())
+    if not tasks:
+        return Pilot(seconds=(), region=None, data=None, spp=spp, filter_factor=factor,
+                     kernels=0)
+    first = tasks[0][1]
+    render_sums(scene, [Rect(first.x, first.y, 1, 1)], spp=1, seed=0, max_depth=max_depth,
+                rr_depth=rr_depth)
+    total = np.zeros((scene.height, scene.width, CHANNELS), dtype=np.float64)
+    seconds, regions = [], []
+    for task_id, rect in tasks:
+        sums = render_sums(scene, [rect], spp=spp, seed=pilot_seed(work_id, task_id),
+                           max_depth=max_depth, rr_depth=rr_depth)
+        total[sums.region.slices] += sums.data
+        seconds.append(sums.seconds)
+        regions.append(sums.region)
+    x0, y0 = min(r.x for r in regions), min(r.y for r in regions)
+    x1, y1 = max(r.x1 for r in regions), max(r.y1 for r in regions)
+    region = Rect(x0, y0, x1 - x0, y1 - y0)
+    kernels = count_kernels()
+    return Pilot(seconds=tuple(seconds), region=region,
+                 data=total[region.slices].astype(np.float32), spp=spp, filter_factor=factor,
+                 kernels=kernels.compiled if kernels else 0)

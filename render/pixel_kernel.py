@@ -1,0 +1,215 @@
+"""One compiled kernel per (scene, max_depth, rr_depth) that renders any set of pixels.
+
+Mitsuba's `mi.render` compiles the film crop's size and offset into its kernel, so every new
+tile compiled a new kernel (about 0.9 s cold; a cold 16-task work compiled 32). Here each lane
+carries its pixel as data: lane i renders pixel `table[i // spp]` of a table gathered from the
+task's rectangles, the seed, sample count and image width are opaque (never literals), and
+every sample is splatted with the film's own reconstruction filter into one full-size
+`mi.ImageBlock` whose size and offset are those of the whole image, the same for every task.
+So the traced program, hence the kernel, depends only on the scene and the integrator: the
+first pass of a scene compiles, every later task and pass reuses it (drjit's kernel cache).
+
+Radiance comes from the scene's own integrator (`LoadedScene.integrator(max_depth, rr_depth)`,
+its `sample()`), the position, aperture and time samples from the scene's own sampler, seeded
+per pass. What is kept is exact sums (render/sample_sums.py), so the Master only adds.
+
+Integrators that splat to the film themselves (the particle tracer, adjoint integrators) have no
+per-pixel `sample()`: `splits_by_samples(integrator)` tells the caller to split such a scene by
+samples over the whole image with `mi.render` (render/sample_split.py) instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from magarro.render.rect import Rect
+from magarro.render.sample_sums import CHANNELS, Q, SampleSums
+
+MAX_LANES = 1 << 24    # lanes per pass: bounded memory, any pass count reuses the kernel
+
+
+def splits_by_samples(integrator) -> bool:
+    """True for an integrator that splats to the film in its own render (no per-pixel sample)."""
+    import mitsuba as mi
+
+    return isinstance(integrator, mi.AdjointIntegrator) or "ptracer" in type(integrator).__name__.lower()
+
+
+def pass_seed(seed: int, index: int) -> int:
+    """A 32-bit seed per pass of one task (passes must not reuse the random numbers)."""
+    digest = hashlib.sha256(f"{int(seed)}/{int(index)}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+def pixel_table(rects: Sequence[Rect], width: int) -> np.ndarray:
+    """Linear pixel indices (y * width + x) of every pixel of `rects`, row by row."""
+    parts = []
+    for r in rects:
+        ys, xs = np.mgrid[r.y:r.y1, r.x:r.x1]
+        parts.append((ys * width + xs).ravel())
+    return np.concatenate(parts).astype(np.uint32) if parts else np.zeros(0, dtype=np.uint32)
+
+
+def filter_factor(rfilter) -> float:
+    """Var of a filter-weighted mean of n uniformly placed samples, over Var / n: for a separable
+    filter f, (integral f^2 / (integral f)^2)^2 (1 for a box, 0.32 for Mitsuba's gaussian)."""
+    import mitsuba as mi
+
+    radius = float(rfilter.radius())
+    x = np.linspace(-radius, radius, 4001)
+    values = np.array([rfilter.eval(float(v)) for v in x]) if mi.variant().startswith("scalar") \
+        else np.array(rfilter.eval(mi.Float(x)), dtype=np.float64)
+    step = x[1] - x[0]
+    area = values.sum() * step
+    if area <= 0:
+        return 1.0
+    one_d = (values ** 2).sum() * step / area ** 2
+    return float(min(1.0, max(1e-6, one_d * one_d)))
+
+
+def reach(filter_radius: float) -> int:
+    """Pixels beyond a rectangle's edge that its samples' filter splats can touch."""
+    return max(0, int(np.ceil(filter_radius + 0.5)))
+
+
+@dataclass(frozen=True)
+class KernelCount:
+    """Kernels compiled (not served from drjit's in-memory cache) during a render, when drjit's
+    kernel history is on; None when it is off (counting costs nothing, but stays opt-in)."""
+
+    compiled: int
+    launched: int
+
+
+def kernel_history_on() -> None:
+    import drjit as dr
+
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+
+
+def count_kernels() -> KernelCount | None:
+    """Kernels since the last call (and clears the history)."""
+    import drjit as dr
+
+    if not dr.flag(dr.JitFlag.KernelHistory):
+        return None
+    history = dr.kernel_history()
+    kernels = [k for k in history if k.get("type") == dr.KernelType.JIT]
+    compiled = sum(1 for k in kernels if not k.get("cache_hit", False))
+    return KernelCount(compiled=compiled, launched=len(kernels))
+
+
+def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth: int,
+                rr_depth: int, lanes: int = MAX_LANES) -> SampleSums:
+    """Sums of `spp` samples per pixel of `rects` through the scene's own integrator, over the
+    rectangles' bounding box grown by the filter's reach. `scene` is a `LoadedScene`."""
+    if spp < 1:
+        raise ValueError(f"spp must be >= 1, got {spp}")
+    if not rects:
+        raise ValueError("no rectangle to render")
+    width, height = scene.width, scene.height
+    for r in rects:
+        if not r.inside(width, height):
+            raise ValueError(f"rectangle {r} lies outside the {width}x{height} image")
+    if scene.variant.startswith("scalar"):
+        return _render_sums_scalar(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
+                                   rr_depth=rr_depth)
+    table = pixel_table(rects, width)
+    started = time.perf_counter()
+    integrator = scene.integrator(max_depth, rr_depth)
+    if splits_by_samples(integrator):
+        raise ValueError(f"{scene.name}: its integrator splats to the film; split it by samples")
+    per_pass = max(1, min(spp, lanes // max(1, len(table))))
+    total = np.zeros((height, width, CHANNELS), dtype=np.float64)
+    dropped, done, index = 0, 0, 0
+    with scene.whole_film():
+        while done < spp:
+            n = min(per_pass, spp - done)
+            rows = max(1, lanes // n)
+            for start in range(0, len(table), rows):
+                block, bad = _pass(scene, integrator, table[start:start + rows], n,
+                                   pass_seed(seed, index), spp)
+                total += block
+                dropped += bad
+                index += 1
+            done += n
+    x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
+    x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
+    m = reach(scene.filter_radius)
+    region = Rect(x0, y0, x1 - x0, y1 - y0).grown(m, width, height)
+    data = total[region.slices].astype(np.float32)
+    return SampleSums(region=region, data=data, width=width, height=height, spp=spp,
+                      seconds=time.perf_counter() - started, dropped=dropped)
+
+
+def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth) -> SampleSums:
+    """The scalar variant has no vectorised kernel: each rectangle is a film crop through
+    `mi.render` (pixels trimmed to the rectangle), written as sums with weight = spp. No variance
+    is known (Q holds the square of the mean: variance 0)."""
+    from magarro.render.sample_sums import luminance
+
+    started = time.perf_counter()
+    x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
+    x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
+    region = Rect(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), scene.width, scene.height)
+    data = np.zeros((region.h, region.w, CHANNELS), dtype=np.float32)
+    for i, r in enumerate(rects):
+        pixels = scene.render(r, spp=spp, max_depth=max_depth, seed=pass_seed(seed, i), rr_depth=rr_depth)
+        pixels = np.where(np.isfinite(pixels), pixels, 0.0)
+        at = (slice(r.y - region.y, r.y1 - region.y), slice(r.x - region.x, r.x1 - region.x))
+        data[at + (slice(0, 3),)] += pixels * spp
+        data[at + (3,)] += spp
+        data[at + (Q,)] += luminance(pixels) ** 2 * spp
+    return SampleSums(region=region, data=data, width=scene.width, height=scene.height, spp=spp,
+                      seconds=time.perf_counter() - started)
+
+
+def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: int):
+    """One kernel launch: `spp` samples of each pixel in `table`; (full-size sums, dropped)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    mi_scene, sensor = scene.mi_scene, scene.sensor
+    film = sensor.film()
+    width, height = scene.width, scene.height
+    sampler = sensor.sampler().fork()
+    sampler.set_sample_count(spp)
+    count = int(sampler.sample_count())   # a stratified sampler may round it
+    lanes = len(table) * count
+    sampler.seed(dr.opaque(mi.UInt32, seed), lanes)
+    pixels = mi.UInt32(table)
+    lane = dr.arange(mi.UInt32, lanes)
+    pixel = dr.gather(mi.UInt32, pixels, lane // dr.opaque(mi.UInt32, count))
+    row = pixel // dr.opaque(mi.UInt32, width)
+    column = pixel - row * dr.opaque(mi.UInt32, width)
+    position = mi.Vector2f(mi.Float(column), mi.Float(row)) + sampler.next_2d()
+    aperture = sampler.next_2d() if sensor.needs_aperture_sample() else mi.Point2f(0.5)
+    shutter = sensor.shutter_open()
+    if sensor.shutter_open_time() > 0:
+        shutter = shutter + sampler.next_1d() * sensor.shutter_open_time()
+    wavelength = sampler.next_1d() if mi.is_spectral else mi.Float(0.5)
+    uv = mi.Point2f(position.x / dr.opaque(mi.Float, width), position.y / dr.opaque(mi.Float, height))
+    ray, weight = sensor.sample_ray_differential(shutter, wavelength, uv, aperture)
+    # As mi.render does: differentials shrink with the samples of the whole task (texture filter).
+    ray.scale_differential(dr.rsqrt(dr.opaque(mi.Float, max(1, total_spp))))
+    radiance, _valid, _aovs = integrator.sample(mi_scene, sampler, ray, None, True)
+    rgb = mi.Color3f(weight * radiance) if mi.is_rgb else mi.srgb_to_xyz(weight * radiance)
+    if mi.is_spectral:
+        rgb = mi.xyz_to_srgb(mi.spectrum_to_srgb(weight * radiance, ray.wavelengths))
+    good = dr.isfinite(rgb.x) & dr.isfinite(rgb.y) & dr.isfinite(rgb.z)
+    rgb = dr.select(good, rgb, 0.0)
+    y = mi.luminance(rgb)
+    block = mi.ImageBlock(size=mi.ScalarVector2u(width, height), offset=mi.ScalarPoint2i(0, 0),
+                          channel_count=CHANNELS, rfilter=film.rfilter(), border=False)
+    block.put(position, [rgb.x, rgb.y, rgb.z, mi.Float(1.0), y * y])
+    tensor = block.tensor()
+    bad = dr.count(~good)
+    dr.eval(tensor, bad)
+    data = np.array(tensor, dtype=np.float64).reshape(height, width, CHANNELS)
+    assert Q == CHANNELS - 1
+    return data, int(bad[0]) if hasattr(bad, "__len__") else int(bad)
