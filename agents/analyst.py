@@ -97,5 +97,7 @@ class AnalystAgent(FipaAgent):
         from magarro.render.importance import importance_map
         from magarro.render.partition import partition
 
-        imap = importance_map(scene)
+        # Not calibrated by timed renders (each compiled a kernel for the whole film, about a
+        # second cold): the agents' pilots measure the costs; the partition needs the ranks.
+        imap = importance_map(scene, calibrate=False)
         return imap, partition(imap, level=job.level, tasks=job.tasks, min_size=job.min_size)

@@ -119,7 +119,6 @@ class _Run:
     started: float = 0.0                              # perf_counter at the work-request
     pilot: object = None                              # SumsAccumulator of the pilots' sums
     pilot_spp: int = 0
-    filter_factor: float = 1.0
     profiles: dict = field(default_factory=dict)      # task id -> TaskCost
     allocation: object = None                         # rules.sample_allocation.Allocation
     kernels: dict[str, int] = field(default_factory=dict)   # agent -> kernels compiled
@@ -197,8 +196,7 @@ class MasterAgent(FipaAgent):
         try:
             image_exr, image_png, composed = await compose_work(
                 self.blobs, self.services.repository_url, analysis, progress, run.pixels,
-                pilot=run.pilot if run.by_samples else None, pilot_spp=run.pilot_spp,
-                filter_factor=run.filter_factor)
+                pilot=run.pilot if run.by_samples else None)
         except (BlobError, ValueError) as error:
             raise WorkError(f"composition failed: {error}") from None
         phases["composition"] = time.perf_counter() - t0
@@ -377,7 +375,6 @@ class MasterAgent(FipaAgent):
             run.pilot = SumsAccumulator(a.image_width, a.image_height)
         r = report.pilot_region
         run.pilot.add(Rect(r.x, r.y, r.width, r.height), sums)
-        run.filter_factor = report.filter_factor
 
     def _allocate(self, run: _Run) -> None:
         """Rules samples: the samples per task for the budget (rules/sample_allocation)."""
@@ -390,7 +387,7 @@ class MasterAgent(FipaAgent):
             return
         figures = task_figures(pending, run.profiles,
                                run.pilot.data if run.pilot is not None else None,
-                               pilot_spp=run.pilot_spp, filter_factor=run.filter_factor)
+                               pilot_spp=run.pilot_spp)
         baseline = work.spp or a.baseline_spp
         budget = None
         if work.time_budget is not None:
@@ -408,7 +405,8 @@ class MasterAgent(FipaAgent):
     def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
         a = run.analysis
         baseline = run.work.spp or a.baseline_spp
-        run.pilot_spp = run.pilot_spp or profile_spp(baseline)
+        # At least 2: the pilot's error is read from its two halves (render/sample_sums).
+        run.pilot_spp = run.pilot_spp or min(baseline, max(2, profile_spp(baseline)))
         return WorkAnnouncement(
             work_id=run.work.work_id, scene=run.work.scene, image_width=a.image_width,
             image_height=a.image_height, baseline_spp=run.work.spp or a.baseline_spp,

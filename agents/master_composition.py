@@ -95,9 +95,9 @@ def _band_tile(tile: TileResult, sums: np.ndarray):
 
 
 def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height: int, *,
-                 pilot=None, samples=None, filter_factor: float = 1.0) -> Composed:
-    """Pure: the image of the tasks' sums (plus `pilot`, a SumsAccumulator, when given).
-    `samples` (h, w): samples per pixel, for the estimated error; None: not estimated."""
+                 pilot=None) -> Composed:
+    """Pure: the image of the tasks' sums (plus `pilot`, a SumsAccumulator, when given), and its
+    error estimated from its own two halves (rules samples; none across bands)."""
     from magarro.render.interpolation_band import compose
     from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
 
@@ -112,11 +112,9 @@ def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height:
         total.data += pilot.data
     for tile, sums in tiles:
         total.add(_rect(tile.sums_region), sums)
-    error = None
-    if samples is not None:
-        error = estimated_relmse(total.data, samples, filter_factor=filter_factor)
+    error = estimated_relmse(total.data)
     return Composed(image=total.image(), mode="sums", uncovered_pixels=int(total.uncovered.sum()),
-                    estimated_error=error)
+                    estimated_error=error if np.isfinite(error) else None)
 
 
 def _write(composed: Composed):
@@ -137,15 +135,12 @@ def rebased(ref: BlobRef, repository_url: str) -> BlobRef:
 
 
 async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysis, progress,
-                       sums: dict, *, pilot=None, pilot_spp: int = 0,
-                       filter_factor: float = 1.0) -> tuple[BlobRef, BlobRef, Composed]:
+                       sums: dict, *, pilot=None) -> tuple[BlobRef, BlobRef, Composed]:
     """Add (or blend) every done task's sums; upload EXR and PNG. Sums reused from an earlier
     run are fetched (and checked) here."""
     import msgspec
 
     tiles = []
-    samples = np.full((analysis.image_height, analysis.image_width),
-                      float(pilot_spp if pilot is not None else 0))
     for task_id, finished in sorted(progress.done.items()):
         tile = finished.result
         data = sums.get(task_id)
@@ -155,10 +150,8 @@ async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysi
             if problem:
                 raise ValueError(f"reused {problem}")
         tiles.append((tile, data))
-        samples[_rect(tile.spec.rect).slices] += tile.spec.spp
     composed = await asyncio.to_thread(
-        compose_sums, tiles, analysis.image_width, analysis.image_height, pilot=pilot,
-        samples=samples, filter_factor=filter_factor)
+        compose_sums, tiles, analysis.image_width, analysis.image_height, pilot=pilot)
     exr, png = await asyncio.to_thread(_write, composed)
     exr_ref = await blobs.upload(repository_url, exr)
     png_ref = await blobs.upload(repository_url, png)

@@ -102,8 +102,9 @@ def _render_path(run, composition, tiles) -> dict:
         "band_seconds": round(getattr(composition, "band_seconds", 0.0), 4),
         "estimated_relmse": getattr(composition, "estimated_error", None),
         "time_budget": run.work.time_budget, "target_error": run.work.target_error,
-        "pilot": {"spp": run.pilot_spp, "added": pilot,
-                  "tasks": len(run.profiles)} if run.pilot_spp else None,
+        "pilot": {"spp": run.pilot_spp, "added": pilot, "tasks": len(run.profiles),
+                  "seconds": sum(c.profile_seconds for c in run.profiles.values())}
+        if run.pilot_spp else None,
         "allocation": None if allocation is None else {
             "estimated_relmse": allocation.estimated_error,
             "uniform_relmse": allocation.uniform_error, "seconds": allocation.seconds},

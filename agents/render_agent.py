@@ -251,7 +251,7 @@ class RenderAgent(FipaAgent):
         return inform(ProfileReport(
             work_id=announcement.work_id, costs=tuple(costs), vcp=self.vcp, pilot=pilot_ref,
             pilot_region=region if pilot_ref else None, pilot_spp=spp if pilot_ref else None,
-            filter_factor=pilot.filter_factor, kernels=pilot.kernels))
+            kernels=pilot.kernels))
 
     @staticmethod
     def _pilot(scene, work_id: str, outlines, spp: int, max_depth: int, rr_depth: int):

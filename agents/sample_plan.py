@@ -1,13 +1,14 @@
 """The Master's sample plan (rules `samples`): from the pilots to samples per task. Pure.
 
-    figures = task_figures(tasks, costs, pilot_data, pilot_spp=4, filter_factor=0.32)
+    figures = task_figures(tasks, costs, pilot_data, pilot_spp=4)
     budget  = render_budget(time_budget=60, elapsed=3.1, agents=2)      # agent-seconds left
     plan    = allocate(figures, baseline_spp=256, budget_seconds=budget) (rules/sample_allocation)
 
 Each task's cost of one sample of one pixel is its pilot's seconds over its pilot's samples and
-pixels, on the agent that ran it; its variance the mean over its pixels of the pilot's relative
-variance per sample (render/sample_sums.pixel_variance) times the film filter's factor. A task no
-pilot measured (its agent failed) takes the median of the others: a plan for every task, always.
+pixels, on the agent that ran it; its variance of one sample is the pilot's expected relMSE over
+its pixels (from the pilot's two halves, render/sample_sums.pixel_error) times the pilot's
+samples (the error of n samples is v / n). A task no pilot measured (its agent failed) takes the
+median of the others: a plan for every task, always.
 """
 
 from __future__ import annotations
@@ -29,11 +30,10 @@ AGENT_EFFICIENCY = 0.95
 
 
 def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
-                 pilot_data: np.ndarray | None, *, pilot_spp: int,
-                 filter_factor: float) -> list[TaskFigures]:
-    from magarro.render.sample_sums import pixel_variance
+                 pilot_data: np.ndarray | None, *, pilot_spp: int) -> list[TaskFigures]:
+    from magarro.render.sample_sums import W1, pixel_error
 
-    rel = pixel_variance(pilot_data) if pilot_data is not None else None
+    rel = pixel_error(pilot_data) if pilot_data is not None else None
     cost, variance = {}, {}
     for t in tasks:
         c = costs.get(t.task_id)
@@ -41,12 +41,13 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
             cost[t.task_id] = c.profile_seconds / (c.profile_spp * t.rect.size)
         if rel is not None:
             r = t.rect
-            if (pilot_data[r.y:r.y + r.height, r.x:r.x + r.width, 3] > 0).all():
-                variance[t.task_id] = float(rel[r.y:r.y + r.height, r.x:r.x + r.width].mean())
+            if (pilot_data[r.y:r.y + r.height, r.x:r.x + r.width, W1] > 0).all():
+                error = float(rel[r.y:r.y + r.height, r.x:r.x + r.width].mean())
+                variance[t.task_id] = error * pilot_spp
     fallback_cost = statistics.median(cost.values()) if cost else 1e-7
     fallback_var = statistics.median(variance.values()) if variance else 0.0
     return [TaskFigures(task_id=t.task_id, pixels=t.rect.size,
-                        variance=filter_factor * variance.get(t.task_id, fallback_var),
+                        variance=variance.get(t.task_id, fallback_var),
                         cost=cost.get(t.task_id, fallback_cost),
                         done_spp=pilot_spp if t.task_id in variance else 0)
             for t in tasks]

@@ -216,10 +216,10 @@ class TaskCost(_Value, tag="task-cost", kw_only=True):
 class ProfileReport(_Value, tag="profile-report", kw_only=True):
     """A render agent's answer to a work-announcement: the scene is loaded, these are its costs.
 
-    `pilot`: the sample sums (float32 `.npy`, (h, w, 5): R, G, B, weight, luminance^2) of its
-    pilot passes over `pilot_region`, `pilot_spp` samples per pixel of each profiled task; the
-    Master adds them into the image and reads each task's variance from them.
-    `filter_factor`: the film filter's variance factor (1 for a box; see render/sample_sums).
+    `pilot`: the sample sums (float32 `.npy`, (h, w, 8): R, G, B, weight of all samples, then
+    of the odd samples) of its pilot passes over `pilot_region`, `pilot_spp` samples per pixel of
+    each profiled task; the Master adds them into the image and reads each task's variance from
+    the difference of the two halves.
     `kernels`: kernels this agent compiled for the work so far."""
 
     work_id: Id
@@ -228,7 +228,6 @@ class ProfileReport(_Value, tag="profile-report", kw_only=True):
     pilot: BlobRef | None = None
     pilot_region: Rectangle | None = None
     pilot_spp: Samples | None = None
-    filter_factor: Annotated[float, Meta(gt=0, le=1)] = 1.0
     kernels: Kernels = 0
 
 
@@ -318,7 +317,8 @@ class BidRejected(_Value, tag="bid-rejected", kw_only=True):
 
 class TileResult(_Value, tag="tile-result", kw_only=True):
     """A rendered task (inform): its exact sample sums over `region`, stored as a blob (float32
-    `.npy`, (region.height, region.width, 5): filter-weighted R, G, B, the weight, luminance^2).
+    `.npy`, (region.height, region.width, 8): filter-weighted R, G, B and weight of all samples,
+    then of the odd samples alone).
     `region` is `spec.tile` grown by the film filter's reach (None: `spec.tile` itself): the
     Master adds the sums."""
 

@@ -71,7 +71,8 @@ class ImportanceMap:
 
 def importance_map(scene: LoadedScene, *, method: str = "auto", spp: int | None = None,
                    max_depth: int | None = None, seed: int = 0, block: int | None = None,
-                   max_lanes: int = MAX_LANES, mask_pixels: int = 4096) -> ImportanceMap:
+                   max_lanes: int = MAX_LANES, mask_pixels: int = 4096,
+                   calibrate: bool = True) -> ImportanceMap:
     """The cost prediction of `scene`: `method` "paths" (deterministic path statistics, the
     default in vectorised variants) or "timed" (timed block renders, the scalar variant's).
 
@@ -83,14 +84,20 @@ def importance_map(scene: LoadedScene, *, method: str = "auto", spp: int | None 
         method = "timed" if scene.variant.startswith("scalar") else "paths"
     if method == "paths":
         return _paths_map(scene, spp=spp or 4, max_depth=max_depth, seed=seed, max_lanes=max_lanes,
-                          mask_pixels=mask_pixels)
+                          mask_pixels=mask_pixels, calibrate=calibrate)
     if method != "timed":
         raise ValueError(f"importance map method must be 'auto', 'paths' or 'timed', got {method!r}")
     return timed_map(scene, block=block, spp=spp, max_depth=max_depth, seed=seed, mask_pixels=mask_pixels)
 
 
+# Seconds of one unit of path cost (one ray query of one sample) when the map is not calibrated
+# by timed renders: about 1.8 Msamples per CPU-second of a few queries each (DESIGN, llvm).
+# The agents' pilots measure the real costs; the partition needs only the map's ranks.
+NOMINAL_UNIT_SECONDS = 1.0 / 6e6
+
+
 def _paths_map(scene: LoadedScene, *, spp: int, max_depth: int | None, seed: int, max_lanes: int,
-               mask_pixels: int) -> ImportanceMap:
+               mask_pixels: int, calibrate: bool = True) -> ImportanceMap:
     if spp < 1:
         raise ValueError(f"importance map spp must be >= 1, got {spp}")
     depth = max_depth or scene.baseline.max_depth
@@ -101,11 +108,14 @@ def _paths_map(scene: LoadedScene, *, spp: int, max_depth: int | None, seed: int
     units = _upsample(low, scene.width, scene.height)
     # Seconds per unit of path cost: one full-image render at 1 spp, timed (twice: the first may
     # compile its kernel), less the fixed cost of a call, over the summed cost of one sample.
-    call = _call_seconds(scene, 1, depth, seed)
-    whole = Rect(0, 0, scene.width, scene.height)
-    _timed(scene, whole, 1, depth, seed)
-    spent = _timed(scene, whole, 1, depth, seed + 1)
-    per_unit = max(spent - call, 0.02 * spent) * scene.baseline.spp / max(float(units.sum()), 1e-12)
+    if calibrate:
+        call = _call_seconds(scene, 1, depth, seed)
+        whole = Rect(0, 0, scene.width, scene.height)
+        _timed(scene, whole, 1, depth, seed)
+        spent = _timed(scene, whole, 1, depth, seed + 1)
+        per_unit = max(spent - call, 0.02 * spent) * scene.baseline.spp / max(float(units.sum()), 1e-12)
+    else:   # the pilot calibrates (agents): no render here, so nothing compiled for it
+        call, per_unit = 0.0, NOMINAL_UNIT_SECONDS * scene.baseline.spp
     background, delta = _masks(scene, mask_pixels)
     return ImportanceMap(cost=units * per_unit, background=background, delta=delta, block=1, spp=spp,
                          baseline_spp=scene.baseline.spp, call_seconds=call,

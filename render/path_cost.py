@@ -53,6 +53,9 @@ class CostWeights:
     dense: float = DENSE_MESH
 
 
+MAP_DEPTH = 12
+
+
 def path_counts(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth: int, rr_depth: int,
                 seed: int = 0) -> PathCounts:
     """Ray-query counts per sample of every pixel of a `width` x `height` grid over the image."""
@@ -74,7 +77,10 @@ def path_counts(mi_scene, sensor, width: int, height: int, *, spp: int, max_dept
     throughput = mi.Spectrum(1.0)
     active = mi.Bool(np.ones(n, dtype=bool))
     context = mi.BSDFContext()
-    depth_limit = max_depth if max_depth > 0 else 64
+    # The loop is unrolled into the traced program, so its cost grew with the depth (2 s at 16,
+    # 70 s at 32): capped. Beyond MAP_DEPTH roulette has ended most paths; what the map ranks is
+    # where paths are long, which the first bounces already tell.
+    depth_limit = min(max_depth if max_depth > 0 else MAP_DEPTH, MAP_DEPTH)
     for depth in range(depth_limit):
         si = mi_scene.ray_intersect(ray, active)
         hit = active & si.is_valid()

@@ -28,11 +28,11 @@ def pilot_seed(work_id: str, task_id: str) -> int:
 
 @dataclass(frozen=True, eq=False)
 class Pilot:
-    seconds: tuple[float, ...]          # per task, in the order given
+    seconds: tuple[float, ...]          # per task, in the order given, fixed cost taken off
+    fixed_seconds: float
     region: Rect | None                 # what `data` covers (None: no task)
     data: np.ndarray | None             # sums (region.h, region.w, 5)
     spp: int
-    filter_factor: float
     kernels: int                        # kernels compiled (history on), 0 when all were reused
 
     def to_npy(self) -> bytes:
@@ -42,30 +42,34 @@ class Pilot:
 def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rect]], *, spp: int,
                max_depth: int, rr_depth: int) -> Pilot:
     from magarro.render.pixel_kernel import (
-        count_kernels, filter_factor, kernel_history_on, render_sums,
+        count_kernels, kernel_history_on, render_sums,
     )
 
     kernel_history_on()
     count_kernels()
-    factor = filter_factor(scene.sensor.film().rfilter())
     if not tasks:
-        return Pilot(seconds=(), region=None, data=None, spp=spp, filter_factor=factor,
-                     kernels=0)
+        return Pilot(seconds=(), fixed_seconds=0.0, region=None, data=None, spp=spp, kernels=0)
     first = tasks[0][1]
-    render_sums(scene, [Rect(first.x, first.y, 1, 1)], spp=1, seed=0, max_depth=max_depth,
-                rr_depth=rr_depth)
+    one = [Rect(first.x, first.y, 1, 1)]
+    render_sums(scene, one, spp=1, seed=0, max_depth=max_depth, rr_depth=rr_depth)  # compiles
+    # Every pass has a fixed cost (launch, the full-size block read back) that does not scale
+    # with the samples: measured on one pixel and taken off each task's time, so that the cost
+    # per sample the Master allocates with is the part that scales (a cost inflated by it made
+    # an allocation spend 3.5x its budget at 160x120).
+    fixed = min(render_sums(scene, one, spp=1, seed=1, max_depth=max_depth,
+                            rr_depth=rr_depth).seconds for _ in range(2))
     total = np.zeros((scene.height, scene.width, CHANNELS), dtype=np.float64)
     seconds, regions = [], []
     for task_id, rect in tasks:
         sums = render_sums(scene, [rect], spp=spp, seed=pilot_seed(work_id, task_id),
                            max_depth=max_depth, rr_depth=rr_depth)
         total[sums.region.slices] += sums.data
-        seconds.append(sums.seconds)
+        seconds.append(max(sums.seconds - fixed, 0.1 * sums.seconds))
         regions.append(sums.region)
     x0, y0 = min(r.x for r in regions), min(r.y for r in regions)
     x1, y1 = max(r.x1 for r in regions), max(r.y1 for r in regions)
     region = Rect(x0, y0, x1 - x0, y1 - y0)
     kernels = count_kernels()
-    return Pilot(seconds=tuple(seconds), region=region,
-                 data=total[region.slices].astype(np.float32), spp=spp, filter_factor=factor,
+    return Pilot(seconds=tuple(seconds), fixed_seconds=fixed, region=region,
+                 data=total[region.slices].astype(np.float32), spp=spp,
                  kernels=kernels.compiled if kernels else 0)

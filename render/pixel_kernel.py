@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from magarro.render.rect import Rect
-from magarro.render.sample_sums import CHANNELS, Q, SampleSums
+from magarro.render.sample_sums import CHANNELS, SampleSums
 
 MAX_LANES = 1 << 24    # lanes per pass: bounded memory, any pass count reuses the kernel
 
@@ -53,23 +53,6 @@ def pixel_table(rects: Sequence[Rect], width: int) -> np.ndarray:
         ys, xs = np.mgrid[r.y:r.y1, r.x:r.x1]
         parts.append((ys * width + xs).ravel())
     return np.concatenate(parts).astype(np.uint32) if parts else np.zeros(0, dtype=np.uint32)
-
-
-def filter_factor(rfilter) -> float:
-    """Var of a filter-weighted mean of n uniformly placed samples, over Var / n: for a separable
-    filter f, (integral f^2 / (integral f)^2)^2 (1 for a box, 0.32 for Mitsuba's gaussian)."""
-    import mitsuba as mi
-
-    radius = float(rfilter.radius())
-    x = np.linspace(-radius, radius, 4001)
-    values = np.array([rfilter.eval(float(v)) for v in x]) if mi.variant().startswith("scalar") \
-        else np.array(rfilter.eval(mi.Float(x)), dtype=np.float64)
-    step = x[1] - x[0]
-    area = values.sum() * step
-    if area <= 0:
-        return 1.0
-    one_d = (values ** 2).sum() * step / area ** 2
-    return float(min(1.0, max(1e-6, one_d * one_d)))
 
 
 def reach(filter_radius: float) -> int:
@@ -133,7 +116,7 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
             rows = max(1, lanes // n)
             for start in range(0, len(table), rows):
                 block, bad = _pass(scene, integrator, table[start:start + rows], n,
-                                   pass_seed(seed, index), spp)
+                                   pass_seed(seed, index), spp, done)
                 total += block
                 dropped += bad
                 index += 1
@@ -149,9 +132,8 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
 
 def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth) -> SampleSums:
     """The scalar variant has no vectorised kernel: each rectangle is a film crop through
-    `mi.render` (pixels trimmed to the rectangle), written as sums with weight = spp. No variance
-    is known (Q holds the square of the mean: variance 0)."""
-    from magarro.render.sample_sums import luminance
+    `mi.render` (pixels trimmed to the rectangle), written as sums with weight = spp; the halves
+    are two renders of spp/2 (and spp - spp/2) samples with their own seeds."""
 
     started = time.perf_counter()
     x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
@@ -159,17 +141,21 @@ def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth) -> Samp
     region = Rect(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), scene.width, scene.height)
     data = np.zeros((region.h, region.w, CHANNELS), dtype=np.float32)
     for i, r in enumerate(rects):
-        pixels = scene.render(r, spp=spp, max_depth=max_depth, seed=pass_seed(seed, i), rr_depth=rr_depth)
-        pixels = np.where(np.isfinite(pixels), pixels, 0.0)
         at = (slice(r.y - region.y, r.y1 - region.y), slice(r.x - region.x, r.x1 - region.x))
-        data[at + (slice(0, 3),)] += pixels * spp
-        data[at + (3,)] += spp
-        data[at + (Q,)] += luminance(pixels) ** 2 * spp
+        for half, n in ((0, spp - spp // 2), (4, spp // 2)):
+            if n == 0:
+                continue
+            pixels = scene.render(r, spp=n, max_depth=max_depth, seed=pass_seed(seed, 2 * i + half // 4),
+                                  rr_depth=rr_depth)
+            pixels = np.where(np.isfinite(pixels), pixels, 0.0)
+            for into in {0, half}:     # all samples, and the odd half again
+                data[at + (slice(into, into + 3),)] += pixels * n
+                data[at + (into + 3,)] += n
     return SampleSums(region=region, data=data, width=scene.width, height=scene.height, spp=spp,
                       seconds=time.perf_counter() - started)
 
 
-def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: int):
+def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: int, first: int):
     """One kernel launch: `spp` samples of each pixel in `table`; (full-size sums, dropped)."""
     import drjit as dr
     import mitsuba as mi
@@ -203,13 +189,15 @@ def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: 
         rgb = mi.xyz_to_srgb(mi.spectrum_to_srgb(weight * radiance, ray.wavelengths))
     good = dr.isfinite(rgb.x) & dr.isfinite(rgb.y) & dr.isfinite(rgb.z)
     rgb = dr.select(good, rgb, 0.0)
-    y = mi.luminance(rgb)
+    # The sample's half: its index among all samples of its pixel (this pass's first is `first`)
+    # is odd. Any fixed split gives independent halves; this one makes them equal in size.
+    index = lane - (lane // dr.opaque(mi.UInt32, count)) * dr.opaque(mi.UInt32, count)
+    odd = mi.Float(((index + dr.opaque(mi.UInt32, first)) & 1) == 1)
     block = mi.ImageBlock(size=mi.ScalarVector2u(width, height), offset=mi.ScalarPoint2i(0, 0),
                           channel_count=CHANNELS, rfilter=film.rfilter(), border=False)
-    block.put(position, [rgb.x, rgb.y, rgb.z, mi.Float(1.0), y * y])
+    block.put(position, [rgb.x, rgb.y, rgb.z, mi.Float(1.0), odd * rgb.x, odd * rgb.y, odd * rgb.z, odd])
     tensor = block.tensor()
     bad = dr.count(~good)
     dr.eval(tensor, bad)
     data = np.array(tensor, dtype=np.float64).reshape(height, width, CHANNELS)
-    assert Q == CHANNELS - 1
     return data, int(bad[0]) if hasattr(bad, "__len__") else int(bad)

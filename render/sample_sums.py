@@ -1,14 +1,20 @@
 """Exact per-pixel sample sums: what a task renders and what the Master adds.
 
-A render through `PixelKernel` (render/pixel_kernel.py) splats every sample with the film's
-reconstruction filter; per pixel it keeps the filter-weighted sums of the radiance (R, G, B),
-of the weights (W) and of the squared luminance (Q, for the variance). Sums of disjoint sample
-sets of the same unbiased estimator simply add: an image composed from the sums of many tasks
-is the image one render with all their samples would give (no seam, no band, no margin). The
-image is R,G,B / W wherever W > 0.
+A render through the pixel kernel (render/pixel_kernel.py) splats every sample with the film's
+reconstruction filter; per pixel it keeps the filter-weighted sums of the radiance (R, G, B) and
+of the weights (W), of all samples and again of the odd-numbered samples of each pixel alone
+(R1, G1, B1, W1). Sums of disjoint sample sets of the same unbiased estimator simply add: an
+image composed from the sums of many tasks is the image one render with all their samples would
+give (no seam, no band, no margin). The image is RGB / W wherever W > 0.
+
+The two halves (even and odd samples) are independent estimates of the same image, so their
+difference measures the error without a reference: relMSE of the whole is about
+mean((even - odd)^2 / 4 / (image^2 + eps)). A per-sample variance from the squared radiance
+instead mixes in the radiance's change across the filter's footprint (measured: 2.8x too high
+at 32x24); the halves see exactly the correlation the filter makes.
 
 `SampleSums` covers a rectangle of the image (`region`): the task's pixels grown by the filter's
-reach. It travels as one float32 `.npy` array (h, w, 5), never pickled.
+reach. It travels as one float32 `.npy` array (h, w, 8), never pickled.
 """
 
 from __future__ import annotations
@@ -21,13 +27,8 @@ import numpy as np
 from magarro.render.metrics import RELMSE_EPSILON
 from magarro.render.rect import Rect
 
-CHANNELS = 5          # R, G, B, W, Q
-R, G, B, W, Q = range(CHANNELS)
-
-
-def luminance(rgb: np.ndarray) -> np.ndarray:
-    """Rec. 709 luminance, as `mi.luminance` computes it."""
-    return rgb[..., 0] * 0.212671 + rgb[..., 1] * 0.715160 + rgb[..., 2] * 0.072169
+CHANNELS = 8          # R, G, B, W of all samples, then R, G, B, W of the odd samples
+R, G, B, W, R1, G1, B1, W1 = range(CHANNELS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,39 +66,39 @@ class SampleSums:
 
 
 def resolve(data: np.ndarray) -> np.ndarray:
-    """RGB / W where W > 0 (float32), 0 elsewhere."""
+    """RGB / W where W > 0 (float32), 0 elsewhere (channels R, G, B, W of `data`)."""
     weight = data[..., W]
     image = np.zeros(data.shape[:2] + (3,), dtype=np.float32)
     covered = weight > 0
-    image[covered] = (data[covered][:, :3] / weight[covered][:, None]).astype(np.float32)
+    image[covered] = (data[covered][:, R:B + 1] / weight[covered][:, None]).astype(np.float32)
     return image
 
 
-def pixel_variance(data: np.ndarray) -> np.ndarray:
-    """Per pixel, the relative variance of one sample's luminance, Var(Y) / (mean(Y)^2 + eps),
-    eps as in `metrics.relmse` (so a black pixel needs no samples, and the figure predicts that
-    metric); 0 where no sample landed."""
-    weight = data[..., W]
-    out = np.zeros(weight.shape, dtype=np.float64)
-    covered = weight > 0
-    mean = luminance(data[..., :3])[covered] / weight[covered]
-    second = data[..., Q][covered] / weight[covered]
-    var = np.maximum(second - mean * mean, 0.0)
-    out[covered] = var / (mean * mean + RELMSE_EPSILON)
-    return out
+def halves(data: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(image, even-half image, odd-half image), each (h, w, 3); 0 where a half has no weight."""
+    odd = data[..., R1:W1 + 1]
+    even = data[..., R:W + 1] - odd
+    return resolve(data), resolve(even), resolve(odd)
 
 
-def estimated_relmse(data: np.ndarray, samples: np.ndarray, *, filter_factor: float) -> float:
-    """The image's expected relMSE from its samples' own variance: per pixel the variance of one
-    sample over the samples per pixel, times the filter's factor (a filter-weighted mean of n
-    samples has variance Var * factor / n), averaged over the pixels that have samples."""
-    if samples.shape != data.shape[:2]:
-        raise ValueError(f"samples map {samples.shape} for sums of {data.shape[:2]}")
-    have = samples > 0
-    if not have.any():
+def pixel_error(data: np.ndarray) -> np.ndarray:
+    """Per pixel (h, w), the expected relMSE of the image from the difference of its halves:
+    mean over channels of (even - odd)^2 / 4 / (image^2 + eps), eps as in `metrics.relmse`
+    (a black pixel needs no samples). 0 where a half has no samples. Unbiased per pixel, noisy
+    (one difference): average it over many pixels."""
+    image, even, odd = halves(data)
+    both = (data[..., W] - data[..., W1] > 0) & (data[..., W1] > 0)
+    error = ((even - odd) ** 2 / 4.0 / (image.astype(np.float64) ** 2 + RELMSE_EPSILON)).mean(axis=-1)
+    return np.where(both, error, 0.0)
+
+
+def estimated_relmse(data: np.ndarray) -> float:
+    """The image's expected relMSE against the converged image, from its own samples (the
+    pixels with samples in both halves); nan when there are none."""
+    both = (data[..., W] - data[..., W1] > 0) & (data[..., W1] > 0)
+    if not both.any():
         return float("nan")
-    rel = pixel_variance(data)
-    return float(np.mean(filter_factor * rel[have] / samples[have]))
+    return float(pixel_error(data)[both].mean())
 
 
 def array_to_npy(data: np.ndarray) -> bytes:

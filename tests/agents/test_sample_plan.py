@@ -1,0 +1,126 @@
+"""The Master's sample plan: pilot sums and profiles to task figures, budgets; composition of
+sums. Pure (numpy, no SPADE, no Mitsuba)."""
+
+import numpy as np
+import pytest
+
+from magarro.agents.master_composition import compose_sums
+from magarro.agents.sample_plan import render_budget, task_figures
+from magarro.ontology.rendering import BlobRef, Rectangle, TaskCost, TaskOutline, TileResult, TileSpec
+from magarro.render.sample_sums import CHANNELS, estimated_relmse
+
+W, H = 8, 4
+SHA = "a" * 64
+
+
+def _outline(task_id, x, width):
+    return TaskOutline(task_id=task_id, rect=Rectangle(x=x, y=0, width=width, height=H),
+                       complexity=0.5)
+
+
+def _pilot(noise_left, noise_right, spp=4, seed=0):
+    """Sums whose two halves differ by the given noise (left and right half of the image)."""
+    rng = np.random.default_rng(seed)
+    data = np.zeros((H, W, CHANNELS))
+    for x in range(W):
+        noise = noise_left if x < W // 2 else noise_right
+        for y in range(H):
+            even, odd = 1 + noise * rng.standard_normal(3), 1 + noise * rng.standard_normal(3)
+            half = spp / 2
+            data[y, x, 0:3] = (even + odd) * half
+            data[y, x, 3] = spp
+            data[y, x, 4:7] = odd * half
+            data[y, x, 7] = half
+    return data
+
+
+def test_task_figures__noisier_task__higher_variance_cost_per_sample_pixel():
+    tasks = [_outline("l", 0, 4), _outline("r", 4, 4)]
+    costs = {"l": TaskCost(task_id="l", cost=1.0, profile_seconds=0.016, profile_spp=4),
+             "r": TaskCost(task_id="r", cost=1.0, profile_seconds=0.032, profile_spp=4)}
+    figures = {f.task_id: f for f in task_figures(tasks, costs, _pilot(0.1, 0.4), pilot_spp=4)}
+    assert figures["r"].variance > 8 * figures["l"].variance
+    assert figures["l"].cost == pytest.approx(0.016 / (4 * 16))
+    assert figures["r"].cost == pytest.approx(2 * figures["l"].cost)
+    assert figures["l"].done_spp == 4
+
+
+def test_task_figures__variance__error_of_pilot_times_its_samples():
+    # halves differ by sigma per channel: the pilot's relMSE is about sigma^2 / 2 / 4 * ... and
+    # v = relMSE * spp, the same whatever the pilot's samples
+    tasks = [_outline("a", 0, 8)]
+    costs = {"a": TaskCost(task_id="a", cost=1.0, profile_seconds=0.01, profile_spp=4)}
+    v4 = task_figures(tasks, costs, _pilot(0.2, 0.2, spp=4), pilot_spp=4)[0].variance
+    v16 = task_figures(tasks, costs, _pilot(0.1, 0.1, spp=16), pilot_spp=16)[0].variance
+    assert v4 == pytest.approx(v16, rel=0.5)
+
+
+def test_task_figures__task_without_pilot__median_figures_no_pilot_samples():
+    tasks = [_outline("a", 0, 4), _outline("b", 4, 4)]
+    pilot = _pilot(0.2, 0.2)
+    pilot[:, 4:] = 0                                   # b's agent failed: no pilot there
+    costs = {"a": TaskCost(task_id="a", cost=1.0, profile_seconds=0.01, profile_spp=4)}
+    figures = {f.task_id: f for f in task_figures(tasks, costs, pilot, pilot_spp=4)}
+    assert figures["b"].variance == figures["a"].variance and figures["b"].done_spp == 0
+    assert figures["b"].cost == figures["a"].cost
+    none = task_figures(tasks, {}, None, pilot_spp=4)
+    assert all(f.variance == 0 and f.cost > 0 for f in none)
+
+
+def test_render_budget__wall_budget__agents_times_what_is_left_less_reserve():
+    assert render_budget(time_budget=60, elapsed=10, agents=2) == pytest.approx(
+        (60 - 10 - 0.3 - 1.2) * 2 * 0.95)
+    assert render_budget(time_budget=5, elapsed=10, agents=2) == 0.0
+    with pytest.raises(ValueError, match="agent"):
+        render_budget(time_budget=5, elapsed=0, agents=0)
+
+
+def _tile(task_id, x, width, *, band=0, region=None):
+    rect = Rectangle(x=x, y=0, width=width, height=H)
+    spec = TileSpec(scene_sha256=SHA, image_width=W, image_height=H, rect=rect, band=band, spp=4,
+                    max_depth=8, seed=1, variant="llvm_ad_rgb")
+    ref = BlobRef(url="http://localhost/blobs/" + SHA, sha256=SHA, size=1)
+    return TileResult(work_id="w", task_id=task_id, spec=spec, tile=ref, t_real=0.1,
+                      region=region or spec.tile)
+
+
+def test_compose_sums__two_tasks_overlapping_reach__added_exactly():
+    # t0 covers x 0..4 with its sums over x 0..6 (the filter's reach), t1 x 4..8 over 2..8
+    whole = _pilot(0.1, 0.1, seed=3)
+    a, b = np.zeros_like(whole), np.zeros_like(whole)
+    a[:, :6], b[:, 2:] = whole[:, :6] * 0.5, whole[:, 2:] * 0.5
+    a[:, :2] *= 2
+    b[:, 6:] *= 2
+    tiles = [(_tile("0", 0, 4, region=Rectangle(x=0, y=0, width=6, height=H)), a[:, :6].astype(np.float32)),
+             (_tile("1", 4, 4, region=Rectangle(x=2, y=0, width=6, height=H)), b[:, 2:].astype(np.float32))]
+    composed = compose_sums(tiles, W, H)
+    assert composed.mode == "sums" and composed.uncovered_pixels == 0
+    expected = whole[..., :3] / whole[..., 3:4]
+    assert np.allclose(composed.image, expected, rtol=1e-5)
+    assert composed.estimated_error == pytest.approx(estimated_relmse(whole), rel=1e-4)
+
+
+def test_compose_sums__pilot_added__weights_sum():
+    from magarro.render.sample_sums import SumsAccumulator
+
+    pilot = SumsAccumulator(W, H)
+    pilot.data += _pilot(0.1, 0.1, seed=1)
+    task = _pilot(0.1, 0.1, seed=2).astype(np.float32)
+    composed = compose_sums([(_tile("0", 0, W), task)], W, H, pilot=pilot)
+    assert np.allclose(composed.image, ((pilot.data + task)[..., :3] / (pilot.data + task)[..., 3:4]),
+                       rtol=1e-5)
+
+
+def test_compose_sums__a_band__blended_across_bands_not_added():
+    data = _pilot(0.0, 0.0).astype(np.float32)
+    tiles = [(_tile("0", 0, 4, band=1), data[:, :5]), (_tile("1", 4, 4, band=1), data[:, 3:])]
+    composed = compose_sums(tiles, W, H)
+    assert composed.mode == "bands" and composed.estimated_error is None
+    assert np.allclose(composed.image, 1.0) and composed.band_seconds >= 0
+
+
+def test_compose_sums__nan_sums__refused():
+    data = _pilot(0.1, 0.1).astype(np.float32)
+    data[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        compose_sums([(_tile("0", 0, W), data)], W, H)
