@@ -58,8 +58,8 @@ from magarro.ontology.blackboard import (
 )
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, ProfileReport,
-    RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest,
+    ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, PrepareScene,
+    ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest,
     WorkResult,
 )
 from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
@@ -144,6 +144,7 @@ class MasterAgent(FipaAgent):
         self.agree_timeout = AGREE_TIMEOUT_S
         self.runs: dict[str, _Run] = {}
         self.reserved: set[str] = set()   # work ids requested and not finished (runs or not)
+        self._background: set[asyncio.Future] = set()
 
     async def setup(self) -> None:
         self.serve_requests(RENDERING, self._on_request)
@@ -177,6 +178,10 @@ class MasterAgent(FipaAgent):
 
     async def _run_work(self, work: WorkRequest, started: float) -> WorkResult:
         t0 = time.perf_counter()
+        # Not awaited: it runs beside the analysis; the announcement waits for the load anyway.
+        preparing = asyncio.ensure_future(self._prepare_agents(work))
+        self._background.add(preparing)
+        preparing.add_done_callback(self._background.discard)
         analysis = await self._analysis(work)
         phases = {"analysis": time.perf_counter() - t0}
         progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks})
@@ -205,6 +210,22 @@ class MasterAgent(FipaAgent):
                                              json.dumps(report, indent=1).encode())
         return WorkResult(work_id=work.work_id, image_exr=image_exr, image_png=image_png,
                           report=report_ref, seconds=max(1e-6, time.perf_counter() - started))
+
+    async def _prepare_agents(self, work: WorkRequest) -> None:
+        """While the Analyst works, the render agents load the scene and build its kernel
+        (about 1-3 s cold that would otherwise follow the analysis). Best effort: silence or a
+        failure here changes nothing, the work-announcement loads what is missing."""
+        try:
+            agents = await self.render_agents()
+            prepare = PrepareScene(work_id=work.work_id, scene=work.scene,
+                                   max_depth=work.max_depth, variant=work.variant)
+            await asyncio.gather(*(self.request(a, prepare, ontology=RENDERING,
+                                                timeout=ANNOUNCE_TIMEOUT_S) for a in agents),
+                                 return_exceptions=True)
+        except asyncio.CancelledError:
+            raise
+        except Exception as error:  # noqa: BLE001 (best effort, see above)
+            log.info("work=%s prepare-scene: %s", work.work_id, error)
 
     async def _analysis(self, work: WorkRequest) -> Analysis:
         """The work's tasks: from an earlier run of this work (same id), else from the Analyst."""

@@ -51,8 +51,8 @@ from magarro.ontology.agent_management import ApDescription, GetDescription, Ser
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, ProfileReport, Rectangle,
-    RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
+    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, PrepareScene, ProfileReport,
+    Rectangle, RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.membership import Membership, MembershipError, ask, join
@@ -198,9 +198,27 @@ class RenderAgent(FipaAgent):
         match incoming.content:
             case WorkAnnouncement() as announcement:
                 return agree(then=lambda: self._take_work(announcement))
+            case PrepareScene() as prepare:
+                return agree(then=lambda: self._prepare(prepare))
             case other:
                 return refuse(error_content(f"{type(other).__name__} is not a "
                                             "work-announcement"), ontology=ERROR_ONTOLOGY)
+
+    async def _prepare(self, prepare: PrepareScene) -> Reply:
+        """Load the scene and build its kernel (one pixel, one sample) ahead of the work."""
+        from magarro.render.rect import Rect
+
+        try:
+            scene = await self._scene(prepare.scene)
+            depth = prepare.max_depth or scene.baseline.max_depth
+            await asyncio.to_thread(scene.render_sums, [Rect(0, 0, 1, 1)], spp=1, seed=0,
+                                    max_depth=depth, rr_depth=scene.baseline.rr_depth)
+        except RenderFailure as error:
+            return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
+        except Exception as error:  # noqa: BLE001 (a Mitsuba error: the announcement retries)
+            detail = f"{FailureKind.RENDER_ERROR.value}: {type(error).__name__}: {error}"
+            return failure(error_content(detail), ontology=ERROR_ONTOLOGY)
+        return inform(prepare)
 
     async def _take_work(self, announcement: WorkAnnouncement) -> Reply:
         try:

@@ -18,8 +18,10 @@ Errors are relMSE against a reference rendered here with 4x the samples (through
 kernel, whose own estimated error is printed: it adds to both sides, so the raw ratio is pulled
 towards 1; the "corrected" ratio takes it off). Prints medians, then per scene the line
 `equal-time ratio SCENE X.XX` (medians of MAgarRO's relMSE over plain's, raw), and for the
-longest MAgarRO run `overhead X.X%` (wall time the agents were not rendering: 1 - (pilot +
-tasks' render seconds) / (agents x wall)) and `kernels per agent N` (drjit's kernel history).
+longest MAgarRO run the rendered cost per sample against plain's (agent-seconds of pilot and
+tasks over their samples, against plain's thread-seconds over its samples), `overhead X.X%`
+(wall time the agents were not rendering: 1 - (pilot + tasks' render seconds) / (agents x
+wall)) and `kernels per agent N` (kernels built: drjit's kernel history, memory-cache hits left out).
 Writes JSON rows and an error-against-time plot (plain's curve at 1/8..1x the samples, MAgarRO's
 points) under --out.
 """
@@ -118,14 +120,22 @@ async def _scene_runs(name, args, log) -> dict:
             rendered = sum(t["t_real"] for t in report["per_task"]) + (report.get("pilot") or {}).get("seconds", 0)
             overhead = 1 - rendered / (agents * wall)
             kernels = max((report.get("kernels") or {"-": 0}).values())
+            pilot = report.get("pilot") or {}
+            samples = (report.get("rendered_samples") or 0) + (pilot.get("spp", 0) * args.width * args.height
+                                                               if pilot.get("added") else 0)
+            # seconds per sample of the agents (1 thread each) over plain's (2 threads)
+            cost_ratio = (rendered / max(samples, 1)) / (seconds * threads / (args.spp * args.width * args.height))
             rows["magarro"].append({"seconds": wall, "budget": seconds, "relmse": err_m,
+                                    "rendered_seconds": rendered, "samples_total": samples,
+                                    "cost_ratio": cost_ratio,
                                     "estimated": report.get("estimated_relmse"),
                                     "overhead": overhead, "kernels": kernels,
                                     "phases": report["phases_seconds"],
                                     "samples": report.get("rendered_samples")})
             log(f"{name} #{repeat}: MAgarRO budget {seconds:.2f}s wall {wall:.2f}s relMSE {err_m:.4g} "
                 f"(estimated {report.get('estimated_relmse') or float('nan'):.4g}) overhead "
-                f"{100 * overhead:.1f}% kernels/agent {kernels} phases {report['phases_seconds']}")
+                f"{100 * overhead:.1f}% kernels/agent {kernels} cost/sample x{cost_ratio:.2f} of plain's "
+                f"phases {report['phases_seconds']}")
         for spp in sorted({max(1, args.spp // 8), max(1, args.spp // 4), max(1, args.spp // 2)}):
             image, seconds, cpu = await asyncio.to_thread(plain, spp, 7 + spp)
             rows["curve"].append({"spp": spp, "seconds": seconds, "relmse": relmse(reference, image)})
@@ -196,6 +206,7 @@ def main() -> int:
         plain = statistics.median(p["relmse"] for p in r["plain"])
         mine = statistics.median(m["relmse"] for m in r["magarro"])
         log(f"equal-time ratio {r['scene']} {mine / plain:.2f}")
+    log(f"rendered cost per sample {longest['cost_ratio']:.2f}x one full-image render's")
     log(f"overhead {100 * longest['overhead']:.1f}%")
     log(f"kernels per agent {longest['kernels']}")
     return 0

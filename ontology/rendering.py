@@ -7,7 +7,8 @@ travels in, is docs/ontology-rendering.md. In brief:
 | conversation | performative: term |
 |---|---|
 | user -> Master, fipa-request | request: `work-request`; inform: `work-result`; failure: `work-failed` |
-| Master -> render agents | inform: `work-announcement` (scene, image size, task outlines) |
+| Master -> render agents, fipa-request | request: `prepare-scene` (load it, build its kernel); inform: the same |
+| Master -> render agents, fipa-request | request: `work-announcement` (scene, image size, task outlines); inform: `profile-report` |
 | Master <-> render agents, fipa-contract-net | cfp: `call-for-bids`; propose: `bid`; accept-proposal: `render-task`; reject-proposal: `bid-rejected`; inform: `tile-result`; failure: `task-failed` |
 | anyone -> Model Repository, fipa-query | query-ref: `repository-query`; inform: `repository-info` |
 | Model Repository -> subscribers | inform: `blob-stored` |
@@ -200,6 +201,17 @@ class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
     def __post_init__(self) -> None:
         for task in self.tasks:
             _check_fits(task.rect, self.image_width, self.image_height, f"task {task.task_id}")
+
+
+class PrepareScene(_Value, tag="prepare-scene", kw_only=True):
+    """Master -> render agents (fipa-request), sent with the work-request, before the analysis:
+    fetch and load the scene and build its kernel now, so that it overlaps the Analyst's work;
+    inform (the same term) when done. Optional: a work-announcement loads whatever is missing."""
+
+    work_id: Id
+    scene: BlobRef
+    max_depth: Depth | None = None     # None: the scene's own
+    variant: Variant | None = None
 
 
 class TaskCost(_Value, tag="task-cost", kw_only=True):
@@ -407,12 +419,12 @@ class BlobStored(_Value, tag="blob-stored", kw_only=True):
     work_id: Id | None = None
 
 
-Content = (WorkRequest | WorkAnnouncement | ProfileReport | AnalyseScene | Analysis | CallForBids | Bid | RenderTask | BidRejected
+Content = (WorkRequest | PrepareScene | WorkAnnouncement | ProfileReport | AnalyseScene | Analysis | CallForBids | Bid | RenderTask | BidRejected
            | TileResult | TaskFailed | WorkResult | WorkFailed | RepositoryQuery | RepositoryInfo
            | BlobStored)
 
 RENDERING = register_ontology(Ontology(
-    ONTOLOGY_NAME, WorkRequest, WorkAnnouncement, ProfileReport, TaskCost, AnalyseScene, Analysis,
+    ONTOLOGY_NAME, WorkRequest, PrepareScene, WorkAnnouncement, ProfileReport, TaskCost, AnalyseScene, Analysis,
     CallForBids, Bid, RenderTask, BidRejected,
     TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo, BlobStored,
     BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice))

@@ -108,7 +108,10 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
     if splits_by_samples(integrator):
         raise ValueError(f"{scene.name}: its integrator splats to the film; split it by samples")
     per_pass = max(1, min(spp, lanes // max(1, len(table))))
-    total = np.zeros((height, width, CHANNELS), dtype=np.float64)
+    x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
+    x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
+    region = Rect(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), width, height)
+    total = None
     dropped, done, index = 0, 0, 0
     with scene.whole_film():
         while done < spp:
@@ -116,18 +119,13 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
             rows = max(1, lanes // n)
             for start in range(0, len(table), rows):
                 block, bad = _pass(scene, integrator, table[start:start + rows], n,
-                                   pass_seed(seed, index), spp, done)
-                total += block
+                                   pass_seed(seed, index), spp, done, region)
+                total = block if total is None else total + block
                 dropped += bad
                 index += 1
             done += n
-    x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
-    x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
-    m = reach(scene.filter_radius)
-    region = Rect(x0, y0, x1 - x0, y1 - y0).grown(m, width, height)
-    data = total[region.slices].astype(np.float32)
-    return SampleSums(region=region, data=data, width=width, height=height, spp=spp,
-                      seconds=time.perf_counter() - started, dropped=dropped)
+    return SampleSums(region=region, data=total.astype(np.float32), width=width, height=height,
+                      spp=spp, seconds=time.perf_counter() - started, dropped=dropped)
 
 
 def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth) -> SampleSums:
@@ -155,8 +153,9 @@ def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth) -> Samp
                       seconds=time.perf_counter() - started)
 
 
-def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: int, first: int):
-    """One kernel launch: `spp` samples of each pixel in `table`; (full-size sums, dropped)."""
+def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: int, first: int,
+          region: Rect):
+    """One kernel launch: `spp` samples of each pixel in `table`; (sums over `region`, dropped)."""
     import drjit as dr
     import mitsuba as mi
 
@@ -199,5 +198,8 @@ def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: 
     tensor = block.tensor()
     bad = dr.count(~good)
     dr.eval(tensor, bad)
-    data = np.array(tensor, dtype=np.float64).reshape(height, width, CHANNELS)
+    # Only the region is read back (the block is the whole image, the same for every task, so
+    # its size and offset stay out of the kernel): a full-size copy cost 95 ms a pass at 640x480.
+    full = np.asarray(tensor).reshape(height, width, CHANNELS)
+    data = np.array(full[region.slices], dtype=np.float64)
     return data, int(bad[0]) if hasattr(bad, "__len__") else int(bad)

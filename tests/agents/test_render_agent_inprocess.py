@@ -263,3 +263,33 @@ async def test_render_agent__nan_tile__failure_nonfinite_not_shipped(platform):
     assert sorted(platform["blob_root"].rglob("*")) == blobs_before
     assert render.rendering is None
     del render.scenes[fake.sha256]
+
+
+async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_work(platform):
+    # request(prepare-scene) -> agree, inform(prepare-scene); the scene is then loaded, and the
+    # work's pilot builds no kernel of its own
+    from magarro.ontology.rendering import PrepareScene
+    from magarro.render.pixel_kernel import count_kernels, kernel_history_on
+
+    render = platform["render"]
+    render.scenes.clear()
+    kernel_history_on()
+    prepare = PrepareScene(work_id="w-prep", scene=platform["scene"], max_depth=8)
+    outcome = await platform["master"].request(render.address, prepare, ontology=RENDERING,
+                                               timeout=30)
+    assert outcome.ok and outcome.agreed and outcome.content == prepare
+    assert platform["scene"].sha256 in render.scenes
+    count_kernels()
+    report = (await _announce(platform, "w-prep")).content
+    assert isinstance(report, ProfileReport) and report.kernels == 0
+
+
+async def test_render_agent__prepare_scene_of_missing_blob__failure_names_it(platform):
+    # request(prepare-scene, a blob the Repository lacks) -> agree, failure(scene-unavailable)
+    from magarro.ontology.rendering import PrepareScene
+
+    missing = BlobRef(url=f"{platform['repo_url']}/blobs/{'f' * 64}", sha256="f" * 64, size=10)
+    outcome = await platform["master"].request(
+        platform["render"].address, PrepareScene(work_id="w-miss", scene=missing),
+        ontology=RENDERING, timeout=30)
+    assert not outcome.ok and "scene-unavailable" in (outcome.reason or str(outcome.content))

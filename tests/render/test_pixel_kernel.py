@@ -75,6 +75,7 @@ def test_render_sums__tasks_added__seamless_as_one_render(cornell, reference):
 def test_render_sums__new_rects_spp_seeds__no_new_kernel(cornell):
     # first render of a depth compiles; any other rectangle, size, offset, spp or seed reuses it
     kernel_history_on()
+    count_kernels()                   # what earlier tests left in the history
     cornell.render_sums([Rect(0, 0, 2, 2)], spp=1, seed=0, max_depth=5, rr_depth=3)
     first = count_kernels()
     assert first is not None and first.launched == 1
