@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import signal
 import statistics
 import tempfile
 import time
@@ -182,7 +183,15 @@ def main() -> int:
     def log(line):
         print(line, flush=True)
 
-    results = [uvloop.run(_scene_runs(name, args, log)) for name in args.scenes]
+    async def guarded(name):
+        # SIGTERM/SIGINT cancel the run, so the farm stops its agent processes and server
+        task = asyncio.current_task()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, task.cancel)
+        return await _scene_runs(name, args, log)
+
+    results = [uvloop.run(guarded(name)) for name in args.scenes]
     (args.out / "equal_time.json").write_text(json.dumps(results, indent=1))
     try:
         _plot(results, args.out / "equal_time.png")

@@ -34,10 +34,11 @@ WORK_ID = re.compile(r'"work-id":"([^"]+)"')
 class Config:
     level: int
     opt: str
+    rules: str = "paper"     # the paper's tables; "samples": the default rule set
 
     @property
     def key(self) -> str:
-        return f"L{self.level}-{self.opt}"
+        return f"L{self.level}-{self.opt}" + ("" if self.rules == "paper" else f"-{self.rules}")
 
 
 def trace_overheads(records: list[dict], report: dict) -> dict:
@@ -115,7 +116,7 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
                      warmup: bool = True) -> list[dict]:
     from magarro.agents.farm import RenderFarm
     from magarro.agents.scene_package import pack_scene
-    from magarro.ontology.rendering import Level, WorkRequest, WorkResult
+    from magarro.ontology.rendering import Level, RuleSet, WorkRequest, WorkResult
     from magarro.render.image_io import read_exr
     from magarro.render.metrics import error_report
     from magarro.scenes import Baseline
@@ -135,7 +136,7 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
         for repeat, config in plan:
             work = WorkRequest(work_id=f"bench-{uuid.uuid4().hex[:12]}", scene=blob, scene_name=scene,
                                level=config.level, tasks=tasks, optimisation=Level(config.opt), spp=spp,
-                               max_depth=max_depth)
+                               max_depth=max_depth, rules=RuleSet(config.rules))
             t0 = time.perf_counter()
             outcome = await client.render(work, timeout=900)
             seconds = time.perf_counter() - t0

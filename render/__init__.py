@@ -13,6 +13,13 @@ Modules (import them directly; nothing is imported here, so `import magarro.rend
 - partition: `partition(imap, level=1|2|3, tasks=, min_size=)` -> `Partition` of `Task`s (size,
   complexity, relative_complexity, neighbour_difference, background_only, specular_fraction,
   uniform) and `left_out` notes.
+- pixel_kernel: `render_sums(scene, rects, spp=, seed=, max_depth=, rr_depth=)` -> `SampleSums`
+  (also `LoadedScene.render_sums`): one compiled kernel per (scene, max_depth, rr_depth), pixel
+  indices as data, the scene's own integrator; `count_kernels` (drjit's kernel history).
+- sample_sums: `SampleSums`, `SumsAccumulator` (exact sums that add), `resolve`, `halves`,
+  `pixel_error` / `estimated_relmse` (from the even and odd halves), `.npy` codec.
+- pilot: `pilot_pass(scene, work_id, tasks, spp=, ...)` -> `Pilot` (times less the fixed pass cost,
+  the pilot's sums, kernels built).
 - tile: `TileSettings(spp, max_depth, band, seed)`, `render_tile(scene, rect, settings,
   task_id=)` -> `TileResult` (pixels float32 linear, grown rect, seconds, `record()`),
   `task_seed`, `pixels_to_npy` / `pixels_from_npy`.

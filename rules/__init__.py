@@ -1,4 +1,9 @@
-"""magarro.rules: the render agents' expert knowledge (paper, "Using Expert Knowledge").
+"""magarro.rules: who decides the render settings.
+
+Two rule sets (`--rules`): `samples`, the default, is `sample_allocation` (the Master gives each
+task spp_i ~ sqrt(V_i / C_i) samples from the pilot's variance and cost, for the budget that
+`--opt`, `--time` or `--target-error` sets; depth and roulette stay the scene's: unbiased); and
+`paper`, the render agents' fuzzy expert knowledge (paper, "Using Expert Knowledge"), below.
 
 A rule set is a data file (`pathtracing.rules` is the shipped one; format in `rule_file`),
 checked at load (`validation`), evaluated by `engine.FuzzyEngine` on scikit-fuzzy 0.5.0 (one

@@ -178,9 +178,9 @@ def test_work_id__same_scene_and_settings__same_id():
     assert work_id_of("ab" * 32, Args) != work_id_of("cd" * 32, Args)
 
 
-def test_render__opt_vs__matches_single_process_mitsuba_within_noise(tmp_path):
-    # --opt VS keeps the scene's settings: relMSE vs a 512-spp reference within 1.1x of a
-    # plain Mitsuba render's (median of three seeds) at the same samples and depth
+def test_render__paper_rules_opt_vs__matches_single_process_mitsuba_within_noise(tmp_path):
+    # --rules paper --opt VS keeps the scene's settings: relMSE vs a 512-spp reference within
+    # 1.1x of a plain Mitsuba render's (median of three seeds) at the same samples and depth
     import numpy as np
 
     from magarro.render.metrics import relmse
@@ -195,7 +195,7 @@ def test_render__opt_vs__matches_single_process_mitsuba_within_noise(tmp_path):
     run = magarro("render", "cornell", "-o", str(out), "--agents", "2", "--width", "48",
                   "--height", "48", "--spp", "16", "--max-depth", "8", "--tasks", "6",
                   "--opt", "VS", "--reference", str(tmp_path / "ref.npy"), "--baseline-run",
-                  cwd=tmp_path)
+                  "--rules", "paper", cwd=tmp_path)
     assert run.returncode == 0, run.stdout + run.stderr
     report = json.loads(out.with_suffix(".json").read_text())
     assert all(t["spp"] == 16 and t["max_depth"] == 8 for t in report["per_task"])
@@ -204,3 +204,30 @@ def test_render__opt_vs__matches_single_process_mitsuba_within_noise(tmp_path):
     assert unoptimised["seconds"] > 0 and unoptimised["spp"] == 16
     assert report["error"]["relmse"] <= 1.1 * unoptimised["relmse"] or \
         report["error"]["relmse"] <= 1.1 * plain[2]
+
+
+def test_render__samples_rules_time_budget__unbiased_sums_within_budget_error_estimated(tmp_path):
+    # --time 12 (rules samples, the default): the Master allocates the samples from the pilots;
+    # every task at the scene's depth, composed from sums (no band), the report's estimated
+    # relMSE near the measured one, the work within its budget (load on this machine: +25%)
+    import numpy as np
+
+    from magarro.render.scene import load_scene
+    from magarro.scenes import Baseline
+
+    scene = load_scene("cornell", width=48, height=48, baseline=Baseline(spp=16, max_depth=8))
+    np.save(tmp_path / "ref.npy", scene.render(spp=1024, max_depth=8, seed=99))
+    out = tmp_path / "t.png"
+    run = magarro("render", "cornell", "-o", str(out), "--agents", "2", "--width", "48",
+                  "--height", "48", "--spp", "16", "--max-depth", "8", "--tasks", "6",
+                  "--time", "12", "--reference", str(tmp_path / "ref.npy"), cwd=tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["rules"] == "samples" and report["biased"] == [] and report["composition"] == "sums"
+    assert all(t["max_depth"] == 8 and t["band"] == 0 for t in report["per_task"])
+    assert report["pilot"]["added"] and report["pilot"]["spp"] >= 2
+    assert report["total_seconds"] <= 12 * 1.25, report["phases_seconds"]
+    assert max(report["kernels"].values()) <= 2
+    measured, estimated = report["error"]["relmse"], report["estimated_relmse"]
+    assert measured / 2.5 < estimated < measured * 2.5, (estimated, measured)
+    assert "estimated relMSE" in out.with_suffix(".txt").read_text()
