@@ -121,11 +121,21 @@ class _Run:
     pilot_spp: int = 0
     profiles: dict = field(default_factory=dict)      # task id -> TaskCost
     allocation: object = None                         # rules.sample_allocation.Allocation
+    figures: dict = field(default_factory=dict)       # task id -> TaskFigures (the pilots')
+    in_flight: dict = field(default_factory=dict)     # task id -> (predicted s, monotonic award)
+    measured: list = field(default_factory=list)      # (T_real, predicted s) of finished tasks
     kernels: dict[str, int] = field(default_factory=dict)   # agent -> kernels compiled
 
     @property
     def by_samples(self) -> bool:
         return self.work.rules is RuleSet.SAMPLES
+
+
+def _speed(run: _Run) -> float:
+    """Measured over predicted seconds of the tasks finished so far (1 before any)."""
+    real = sum(r for r, _ in run.measured)
+    predicted = sum(p for _, p in run.measured)
+    return min(10.0, max(0.1, real / predicted)) if predicted > 0 else 1.0
 
 
 class MasterAgent(FipaAgent):
@@ -417,6 +427,7 @@ class MasterAgent(FipaAgent):
                                    agents=max(1, len(run.agents)))
         elif work.target_error is None:
             budget = level_budget(work.optimisation.value, figures, baseline)
+        run.figures = {f.task_id: f for f in figures}
         run.allocation = allocate(figures, baseline_spp=baseline, budget_seconds=budget,
                                   target_error=work.target_error)
         log.info("work=%s samples allocated: budget %s s, estimated relMSE %.5f (uniform %.5f)",
@@ -549,14 +560,35 @@ class MasterAgent(FipaAgent):
 
     @staticmethod
     def _samples_to_render(run: _Run, task_id: str) -> int | None:
-        """Rules samples: the allocation less the pilot's samples already in the image."""
+        """Rules samples: the allocation less the pilot's samples already in the image; with
+        `--time`, planned again at each award from the time left (agents/sample_plan)."""
+        from magarro.agents.sample_plan import samples_now, wall_left
+
         if not run.by_samples or run.allocation is None:
             return None
         total = run.allocation.spp.get(task_id)
         if total is None:
             return None
+        figure = run.figures.get(task_id)
+        if run.work.time_budget is not None and figure is not None:
+            now = time.monotonic()
+            busy = sum(max(0.0, predicted * _speed(run) - (now - since))
+                       for t, (predicted, since) in run.in_flight.items() if t != task_id)
+            total = samples_now(
+                run.figures, task_id, open_ids=list(run.progress.open), busy_seconds=busy,
+                wall_left=wall_left(time_budget=run.work.time_budget,
+                                    elapsed=time.perf_counter() - run.started),
+                agents=max(1, len(run.agents)), speed=_speed(run),
+                baseline_spp=run.work.spp or run.analysis.baseline_spp)
+            if run.work.target_error is not None:
+                total = min(total, run.allocation.spp[task_id])
+            log.info("work=%s task=%s planned %d spp: open %d, busy %.2f s, speed %.3f",
+                     run.work.work_id, task_id, total, len(run.progress.open), busy, _speed(run))
         done = run.pilot_spp if task_id in run.profiles else 0
-        return max(1, min(total - done, 1 << 20))
+        spp = max(1, min(total - done, 1 << 20))
+        if figure is not None:
+            run.in_flight[task_id] = (figure.cost * figure.pixels * spp, time.monotonic())
+        return spp
 
     async def _on_result(self, run: _Run, incoming: Incoming) -> None:
         agent, progress = incoming.sender, run.progress
@@ -570,6 +602,9 @@ class MasterAgent(FipaAgent):
                     await self._give_back(run, tile.task_id, agent, Outcome.FAILED, problem)
                 elif progress.finish(tile.task_id, agent, tile, tile.t_real, tile.t_est):
                     run.pixels[tile.task_id] = pixels
+                    planned = run.in_flight.pop(tile.task_id, None)
+                    if planned is not None and planned[0] > 0:
+                        run.measured.append((tile.t_real, planned[0]))
                     run.kernels[agent] = run.kernels.get(agent, 0) + tile.kernels
                     log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,
                              tile.task_id, agent, tile.t_real)
@@ -585,6 +620,7 @@ class MasterAgent(FipaAgent):
 
     async def _give_back(self, run: _Run, task_id: str, agent: str, outcome: Outcome,
                          reason: str) -> None:
+        run.in_flight.pop(task_id, None)
         if run.progress.give_back(task_id, agent, outcome, reason):
             log.warning("work=%s task=%s %s on %s: %s", run.work.work_id, task_id,
                         outcome.value, agent, reason)

@@ -13,6 +13,7 @@ median of the others: a plan for every task, always.
 
 from __future__ import annotations
 
+import math
 import statistics
 from typing import Mapping, Sequence
 
@@ -21,12 +22,12 @@ import numpy as np
 from magarro.ontology.rendering import TaskCost, TaskOutline
 from magarro.rules.sample_allocation import TaskFigures
 
-# Of a `--time` budget, what is kept back for composing and writing the image, and the share of
-# the agents' time lost between tasks (auction rounds, uploads): measured below 1% and 3% on the
-# benchmarks' runs (docs/benchmarks.md); kept generous, since a budget overrun is the worse error.
-COMPOSE_RESERVE_S = 0.3
-COMPOSE_RESERVE_FRACTION = 0.02
-AGENT_EFFICIENCY = 0.95
+# Of a `--time` budget, what is kept back for composing and writing the image (0.7-0.9 s at
+# 640x480 here), and the share of the agents' time lost between tasks (auction rounds, uploads,
+# the idle tail: 0.4-1.5% on the benchmarks' runs, docs/benchmarks.md).
+COMPOSE_RESERVE_S = 1.0
+COMPOSE_RESERVE_FRACTION = 0.01
+AGENT_EFFICIENCY = 0.97
 
 
 def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
@@ -57,5 +58,40 @@ def render_budget(*, time_budget: float, elapsed: float, agents: int) -> float:
     """Agent-seconds of rendering left in a wall budget of `time_budget` s, `elapsed` spent."""
     if agents < 1:
         raise ValueError(f"need at least one agent, got {agents}")
+    return wall_left(time_budget=time_budget, elapsed=elapsed) * agents * AGENT_EFFICIENCY
+
+
+def wall_left(*, time_budget: float, elapsed: float) -> float:
+    """Wall seconds left for rendering: the budget less what is spent and the reserve."""
     reserve = COMPOSE_RESERVE_S + COMPOSE_RESERVE_FRACTION * time_budget
-    return max(0.0, (time_budget - elapsed - reserve) * agents * AGENT_EFFICIENCY)
+    return max(0.0, time_budget - elapsed - reserve)
+
+
+def samples_now(figures: Mapping[str, TaskFigures], task_id: str, *, open_ids: Sequence[str],
+                busy_seconds: float, wall_left: float, agents: int, speed: float,
+                baseline_spp: int) -> int:
+    """Rules samples with `--time`: the samples (pilot included) of `task_id`, awarded now.
+
+    The open tasks (`open_ids`, and this one) share what the agents have left of the wall budget
+    (`wall_left` seconds, reserve already taken off) once the tasks in flight are done
+    (`busy_seconds` of agent time), at the pilot's costs times `speed`, the ratio of measured to
+    predicted seconds of the tasks finished so far. Planned once from the pilots alone, a work
+    on this loaded machine ended in 43 s of a 95 s budget (the load fell after the pilot): so
+    each award plans again from what is left, and the last tasks end the work on time.
+    """
+    if agents < 1:
+        raise ValueError(f"need at least one agent, got {agents}")
+    if not (math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be finite and > 0, got {speed}")
+    from dataclasses import replace
+
+    from magarro.rules.sample_allocation import allocate
+
+    ids = list(dict.fromkeys([task_id, *open_ids]))
+    scaled = [replace(figures[t], cost=figures[t].cost * speed) for t in ids if t in figures]
+    capacity = max(0.0, wall_left * agents * AGENT_EFFICIENCY - max(0.0, busy_seconds))
+    plan = allocate(scaled, baseline_spp=baseline_spp, budget_seconds=capacity)
+    # One agent renders this task: it cannot use more than the wall time left.
+    own = next(f for f in scaled if f.task_id == task_id)
+    most = own.done_spp + int(wall_left * AGENT_EFFICIENCY / max(own.cost * own.pixels, 1e-12))
+    return max(own.done_spp + 1, min(plan.spp[task_id], most))

@@ -68,8 +68,10 @@ def test_task_figures__task_without_pilot__median_figures_no_pilot_samples():
 
 
 def test_render_budget__wall_budget__agents_times_what_is_left_less_reserve():
+    from magarro.agents.sample_plan import AGENT_EFFICIENCY, COMPOSE_RESERVE_S
+
     assert render_budget(time_budget=60, elapsed=10, agents=2) == pytest.approx(
-        (60 - 10 - 0.3 - 1.2) * 2 * 0.95)
+        (60 - 10 - COMPOSE_RESERVE_S - 0.6) * 2 * AGENT_EFFICIENCY)
     assert render_budget(time_budget=5, elapsed=10, agents=2) == 0.0
     with pytest.raises(ValueError, match="agent"):
         render_budget(time_budget=5, elapsed=0, agents=0)
@@ -124,3 +126,57 @@ def test_compose_sums__nan_sums__refused():
     data[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         compose_sums([(_tile("0", 0, W), data)], W, H)
+
+
+def _figures(n, cost=1e-6, pixels=1000, done=4):
+    from magarro.rules.sample_allocation import TaskFigures
+
+    return {str(i): TaskFigures(task_id=str(i), pixels=pixels, variance=1.0, cost=cost, done_spp=done)
+            for i in range(n)}
+
+
+def test_samples_now__time_left__the_open_tasks_share_it():
+    # 4 open tasks (this one included), 2 agents, 10 s left: 10 * 2 * 0.97 agent-seconds, each
+    # task 1e-3 s per sample: about 4850 more samples each
+    from magarro.agents.sample_plan import AGENT_EFFICIENCY, samples_now
+
+    figures = _figures(4)
+    spp = samples_now(figures, "0", open_ids=["1", "2", "3"], busy_seconds=0.0, wall_left=10.0,
+                      agents=2, speed=1.0, baseline_spp=1000)
+    assert spp == pytest.approx(4 + 10 * 2 * AGENT_EFFICIENCY / 4 / 1e-3, rel=0.01)
+
+
+def test_samples_now__agents_faster_than_the_pilot_said__more_samples():
+    from magarro.agents.sample_plan import samples_now
+
+    figures = _figures(2)
+    kwargs = dict(open_ids=["1"], busy_seconds=0.0, wall_left=1.0, agents=1, baseline_spp=1000)
+    slow = samples_now(figures, "0", speed=1.0, **kwargs)
+    fast = samples_now(figures, "0", speed=0.5, **kwargs)
+    assert fast - 4 == pytest.approx(2 * (slow - 4), rel=0.02)
+
+
+def test_samples_now__tasks_in_flight_or_no_time__their_share_taken_off_at_least_one_more():
+    from magarro.agents.sample_plan import samples_now
+
+    figures = _figures(1)
+    free = samples_now(figures, "0", open_ids=[], busy_seconds=0.0, wall_left=1.0, agents=1,
+                       speed=1.0, baseline_spp=1000)
+    busy = samples_now(figures, "0", open_ids=[], busy_seconds=0.5, wall_left=1.0, agents=1,
+                       speed=1.0, baseline_spp=1000)
+    assert busy - 4 == pytest.approx((free - 4) * (0.97 - 0.5) / 0.97, rel=0.02)
+    late = samples_now(figures, "0", open_ids=[], busy_seconds=5.0, wall_left=0.0, agents=1,
+                       speed=1.0, baseline_spp=1000)
+    assert late == 5
+    with pytest.raises(ValueError, match="speed"):
+        samples_now(figures, "0", open_ids=[], busy_seconds=0, wall_left=1, agents=1,
+                    speed=float("nan"), baseline_spp=8)
+
+
+def test_samples_now__last_task__no_more_than_one_agent_can_render_in_the_time_left():
+    from magarro.agents.sample_plan import AGENT_EFFICIENCY, samples_now
+
+    figures = _figures(1)
+    spp = samples_now(figures, "0", open_ids=[], busy_seconds=0.0, wall_left=1.0, agents=4,
+                      speed=1.0, baseline_spp=100000)
+    assert spp == 4 + int(AGENT_EFFICIENCY / 1e-3)
