@@ -12,7 +12,8 @@ from magarro.ontology.blackboard import (
 from magarro.ontology.language import ContentError, ontology_named
 from magarro.ontology.rendering import (
     MAX_TASKS, RENDERING, Bid, BidChoice, BidRejected, BlobKind, BlobRef, BlobStored, CallForBids,
-    FailureKind, Level, OpenTask, Rectangle, RenderTask, RepositoryInfo, RepositoryQuery,
+    FailureKind, Level, OpenTask, PrepareScene, ProfileReport, Rectangle, RenderTask,
+    RepositoryInfo, RepositoryQuery, RuleSet, TaskCost,
     TaskFailed, TaskOutline, TileResult, TileSpec, WorkAnnouncement, WorkFailed, WorkRequest,
     WorkResult, check,
 )
@@ -49,6 +50,18 @@ RENDERING_TERMS = [
                failures=(FAILED,)),
     RepositoryQuery(),
     RepositoryInfo(base_url="http://127.0.0.1:41234", max_blob_bytes=1 << 30),
+    # the render path's terms and fields: rule set and budgets, prepare-scene, the pilot's sums,
+    # allocated samples, sums over a region
+    WorkRequest(work_id="w2", scene=REF, rules=RuleSet.PAPER, time_budget=60.0, target_error=0.002),
+    PrepareScene(work_id="w1", scene=REF, max_depth=8),
+    ProfileReport(work_id="w1", costs=(TaskCost(task_id="t1", cost=2.0, profile_seconds=0.04,
+                                                 profile_spp=5),), pilot=REF, pilot_region=RECT,
+                  pilot_spp=5, kernels=1),
+    RenderTask(work_id="w1", task_id="t1", scene=REF, image_width=64, image_height=32, rect=RECT,
+               complexity=0.5, baseline_spp=64, baseline_max_depth=8, optimisation=Level.N,
+               seed=3, spp=300),
+    TileResult(work_id="w1", task_id="t1", spec=SPEC, tile=REF, t_real=0.5,
+               region=Rectangle(x=9, y=0, width=30, height=15), kernels=0),
     BlobStored(ref=REF, kind=BlobKind.TILE, work_id="w1"),
 ]
 
@@ -160,3 +173,15 @@ def test_blackboard__bad_query__content_error():
         BLACKBOARD.decode(b'{"@type":"bb-query","id-work":"w1","order":"random"}')
     with pytest.raises(ContentError, match="id-work"):
         BLACKBOARD.decode(b'{"@type":"bb-query"}')
+
+
+def test_work_request__nonpositive_time_or_target__content_error():
+    for field in ("time-budget", "target-error"):
+        raw = RENDERING.encode(WorkRequest(work_id="w1", scene=REF)).replace(
+            '"work-id"', f'"{field}":0,"work-id"')
+        with pytest.raises(ContentError, match=field.split("-")[0]):
+            RENDERING.decode(raw)
+
+
+def test_tile_result__no_region__sums_cover_the_spec_tile():
+    assert RESULT.sums_region == SPEC.tile

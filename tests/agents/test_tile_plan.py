@@ -112,3 +112,33 @@ def test_expected_seconds__scaled_by_samples_and_band_pixels():
     # bid 2 s at 64 spp over 16x16; rendered 16 spp over 20x20
     assert expected_seconds(2.0, baseline_spp=64, spp=16, rect_px=256, tile_px=400) == \
         pytest.approx(2.0 * 0.25 * 400 / 256)
+
+
+def test_plan_samples__allocated__baseline_depth_no_band_roulette_of_the_scene():
+    # rules samples: the Master's samples, the baseline's depth, no band, the scene's rr_depth
+    import msgspec
+
+    from magarro.agents.tile_plan import plan_samples
+
+    task = msgspec.structs.replace(_task(op=Level.VB, c=0.9, nd=0.9), spp=300)
+    plan = plan_samples(task, _outline(), scene_sha256=SHA, variant="llvm_ad_rgb", rr_depth=4)
+    s = plan.settings
+    assert (s.spp, s.max_depth, s.band, s.rr_depth, s.seed) == (300, 8, 0, 4, 7)
+    assert check(plan.spec).rr_depth == 4 and plan.left_out == ()
+
+
+def test_plan_samples__background_only__depth_one_said():
+    import msgspec
+
+    from magarro.agents.tile_plan import plan_samples
+
+    task = msgspec.structs.replace(_task(), spp=10)
+    plan = plan_samples(task, _outline(background_only=True), scene_sha256=SHA, variant="")
+    assert plan.settings.max_depth == 1 and "only background" in plan.left_out[0]
+
+
+def test_plan_samples__no_allocation__clear_error():
+    from magarro.agents.tile_plan import plan_samples
+
+    with pytest.raises(ValueError, match="no allocated samples"):
+        plan_samples(_task(), None, scene_sha256=SHA, variant="llvm_ad_rgb")
