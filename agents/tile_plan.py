@@ -114,14 +114,12 @@ def baseline_spec(task: RenderTask, *, scene_sha256: str, variant: str) -> TileS
 def plan_samples(task: RenderTask, outline: TaskOutline | None, *, scene_sha256: str,
                  variant: str, rr_depth: int = 5) -> TilePlan:
     """Rules `samples`: the Master's allocation (`task.spp`) at the baseline's depth and the
-    scene's roulette, no band (the sums add exactly). Depth is cut only where it provably
-    changes nothing: a background-only task (every camera ray leaves the scene) at depth 1."""
+    scene's roulette, no band (the sums add exactly). The depth is never cut, not even for a
+    background-only task: a path whose camera ray leaves the scene ends there at any depth, so
+    depth 1 would save nothing and cost a second kernel (0.4-1.7 s to compile here)."""
     if task.spp is None:
         raise ValueError(f"task {task.task_id}: no allocated samples (rules samples need them)")
     depth, left_out = task.baseline_max_depth, []
-    if outline is not None and outline.background_only and depth != 1:
-        left_out.append(f"depth {depth} -> 1: the task sees only background")
-        depth = 1
     rr = max(1, rr_depth)
     settings = TileSettings(spp=task.spp, max_depth=depth, band=0, seed=task.seed, rr_depth=rr)
     spec = TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,

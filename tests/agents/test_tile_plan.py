@@ -127,14 +127,15 @@ def test_plan_samples__allocated__baseline_depth_no_band_roulette_of_the_scene()
     assert check(plan.spec).rr_depth == 4 and plan.left_out == ()
 
 
-def test_plan_samples__background_only__depth_one_said():
+def test_plan_samples__background_only__depth_kept_one_kernel():
+    # an escaping camera ray ends its path at any depth: depth 1 saves nothing, costs a kernel
     import msgspec
 
     from magarro.agents.tile_plan import plan_samples
 
     task = msgspec.structs.replace(_task(), spp=10)
     plan = plan_samples(task, _outline(background_only=True), scene_sha256=SHA, variant="")
-    assert plan.settings.max_depth == 1 and "only background" in plan.left_out[0]
+    assert plan.settings.max_depth == 8 and plan.left_out == ()
 
 
 def test_plan_samples__no_allocation__clear_error():
