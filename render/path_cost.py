@@ -53,7 +53,7 @@ class CostWeights:
     dense: float = DENSE_MESH
 
 
-MAP_DEPTH = 12
+MAP_DEPTH = 8
 
 
 def path_counts(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth: int, rr_depth: int,
@@ -77,9 +77,10 @@ def path_counts(mi_scene, sensor, width: int, height: int, *, spp: int, max_dept
     throughput = mi.Spectrum(1.0)
     active = mi.Bool(np.ones(n, dtype=bool))
     context = mi.BSDFContext()
-    # The loop is unrolled into the traced program, so its cost grew with the depth (2 s at 16,
-    # 70 s at 32): capped. Beyond MAP_DEPTH roulette has ended most paths; what the map ranks is
-    # where paths are long, which the first bounces already tell.
+    # Each bounce is one more traced and compiled kernel, so the cost grew with the depth (2 s
+    # at 16, 70 s at 32): capped at MAP_DEPTH, the paper's depth (hetero 320x240 here: 3.7 s at
+    # depth 8, 5.7 s at 65 with a cap of 12). Roulette has ended most paths by then; what the
+    # map ranks is where paths are long, which the first bounces already tell.
     depth_limit = min(max_depth if max_depth > 0 else MAP_DEPTH, MAP_DEPTH)
     for depth in range(depth_limit):
         si = mi_scene.ray_intersect(ray, active)
