@@ -140,6 +140,7 @@ class RenderAgent(FipaAgent):
         self.membership: Membership | None = None
         self.described_at = float("-inf")
         self.scenes: OrderedDict[str, object] = OrderedDict()   # blob sha256 -> LoadedScene
+        self.kernels: dict[str, int] = {}      # kernels built by prepare-scene, not yet reported
         self.works: OrderedDict[str, WorkState] = OrderedDict()
         self.rendering: tuple[str, str] | None = None           # (work, task) being rendered
         self.pending_until = 0.0                                 # monotonic end of a proposal
@@ -206,13 +207,21 @@ class RenderAgent(FipaAgent):
 
     async def _prepare(self, prepare: PrepareScene) -> Reply:
         """Load the scene and build its kernel (one pixel, one sample) ahead of the work."""
+        from magarro.render.pixel_kernel import kernels_built
         from magarro.render.rect import Rect
 
         try:
             scene = await self._scene(prepare.scene)
             depth = prepare.max_depth or scene.baseline.max_depth
-            await asyncio.to_thread(scene.render_sums, [Rect(0, 0, 1, 1)], spp=1, seed=0,
-                                    max_depth=depth, rr_depth=scene.baseline.rr_depth)
+
+            def build() -> int:
+                with kernels_built() as built:
+                    scene.render_sums([Rect(0, 0, 1, 1)], spp=1, seed=0, max_depth=depth,
+                                      rr_depth=scene.baseline.rr_depth)
+                return built.compiled
+
+            built = await asyncio.to_thread(build)
+            self.kernels[prepare.scene.sha256] = self.kernels.get(prepare.scene.sha256, 0) + built
         except RenderFailure as error:
             return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
         except Exception as error:  # noqa: BLE001 (a Mitsuba error: the announcement retries)
@@ -269,7 +278,7 @@ class RenderAgent(FipaAgent):
         return inform(ProfileReport(
             work_id=announcement.work_id, costs=tuple(costs), vcp=self.vcp, pilot=pilot_ref,
             pilot_region=region if pilot_ref else None, pilot_spp=spp if pilot_ref else None,
-            kernels=pilot.kernels))
+            kernels=pilot.kernels + self.kernels.pop(announcement.scene.sha256, 0)))
 
     @staticmethod
     def _pilot(scene, work_id: str, outlines, spp: int, max_depth: int, rr_depth: int):
@@ -388,7 +397,7 @@ class RenderAgent(FipaAgent):
         return scene.variant if scene is not None else ""
 
     async def _render(self, task: RenderTask) -> Reply:
-        from magarro.render.pixel_kernel import count_kernels
+        from magarro.render.pixel_kernel import kernels_built
         from magarro.render.rect import Rect
 
         plan = None
@@ -410,15 +419,18 @@ class RenderAgent(FipaAgent):
             rect = Rect(task.rect.x, task.rect.y, task.rect.width, task.rect.height)
             grown = rect.grown(plan.settings.band, scene.width, scene.height)
             s = plan.settings
-            count_kernels()
+
+            def render():
+                with kernels_built() as built:
+                    sums = scene.render_sums([grown], spp=s.spp, seed=s.seed,
+                                             max_depth=s.max_depth, rr_depth=s.rr_depth)
+                return sums, built.compiled
+
             try:
-                tile = await asyncio.to_thread(scene.render_sums, [grown], spp=s.spp,
-                                               seed=s.seed, max_depth=s.max_depth,
-                                               rr_depth=s.rr_depth)
+                tile, kernels = await asyncio.to_thread(render)
             except Exception as error:  # noqa: BLE001 (Mitsuba raises RuntimeError and others)
                 raise RenderFailure(FailureKind.RENDER_ERROR, f"{type(error).__name__}: "
                                     f"{error}") from None
-            kernels = count_kernels()
             if tile.nonfinite:
                 raise RenderFailure(FailureKind.NONFINITE_PIXELS, f"{tile.nonfinite} of "
                                     f"{tile.region.area} pixels are NaN or Inf; not shipped")
@@ -436,7 +448,7 @@ class RenderAgent(FipaAgent):
                             tile=ref, region=region, t_real=t_real, t_est=t_est, rl=plan.rl,
                             ls=plan.ls, ibs=plan.ibs, nonfinite_pixels=0,
                             left_out=plan.left_out[:8],
-                            kernels=kernels.compiled if kernels else 0)
+                            kernels=kernels)
         await self._write_real(result)
         if t_est is not None:
             before, self.vcp = self.vcp, update_vcp(self.vcp, t_est=t_est, t_real=t_real)

@@ -22,12 +22,13 @@ import numpy as np
 from magarro.ontology.rendering import TaskCost, TaskOutline
 from magarro.rules.sample_allocation import TaskFigures
 
-# Of a `--time` budget, what is kept back for composing and writing the image (0.7-0.9 s at
+# Of a `--time` budget, what is kept back for composing and writing the image (0.5-0.9 s at
 # 640x480 here), and the share of the agents' time lost between tasks (auction rounds, uploads,
-# the idle tail: 0.4-1.5% on the benchmarks' runs, docs/benchmarks.md).
-COMPOSE_RESERVE_S = 1.0
-COMPOSE_RESERVE_FRACTION = 0.01
-AGENT_EFFICIENCY = 0.97
+# the idle tail: 0.4-1.5% on the benchmarks' runs, docs/benchmarks.md). With 1.0 s + 1% and
+# 0.97 a 75 s work ended at 72 s (4% of the budget unused).
+COMPOSE_RESERVE_S = 0.8
+COMPOSE_RESERVE_FRACTION = 0.005
+AGENT_EFFICIENCY = 0.98
 
 
 def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],

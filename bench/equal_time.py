@@ -177,6 +177,8 @@ def main() -> int:
     parser.add_argument("--tasks", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    parser.add_argument("--summary", type=Path, metavar="JSON",
+                        help="reprint the summary and redraw the plot of an earlier run")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
 
@@ -191,12 +193,20 @@ def main() -> int:
             loop.add_signal_handler(sig, task.cancel)
         return await _scene_runs(name, args, log)
 
-    results = [uvloop.run(guarded(name)) for name in args.scenes]
-    (args.out / "equal_time.json").write_text(json.dumps(results, indent=1))
+    if args.summary:
+        results = json.loads(args.summary.read_text())
+    else:
+        results = [uvloop.run(guarded(name)) for name in args.scenes]
+        (args.out / "equal_time.json").write_text(json.dumps(results, indent=1))
     try:
         _plot(results, args.out / "equal_time.png")
     except ImportError as error:
         log(f"no plot: {error}")
+    _summary(results, log)
+    return 0
+
+
+def _summary(results, log) -> None:
     longest = None
     for r in results:
         plain = statistics.median(p["relmse"] for p in r["plain"])
@@ -217,8 +227,8 @@ def main() -> int:
         log(f"equal-time ratio {r['scene']} {mine / plain:.2f}")
     log(f"rendered cost per sample {longest['cost_ratio']:.2f}x one full-image render's")
     log(f"overhead {100 * longest['overhead']:.1f}%")
-    log(f"kernels per agent {longest['kernels']}")
-    return 0
+    # the most any agent built in any work: the first work of each scene is a cold one
+    log(f"kernels per agent {max(m['kernels'] for r in results for m in r['magarro'])}")
 
 
 if __name__ == "__main__":

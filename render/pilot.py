@@ -41,12 +41,17 @@ class Pilot:
 
 def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rect]], *, spp: int,
                max_depth: int, rr_depth: int) -> Pilot:
-    from magarro.render.pixel_kernel import (
-        count_kernels, kernel_history_on, render_sums,
-    )
+    from magarro.render.pixel_kernel import kernels_built
 
-    kernel_history_on()
-    count_kernels()
+    with kernels_built() as built:
+        pilot = _pilot_pass(scene, work_id, tasks, spp=spp, max_depth=max_depth, rr_depth=rr_depth)
+    return Pilot(seconds=pilot.seconds, fixed_seconds=pilot.fixed_seconds, region=pilot.region,
+                 data=pilot.data, spp=spp, kernels=built.compiled)
+
+
+def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
+    from magarro.render.pixel_kernel import render_sums
+
     if not tasks:
         return Pilot(seconds=(), fixed_seconds=0.0, region=None, data=None, spp=spp, kernels=0)
     first = tasks[0][1]
@@ -69,7 +74,5 @@ def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rect]], *, spp: i
     x0, y0 = min(r.x for r in regions), min(r.y for r in regions)
     x1, y1 = max(r.x1 for r in regions), max(r.y1 for r in regions)
     region = Rect(x0, y0, x1 - x0, y1 - y0)
-    kernels = count_kernels()
     return Pilot(seconds=tuple(seconds), fixed_seconds=fixed, region=region,
-                 data=total[region.slices].astype(np.float32), spp=spp,
-                 kernels=kernels.compiled if kernels else 0)
+                 data=total[region.slices].astype(np.float32), spp=spp, kernels=0)

@@ -20,7 +20,9 @@ samples over the whole image with `mi.render` (render/sample_split.py) instead.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import threading
 import time
 from dataclasses import dataclass
 from typing import Sequence
@@ -73,6 +75,29 @@ def kernel_history_on() -> None:
     import drjit as dr
 
     dr.set_flag(dr.JitFlag.KernelHistory, True)
+
+
+_COUNTING = threading.RLock()
+
+
+@contextlib.contextmanager
+def kernels_built():
+    """`with kernels_built() as built: render...`, then `built.compiled`: the kernels built in
+    the block. drjit's history is one per process, so blocks that count are serialised (an
+    agent renders one thing at a time; a prepare-scene and a pilot may overlap)."""
+    kernel_history_on()
+    with _COUNTING:
+        count_kernels()
+        holder = _Built()
+        try:
+            yield holder
+        finally:
+            counted = count_kernels()
+            holder.compiled = counted.compiled if counted else 0
+
+
+class _Built:
+    compiled = 0
 
 
 def count_kernels() -> KernelCount | None:

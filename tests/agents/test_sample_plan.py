@@ -71,7 +71,7 @@ def test_render_budget__wall_budget__agents_times_what_is_left_less_reserve():
     from magarro.agents.sample_plan import AGENT_EFFICIENCY, COMPOSE_RESERVE_S
 
     assert render_budget(time_budget=60, elapsed=10, agents=2) == pytest.approx(
-        (60 - 10 - COMPOSE_RESERVE_S - 0.6) * 2 * AGENT_EFFICIENCY)
+        (60 - 10 - COMPOSE_RESERVE_S - 0.3) * 2 * AGENT_EFFICIENCY)
     assert render_budget(time_budget=5, elapsed=10, agents=2) == 0.0
     with pytest.raises(ValueError, match="agent"):
         render_budget(time_budget=5, elapsed=0, agents=0)
@@ -164,7 +164,7 @@ def test_samples_now__tasks_in_flight_or_no_time__their_share_taken_off_at_least
                        speed=1.0, baseline_spp=1000)
     busy = samples_now(figures, "0", open_ids=[], busy_seconds=0.5, wall_left=1.0, agents=1,
                        speed=1.0, baseline_spp=1000)
-    assert busy - 4 == pytest.approx((free - 4) * (0.97 - 0.5) / 0.97, rel=0.02)
+    assert busy - 4 == pytest.approx((free - 4) * (0.98 - 0.5) / 0.98, rel=0.02)
     late = samples_now(figures, "0", open_ids=[], busy_seconds=5.0, wall_left=0.0, agents=1,
                        speed=1.0, baseline_spp=1000)
     assert late == 5
