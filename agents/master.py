@@ -131,6 +131,16 @@ class _Run:
         return self.work.rules is RuleSet.SAMPLES
 
 
+def _sample_weight(run: _Run, spp: int | None) -> float:
+    """Rules samples: each task's samples weigh K / spp, K = the baseline's samples for the whole
+    image, so the splat weight per unit area is the same in every task (next to the pilot's
+    uniform samples of weight 1) and pixels at the edge of two tasks with different samples see
+    the film's own filter, not one leaning to the denser side (render/pixel_kernel)."""
+    if spp is None:
+        return 1.0
+    return min(1e6, max(1e-6, (run.work.spp or run.analysis.baseline_spp) / spp))
+
+
 def _speed(run: _Run) -> float:
     """Measured over predicted seconds of the tasks finished so far (1 before any)."""
     real = sum(r for r, _ in run.measured)
@@ -549,6 +559,7 @@ class MasterAgent(FipaAgent):
         # Stable across processes and restarts (unlike hash()); a new seed per attempt.
         digest = hashlib.sha256(f"{work.work_id}/{outline.task_id}/{attempt}".encode()).digest()
         seed = int.from_bytes(digest[:4], "little")
+        spp = self._samples_to_render(run, outline.task_id)
         return RenderTask(
             work_id=work.work_id, task_id=outline.task_id, scene=work.scene,
             image_width=a.image_width, image_height=a.image_height, rect=outline.rect,
@@ -556,7 +567,7 @@ class MasterAgent(FipaAgent):
             baseline_spp=work.spp or a.baseline_spp,
             baseline_max_depth=work.max_depth or a.baseline_max_depth,
             optimisation=work.optimisation, seed=seed, variant=work.variant,
-            spp=self._samples_to_render(run, outline.task_id))
+            spp=spp, sample_weight=_sample_weight(run, spp))
 
     @staticmethod
     def _samples_to_render(run: _Run, task_id: str) -> int | None:

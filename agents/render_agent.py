@@ -423,7 +423,8 @@ class RenderAgent(FipaAgent):
             def render():
                 with kernels_built() as built:
                     sums = scene.render_sums([grown], spp=s.spp, seed=s.seed,
-                                             max_depth=s.max_depth, rr_depth=s.rr_depth)
+                                             max_depth=s.max_depth, rr_depth=s.rr_depth,
+                                             weight=plan.spec.sample_weight)
                 return sums, built.compiled
 
             try:

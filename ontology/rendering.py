@@ -128,6 +128,7 @@ class TileSpec(_Value, tag="tile-spec", kw_only=True):
     seed: Seed
     variant: Variant
     rr_depth: Annotated[int, Meta(ge=0, le=1024)] = 0   # where Russian roulette starts (0: the scene's)
+    sample_weight: Annotated[float, Meta(gt=0, le=1e6)] = 1.0   # each sample's splat is scaled by it
 
     def __post_init__(self) -> None:
         _check_fits(self.rect, self.image_width, self.image_height, "rectangle")
@@ -317,6 +318,7 @@ class RenderTask(_Value, tag="render-task", kw_only=True):
     spp: Samples | None = None           # the samples the Master's allocation asks for (rules
                                          # `samples`): at the baseline's depth, no band; None:
                                          # the agent's fuzzy rules choose (rules `paper`)
+    sample_weight: Annotated[float, Meta(gt=0, le=1e6)] = 1.0   # K / spp: see render/pixel_kernel
 
     def __post_init__(self) -> None:
         _check_fits(self.rect, self.image_width, self.image_height, f"task {self.task_id}")

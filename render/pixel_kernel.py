@@ -113,9 +113,17 @@ def count_kernels() -> KernelCount | None:
 
 
 def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth: int,
-                rr_depth: int, lanes: int = MAX_LANES) -> SampleSums:
+                rr_depth: int, lanes: int = MAX_LANES, weight: float = 1.0) -> SampleSums:
     """Sums of `spp` samples per pixel of `rects` through the scene's own integrator, over the
-    rectangles' bounding box grown by the filter's reach. `scene` is a `LoadedScene`."""
+    rectangles' bounding box grown by the filter's reach. `scene` is a `LoadedScene`.
+
+    `weight` multiplies every sample's splat (radiance and filter weight alike). A pixel near
+    the edge between two tasks gathers samples from both; if their sample densities differ, the
+    filter would be weighted by the density (a pixel estimate leaning to the denser side, which
+    no sample count removes). Rendering each task with weight K / spp, K the same for the whole
+    image, makes the weight per unit area K everywhere: the film's own filter, exactly."""
+    if not (np.isfinite(weight) and weight > 0):
+        raise ValueError(f"weight must be finite and > 0, got {weight}")
     if spp < 1:
         raise ValueError(f"spp must be >= 1, got {spp}")
     if not rects:
@@ -126,7 +134,7 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
             raise ValueError(f"rectangle {r} lies outside the {width}x{height} image")
     if scene.variant.startswith("scalar"):
         return _render_sums_scalar(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
-                                   rr_depth=rr_depth)
+                                   rr_depth=rr_depth, weight=weight)
     table = pixel_table(rects, width)
     started = time.perf_counter()
     integrator = scene.integrator(max_depth, rr_depth)
@@ -144,7 +152,7 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
             rows = max(1, lanes // n)
             for start in range(0, len(table), rows):
                 block, bad = _pass(scene, integrator, table[start:start + rows], n,
-                                   pass_seed(seed, index), spp, done, region)
+                                   pass_seed(seed, index), spp, done, region, weight)
                 total = block if total is None else total + block
                 dropped += bad
                 index += 1
@@ -153,7 +161,7 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
                       spp=spp, seconds=time.perf_counter() - started, dropped=dropped)
 
 
-def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth) -> SampleSums:
+def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth, weight=1.0) -> SampleSums:
     """The scalar variant has no vectorised kernel: each rectangle is a film crop through
     `mi.render` (pixels trimmed to the rectangle), written as sums with weight = spp; the halves
     are two renders of spp/2 (and spp - spp/2) samples with their own seeds."""
@@ -172,14 +180,14 @@ def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth) -> Samp
                                   rr_depth=rr_depth)
             pixels = np.where(np.isfinite(pixels), pixels, 0.0)
             for into in {0, half}:     # all samples, and the odd half again
-                data[at + (slice(into, into + 3),)] += pixels * n
-                data[at + (into + 3,)] += n
+                data[at + (slice(into, into + 3),)] += pixels * n * weight
+                data[at + (into + 3,)] += n * weight
     return SampleSums(region=region, data=data, width=scene.width, height=scene.height, spp=spp,
                       seconds=time.perf_counter() - started)
 
 
 def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: int, first: int,
-          region: Rect):
+          region: Rect, sample_weight: float):
     """One kernel launch: `spp` samples of each pixel in `table`; (sums over `region`, dropped)."""
     import drjit as dr
     import mitsuba as mi
@@ -219,7 +227,9 @@ def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: 
     odd = mi.Float(((index + dr.opaque(mi.UInt32, first)) & 1) == 1)
     block = mi.ImageBlock(size=mi.ScalarVector2u(width, height), offset=mi.ScalarPoint2i(0, 0),
                           channel_count=CHANNELS, rfilter=film.rfilter(), border=False)
-    block.put(position, [rgb.x, rgb.y, rgb.z, mi.Float(1.0), odd * rgb.x, odd * rgb.y, odd * rgb.z, odd])
+    k = dr.opaque(mi.Float, sample_weight)
+    rgb = rgb * k
+    block.put(position, [rgb.x, rgb.y, rgb.z, k, odd * rgb.x, odd * rgb.y, odd * rgb.z, odd * k])
     tensor = block.tensor()
     bad = dr.count(~good)
     dr.eval(tensor, bad)

@@ -162,3 +162,33 @@ def test_resolve__no_weight__black_not_nan():
     data[0, 0] = [2.0, 4.0, 6.0, 2.0, 1.0, 2.0, 3.0, 1.0]
     image = resolve(data)
     assert image[0, 0].tolist() == [1.0, 2.0, 3.0] and not image[1:].any() and np.isfinite(image).all()
+
+
+def test_render_sums__neighbours_with_different_samples__weight_k_over_spp_flat_across_edge(cornell):
+    # tasks of 8 and 128 spp side by side: weighted K/spp, the splat weight per pixel is the same
+    # on both sides and across the edge (the film's filter, unbiased); unweighted, the pixels at
+    # the edge lean to the denser side (their weight steps 16x within the filter's reach)
+    left, right = Rect(0, 0, 16, 24), Rect(16, 0, 16, 24)
+
+    def weights(weighted):
+        total = SumsAccumulator(32, 24)
+        for i, (r, spp) in enumerate(((left, 8), (right, 128))):
+            sums = cornell.render_sums([r], spp=spp, seed=60 + i, max_depth=6, rr_depth=5,
+                                       weight=64 / spp if weighted else 1.0)
+            total.add(sums.region, sums.data)
+        return total.data[4:-4, :, W].mean(axis=0)      # per column, rows off the border
+
+    flat = weights(True)[4:-4]
+    assert np.abs(flat / flat.mean() - 1).max() < 0.08, flat
+    steep = weights(False)[4:-4]
+    assert steep[-4:].mean() > 8 * steep[:4].mean()
+
+
+def test_render_sums__weight__scales_sums_image_unchanged(cornell):
+    one = cornell.render_sums([Rect(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5)
+    half = cornell.render_sums([Rect(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5,
+                               weight=0.5)
+    assert np.allclose(half.data, one.data * 0.5, rtol=1e-5, atol=1e-7)
+    assert np.allclose(half.image(), one.image(), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="weight"):
+        cornell.render_sums([Rect(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5, weight=0)
