@@ -241,7 +241,7 @@ class _NanScene:
     class baseline:  # noqa: N801 (shaped like magarro.scenes.Baseline)
         rr_depth = 5
 
-    def render_sums(self, rects, *, spp, max_depth, seed, rr_depth):
+    def render_sums(self, rects, *, spp, max_depth, seed, rr_depth, weight=1.0):
         from magarro.render.sample_sums import CHANNELS, SampleSums
 
         r = rects[0]
