@@ -141,11 +141,16 @@ def _sample_weight(run: _Run, spp: int | None) -> float:
     return min(1e6, max(1e-6, (run.work.spp or run.analysis.baseline_spp) / spp))
 
 
+SPEED_PRIOR_S = 1.0   # seconds of "as the pilot predicted" that the measured speed starts from
+
+
 def _speed(run: _Run) -> float:
-    """Measured over predicted seconds of the tasks finished so far (1 before any)."""
-    real = sum(r for r, _ in run.measured)
-    predicted = sum(p for _, p in run.measured)
-    return min(10.0, max(0.1, real / predicted)) if predicted > 0 else 1.0
+    """Measured over predicted seconds of the tasks finished so far, starting from the pilot's
+    prediction (1) with the weight of SPEED_PRIOR_S seconds: one small task whose time is mostly
+    a pass's fixed cost (30 ms at 640x480) or a moment of load must not swing the plan."""
+    real = sum(r for r, _ in run.measured) + SPEED_PRIOR_S
+    predicted = sum(p for _, p in run.measured) + SPEED_PRIOR_S
+    return min(4.0, max(0.25, real / predicted))
 
 
 class MasterAgent(FipaAgent):
@@ -586,7 +591,8 @@ class MasterAgent(FipaAgent):
             busy = sum(max(0.0, predicted * _speed(run) - (now - since))
                        for t, (predicted, since) in run.in_flight.items() if t != task_id)
             total = samples_now(
-                run.figures, task_id, open_ids=list(run.progress.open), busy_seconds=busy,
+                run.figures, run.allocation.spp, task_id, open_ids=list(run.progress.open),
+                busy_seconds=busy,
                 wall_left=wall_left(time_budget=run.work.time_budget,
                                     elapsed=time.perf_counter() - run.started),
                 agents=max(1, len(run.agents)), speed=_speed(run),

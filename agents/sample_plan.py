@@ -20,7 +20,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from magarro.ontology.rendering import TaskCost, TaskOutline
-from magarro.rules.sample_allocation import TaskFigures
+from magarro.rules.sample_allocation import MAX_FACTOR, TaskFigures
 
 # Of a `--time` budget, what is kept back for composing and writing the image (0.5-0.9 s at
 # 640x480 here), and the share of the agents' time lost between tasks (auction rounds, uploads,
@@ -29,6 +29,8 @@ from magarro.rules.sample_allocation import TaskFigures
 COMPOSE_RESERVE_S = 0.8
 COMPOSE_RESERVE_FRACTION = 0.005
 AGENT_EFFICIENCY = 0.98
+MAX_SCALE = 8.0          # at most 8x the pilots' plan for a task, however fast the agents turn out
+MIN_SCALE = 0.25         # at least a quarter of it, however late
 
 
 def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
@@ -68,31 +70,37 @@ def wall_left(*, time_budget: float, elapsed: float) -> float:
     return max(0.0, time_budget - elapsed - reserve)
 
 
-def samples_now(figures: Mapping[str, TaskFigures], task_id: str, *, open_ids: Sequence[str],
-                busy_seconds: float, wall_left: float, agents: int, speed: float,
-                baseline_spp: int) -> int:
+def samples_now(figures: Mapping[str, TaskFigures], planned: Mapping[str, int], task_id: str, *,
+                open_ids: Sequence[str], busy_seconds: float, wall_left: float, agents: int,
+                speed: float, baseline_spp: int) -> int:
     """Rules samples with `--time`: the samples (pilot included) of `task_id`, awarded now.
 
-    The open tasks (`open_ids`, and this one) share what the agents have left of the wall budget
-    (`wall_left` seconds, reserve already taken off) once the tasks in flight are done
-    (`busy_seconds` of agent time), at the pilot's costs times `speed`, the ratio of measured to
-    predicted seconds of the tasks finished so far. Planned once from the pilots alone, a work
-    on this loaded machine ended in 43 s of a 95 s budget (the load fell after the pilot): so
-    each award plans again from what is left, and the last tasks end the work on time.
+    `planned` is the allocation made from the pilots (its shape, sqrt(V/C), is what lowers the
+    error). What is left of the wall budget (`wall_left` seconds, reserve taken off) times the
+    agents, less the agent time of the tasks in flight (`busy_seconds`), is shared by this task
+    and the open ones in that shape: every remaining task's planned samples beyond the pilot
+    are scaled by one factor, at the pilot's costs times `speed` (measured over predicted
+    seconds so far). Planned once and never revised, a work on this loaded machine ended in 43 s
+    of a 95 s budget (the load fell after the pilot); revised per task by a fresh allocation,
+    the first tasks that ran fast got 4-8x the samples of the later ones (noise in one task's
+    time moved the whole plan). One factor for all keeps the shape and follows the speed.
     """
     if agents < 1:
         raise ValueError(f"need at least one agent, got {agents}")
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be finite and > 0, got {speed}")
-    from dataclasses import replace
-
-    from magarro.rules.sample_allocation import allocate
-
-    ids = list(dict.fromkeys([task_id, *open_ids]))
-    scaled = [replace(figures[t], cost=figures[t].cost * speed) for t in ids if t in figures]
+    ids = [t for t in dict.fromkeys([task_id, *open_ids]) if t in figures and t in planned]
+    own = figures[task_id]
+    need = sum(figures[t].pixels * figures[t].cost * speed * max(0, planned[t] - figures[t].done_spp)
+               for t in ids)
     capacity = max(0.0, wall_left * agents * AGENT_EFFICIENCY - max(0.0, busy_seconds))
-    plan = allocate(scaled, baseline_spp=baseline_spp, budget_seconds=capacity)
+    scale = min(MAX_SCALE, capacity / need) if need > 0 else MAX_SCALE
+    extra = (planned[task_id] - own.done_spp) * scale
     # One agent renders this task: it cannot use more than the wall time left.
-    own = next(f for f in scaled if f.task_id == task_id)
-    most = own.done_spp + int(wall_left * AGENT_EFFICIENCY / max(own.cost * own.pixels, 1e-12))
-    return max(own.done_spp + 1, min(plan.spp[task_id], most))
+    most = wall_left * AGENT_EFFICIENCY / max(own.cost * own.pixels * speed, 1e-12)
+    top = MAX_FACTOR * baseline_spp - own.done_spp
+    # Never below a quarter of the pilots' plan: the last task, awarded when earlier ones took
+    # longer than predicted, got 6 samples of its planned 400-600 (a starved region weighs on the
+    # error more than a second over the budget).
+    floor = MIN_SCALE * (planned[task_id] - own.done_spp)
+    return own.done_spp + max(1, int(max(floor, min(extra, most, top))))

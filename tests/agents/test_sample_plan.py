@@ -135,48 +135,50 @@ def _figures(n, cost=1e-6, pixels=1000, done=4):
             for i in range(n)}
 
 
-def test_samples_now__time_left__the_open_tasks_share_it():
-    # 4 open tasks (this one included), 2 agents, 10 s left: 10 * 2 * 0.97 agent-seconds, each
-    # task 1e-3 s per sample: about 4850 more samples each
+def test_samples_now__time_left__shared_in_the_pilots_shape():
+    # 4 open tasks planned 104, 204, 404, 804 spp (pilot 4); 1 agent, 5 s left: every task's
+    # extra samples scaled by one factor so that all of them fit 5 * 0.98 agent-seconds
     from magarro.agents.sample_plan import AGENT_EFFICIENCY, samples_now
 
     figures = _figures(4)
-    spp = samples_now(figures, "0", open_ids=["1", "2", "3"], busy_seconds=0.0, wall_left=10.0,
-                      agents=2, speed=1.0, baseline_spp=1000)
-    assert spp == pytest.approx(4 + 10 * 2 * AGENT_EFFICIENCY / 4 / 1e-3, rel=0.01)
+    planned = {"0": 104, "1": 204, "2": 404, "3": 804}
+    extra = sum(v - 4 for v in planned.values())          # 1500 samples of 1e-3 s
+    scale = 5 * AGENT_EFFICIENCY / (extra * 1e-3)
+    for task, n in planned.items():
+        others = [t for t in planned if t != task]
+        spp = samples_now(figures, planned, task, open_ids=others, busy_seconds=0.0,
+                          wall_left=5.0, agents=1, speed=1.0, baseline_spp=1000)
+        assert spp == 4 + int((n - 4) * scale)
 
 
 def test_samples_now__agents_faster_than_the_pilot_said__more_samples():
     from magarro.agents.sample_plan import samples_now
 
-    figures = _figures(2)
-    kwargs = dict(open_ids=["1"], busy_seconds=0.0, wall_left=1.0, agents=1, baseline_spp=1000)
-    slow = samples_now(figures, "0", speed=1.0, **kwargs)
-    fast = samples_now(figures, "0", speed=0.5, **kwargs)
+    figures, planned = _figures(2), {"0": 104, "1": 104}
+    kwargs = dict(open_ids=["1"], busy_seconds=0.0, wall_left=0.1, agents=1, baseline_spp=1000)
+    slow = samples_now(figures, planned, "0", speed=1.0, **kwargs)
+    fast = samples_now(figures, planned, "0", speed=0.5, **kwargs)
     assert fast - 4 == pytest.approx(2 * (slow - 4), rel=0.02)
 
 
 def test_samples_now__tasks_in_flight_or_no_time__their_share_taken_off_at_least_one_more():
     from magarro.agents.sample_plan import samples_now
 
-    figures = _figures(1)
-    free = samples_now(figures, "0", open_ids=[], busy_seconds=0.0, wall_left=1.0, agents=1,
-                       speed=1.0, baseline_spp=1000)
-    busy = samples_now(figures, "0", open_ids=[], busy_seconds=0.5, wall_left=1.0, agents=1,
-                       speed=1.0, baseline_spp=1000)
-    assert busy - 4 == pytest.approx((free - 4) * (0.98 - 0.5) / 0.98, rel=0.02)
-    late = samples_now(figures, "0", open_ids=[], busy_seconds=5.0, wall_left=0.0, agents=1,
-                       speed=1.0, baseline_spp=1000)
-    assert late == 5
+    figures, planned = _figures(1), {"0": 404}
+    common = dict(open_ids=[], agents=1, speed=1.0, baseline_spp=1000)
+    free = samples_now(figures, planned, "0", busy_seconds=0.0, wall_left=0.5, **common)
+    busy = samples_now(figures, planned, "0", busy_seconds=0.25, wall_left=0.5, **common)
+    assert busy - 4 == pytest.approx((free - 4) * (0.49 - 0.25) / 0.49, rel=0.02)
+    late = samples_now(figures, planned, "0", busy_seconds=5.0, wall_left=0.0, **common)
+    assert late == 4 + 100                      # a quarter of the plan, not starved
     with pytest.raises(ValueError, match="speed"):
-        samples_now(figures, "0", open_ids=[], busy_seconds=0, wall_left=1, agents=1,
+        samples_now(figures, planned, "0", open_ids=[], busy_seconds=0, wall_left=1, agents=1,
                     speed=float("nan"), baseline_spp=8)
 
 
 def test_samples_now__last_task__no_more_than_one_agent_can_render_in_the_time_left():
     from magarro.agents.sample_plan import AGENT_EFFICIENCY, samples_now
 
-    figures = _figures(1)
-    spp = samples_now(figures, "0", open_ids=[], busy_seconds=0.0, wall_left=1.0, agents=4,
-                      speed=1.0, baseline_spp=100000)
+    spp = samples_now(_figures(1), {"0": 2004}, "0", open_ids=[], busy_seconds=0.0,
+                      wall_left=1.0, agents=4, speed=1.0, baseline_spp=100000)
     assert spp == 4 + int(AGENT_EFFICIENCY / 1e-3)
