@@ -110,4 +110,7 @@ def _render_path(run, composition, tiles) -> dict:
             "uniform_relmse": allocation.uniform_error, "seconds": allocation.seconds},
         "kernels": dict(sorted(run.kernels.items())),
         "rendered_samples": sum(t.spec.spp * t.spec.tile.size for t in tiles),
+        # tasks of an integrator that splats to the film, rendered as samples of the whole image
+        "split_by_samples": sum(1 for t in tiles
+                                if any(n.startswith("split by samples") for n in t.left_out)),
     }

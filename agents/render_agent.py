@@ -32,6 +32,7 @@ at a time (then cfps are refused).
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import time
 from collections import OrderedDict
@@ -441,6 +442,11 @@ class RenderAgent(FipaAgent):
             return self._failed(task, plan, error.kind, error.detail)
         except ValueError as error:  # rules refusing the task's inputs
             return self._failed(task, plan, FailureKind.INTERNAL_ERROR, str(error))
+        if tile.split_by_samples:
+            left_out = (f"split by samples: the integrator splats to the whole film, so this task "
+                        f"is {tile.split_by_samples} spp of the whole image (mi.render), not "
+                        f"{plan.settings.spp} spp of its rectangle",) + tuple(plan.left_out)
+            plan = dataclasses.replace(plan, left_out=left_out)
         t_real = max(tile.seconds, 1e-6)
         t_est = self._estimate(task, work, plan, grown.area)
         region = Rectangle(x=tile.region.x, y=tile.region.y, width=tile.region.w,

@@ -14,8 +14,8 @@ its `sample()`), the position, aperture and time samples from the scene's own sa
 per pass. What is kept is exact sums (render/sample_sums.py), so the Master only adds.
 
 Integrators that splat to the film themselves (the particle tracer, adjoint integrators) have no
-per-pixel `sample()`: `splits_by_samples(integrator)` tells the caller to split such a scene by
-samples over the whole image with `mi.render` (render/sample_split.py) instead.
+per-pixel `sample()`: such a task is split by samples instead, its share of the work rendered as
+samples over the whole image with the scene's own `mi.render` (`split_by_samples`).
 """
 
 from __future__ import annotations
@@ -135,11 +135,12 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
     if scene.variant.startswith("scalar"):
         return _render_sums_scalar(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
                                    rr_depth=rr_depth, weight=weight)
-    table = pixel_table(rects, width)
-    started = time.perf_counter()
     integrator = scene.integrator(max_depth, rr_depth)
     if splits_by_samples(integrator):
-        raise ValueError(f"{scene.name}: its integrator splats to the film; split it by samples")
+        return split_by_samples(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
+                                rr_depth=rr_depth)
+    table = pixel_table(rects, width)
+    started = time.perf_counter()
     per_pass = max(1, min(spp, lanes // max(1, len(table))))
     x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
     x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
@@ -159,6 +160,28 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
             done += n
     return SampleSums(region=region, data=total.astype(np.float32), width=width, height=height,
                       spp=spp, seconds=time.perf_counter() - started, dropped=dropped)
+
+
+def sample_share(rects: Sequence[Rect], spp: int, width: int, height: int) -> int:
+    """Samples per pixel of the whole image that carry the same work as `spp` samples of the
+    pixels of `rects` (at least 1)."""
+    area = sum(r.area for r in rects)
+    return max(1, round(spp * area / (width * height)))
+
+
+def split_by_samples(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth: int,
+                     rr_depth: int) -> SampleSums:
+    """A task of an integrator that splats to the film (the particle tracer: its light paths
+    land anywhere on the film, there is no per-pixel sample to gather): its share of the work
+    as samples over the whole image, rendered by the scene's own `mi.render` in two halves with
+    their own seeds, as sums over the whole image (weight = samples). Tasks' sums add into the
+    mean of independent whole images. The sample weight is 1: every task's samples cover the
+    film alike, so no density differs between tasks."""
+    share = sample_share(rects, spp, scene.width, scene.height)
+    sums = _render_sums_scalar(scene, [Rect(0, 0, scene.width, scene.height)], spp=share,
+                               seed=seed, max_depth=max_depth, rr_depth=rr_depth)
+    return SampleSums(region=sums.region, data=sums.data, width=sums.width, height=sums.height,
+                      spp=spp, seconds=sums.seconds, split_by_samples=share)
 
 
 def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth, weight=1.0) -> SampleSums:

@@ -44,6 +44,7 @@ class SampleSums:
     seconds: float = 0.0
     kernels: int = 0
     dropped: int = 0        # samples whose radiance was NaN or Inf (zeroed, counted)
+    split_by_samples: int = 0   # > 0: a splatting integrator's task, this many spp of the whole image
 
     def __post_init__(self) -> None:
         if self.data.shape != (self.region.h, self.region.w, CHANNELS):

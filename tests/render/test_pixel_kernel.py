@@ -192,3 +192,20 @@ def test_render_sums__weight__scales_sums_image_unchanged(cornell):
     assert np.allclose(half.image(), one.image(), rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="weight"):
         cornell.render_sums([Rect(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5, weight=0)
+
+
+def test_render_sums__particle_tracer__split_by_samples_over_the_whole_image():
+    # ptracer splats anywhere on the film: a task is its share of samples of the whole image
+    # (mi.render, two halves); the tasks' sums add to the brightness of plain Mitsuba
+    from tests.scenes.conftest import scene_path
+
+    scene = load_scene(scene_path("particle_lights"), width=24, height=16)
+    depth, rr = scene.baseline.max_depth, scene.baseline.rr_depth
+    total = SumsAccumulator(24, 16)
+    for i, r in enumerate([Rect(0, 0, 12, 16), Rect(12, 0, 12, 16)]):
+        sums = scene.render_sums([r], spp=64, seed=i, max_depth=depth, rr_depth=rr)
+        assert sums.split_by_samples == 32 and sums.region == Rect(0, 0, 24, 16)
+        total.add(sums.region, sums.data)
+    assert total.data[..., W].min() == pytest.approx(64) and total.data[..., W1].min() == 32
+    plain = scene.render(spp=256, max_depth=depth, seed=9)
+    assert total.image().mean() == pytest.approx(plain.mean(), rel=0.05)
