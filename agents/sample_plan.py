@@ -31,6 +31,7 @@ COMPOSE_RESERVE_FRACTION = 0.005
 AGENT_EFFICIENCY = 0.98
 MAX_SCALE = 8.0          # at most 8x the pilots' plan for a task, however fast the agents turn out
 MIN_SCALE = 0.25         # at least a quarter of it, however late
+COST_SPREAD = 4.0        # a task's cost per sample within 4x of all pilots' pooled cost
 
 
 def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
@@ -48,6 +49,12 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
             if (pilot_data[r.y:r.y + r.height, r.x:r.x + r.width, W1] > 0).all():
                 error = float(rel[r.y:r.y + r.height, r.x:r.x + r.width].mean())
                 variance[t.task_id] = error * pilot_spp
+    # A pilot of a few samples on a small task is mostly a pass's fixed cost: its own figure is
+    # noise (at 40x30, costs 10x apart made one task take 97 spp of a baseline of 8). Each cost
+    # is kept within COST_SPREAD of the pooled cost of all pilots.
+    pooled = _pooled_cost(tasks, costs)
+    if pooled is not None:
+        cost = {k: min(pooled * COST_SPREAD, max(pooled / COST_SPREAD, v)) for k, v in cost.items()}
     fallback_cost = statistics.median(cost.values()) if cost else 1e-7
     fallback_var = statistics.median(variance.values()) if variance else 0.0
     return [TaskFigures(task_id=t.task_id, pixels=t.rect.size,
@@ -55,6 +62,12 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
                         cost=cost.get(t.task_id, fallback_cost),
                         done_spp=pilot_spp if t.task_id in variance else 0)
             for t in tasks]
+
+
+def _pooled_cost(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost]) -> float | None:
+    seconds = sum(costs[t.task_id].profile_seconds for t in tasks if t.task_id in costs)
+    work = sum(costs[t.task_id].profile_spp * t.rect.size for t in tasks if t.task_id in costs)
+    return seconds / work if work > 0 and seconds > 0 else None
 
 
 def render_budget(*, time_budget: float, elapsed: float, agents: int) -> float:

@@ -179,6 +179,11 @@ def _unpacked(data: bytes, folder: Path | None) -> Path:
             members = [m for m in tar.getmembers() if m.name.startswith("files/") and m.isfile()]
             tar.extractall(staging, members=members, filter="data")
         (staging / UNPACKED).write_text(sha256)
+        if marker.is_file() and marker.read_text() == sha256:
+            # Another process (an agent's prepare-scene beside the Analyst) finished first: its
+            # folder is in use, removing it made the other's load fail (`.unpacked` missing).
+            touch(folder)
+            return folder
         if folder.exists():     # another package's files, or a half-unpacked older folder
             shutil.rmtree(folder, ignore_errors=True)
         try:

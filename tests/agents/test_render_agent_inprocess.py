@@ -269,19 +269,18 @@ async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_w
     # request(prepare-scene) -> agree, inform(prepare-scene); the scene is then loaded, and the
     # work's pilot builds no kernel of its own
     from magarro.ontology.rendering import PrepareScene
-    from magarro.render.pixel_kernel import count_kernels, kernel_history_on
-
     render = platform["render"]
     render.scenes.clear()
-    kernel_history_on()
     prepare = PrepareScene(work_id="w-prep", scene=platform["scene"], max_depth=8)
     outcome = await platform["master"].request(render.address, prepare, ontology=RENDERING,
                                                timeout=30)
     assert outcome.ok and outcome.agreed and outcome.content == prepare
     assert platform["scene"].sha256 in render.scenes
-    count_kernels()
+    built = render.kernels.get(platform["scene"].sha256, 0)
+    assert built <= 1
     report = (await _announce(platform, "w-prep")).content
-    assert isinstance(report, ProfileReport) and report.kernels == 0
+    # the prepare's kernel is reported with the pilot; the pilot built none of its own
+    assert isinstance(report, ProfileReport) and report.kernels == built
 
 
 async def test_render_agent__prepare_scene_of_missing_blob__failure_names_it(platform):

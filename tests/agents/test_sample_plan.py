@@ -182,3 +182,13 @@ def test_samples_now__last_task__no_more_than_one_agent_can_render_in_the_time_l
     spp = samples_now(_figures(1), {"0": 2004}, "0", open_ids=[], busy_seconds=0.0,
                       wall_left=1.0, agents=4, speed=1.0, baseline_spp=100000)
     assert spp == 4 + int(AGENT_EFFICIENCY / 1e-3)
+
+
+def test_task_figures__one_pilot_time_mostly_noise__cost_kept_within_4x_of_the_pooled():
+    tasks = [_outline("a", 0, 4), _outline("b", 4, 4)]
+    costs = {"a": TaskCost(task_id="a", cost=1.0, profile_seconds=1.0, profile_spp=4),
+             "b": TaskCost(task_id="b", cost=1.0, profile_seconds=1e-6, profile_spp=4)}
+    figures = {f.task_id: f for f in task_figures(tasks, costs, _pilot(0.1, 0.1), pilot_spp=4)}
+    pooled = (1.0 + 1e-6) / (4 * 32)
+    assert figures["b"].cost == pytest.approx(pooled / 4)
+    assert figures["a"].cost == pytest.approx(1.0 / 64)

@@ -137,7 +137,9 @@ def test_render__spp_alone__the_scenes_depth_and_hide_emitters_kept(served_farm)
     baseline = report["baseline"]
     assert (baseline["spp"], baseline["max_depth"]) == (8, 5)
     assert baseline["departures"] == ["--spp 8 instead of the scene's 32 samples per pixel"]
-    assert all(t["max_depth"] <= 5 and t["spp"] <= 8 for t in report["per_task"])
+    # rules samples move samples between tasks (a task may get more than 8: its budget is in
+    # seconds, tests/rules/test_sample_allocation.py), the depth is the scene's
+    assert all(t["max_depth"] <= 5 for t in report["per_task"])
     _within_noise(ours, plain, brightness)
 
 
