@@ -25,7 +25,6 @@ from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
 
 SCENES_KEPT = 2
-MAP_LANES = 1 << 16
 
 
 def squash_complexity(relative: float) -> float:
@@ -95,13 +94,8 @@ class AnalystAgent(FipaAgent):
 
     @staticmethod
     def _partition(scene, job: AnalyseScene):
-        from magarro.render.importance import importance_map
+        from magarro.render.importance import analysis_map
         from magarro.render.partition import partition
 
-        # A fixed-size pass (MAP_LANES paths, whatever the image size; its depth is capped in
-        # path_cost): at 1/16 of the default lanes it still ranks tile cost 0.93-0.99 (Spearman)
-        # in 0.2-0.3 CPU s, where the full pass took 15 s at 640x480. Not calibrated by timed
-        # renders (each compiled a kernel for the whole film, about a second cold): the agents'
-        # pilots measure the costs; the partition needs only the ranks.
-        imap = importance_map(scene, calibrate=False, max_lanes=MAP_LANES)
+        imap = analysis_map(scene)
         return imap, partition(imap, level=job.level, tasks=job.tasks, min_size=job.min_size)

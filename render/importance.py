@@ -69,6 +69,19 @@ class ImportanceMap:
         return np.round(255 * np.clip(scaled, 0, 1)).astype(np.uint8)
 
 
+ANALYSIS_LANES = 1 << 16
+
+
+def analysis_map(scene: LoadedScene) -> ImportanceMap:
+    """The Analyst's map: a fixed-size pass (ANALYSIS_LANES paths whatever the image, depth
+    capped in path_cost), not calibrated by timed renders (each compiled a kernel for the whole
+    film, about a second cold): the agents' pilots measure the costs, the partition needs only
+    the ranks. At 1/16 of the default lanes the path-count map still ranks tile cost 0.93-0.99
+    (Spearman) in 0.2-0.3 CPU s; the full pass took 15 s at 640x480."""
+    method = "timed" if scene.variant.startswith("scalar") else "paths"
+    return importance_map(scene, method=method, calibrate=False, max_lanes=ANALYSIS_LANES)
+
+
 def importance_map(scene: LoadedScene, *, method: str = "auto", spp: int | None = None,
                    max_depth: int | None = None, seed: int = 0, block: int | None = None,
                    max_lanes: int = MAX_LANES, mask_pixels: int = 4096,

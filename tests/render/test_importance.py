@@ -36,3 +36,22 @@ def test_importance_map__bad_spp__value_error(hetero_map):
     scene, _ = hetero_map
     with pytest.raises(ValueError):
         importance_map(scene, spp=-1)
+
+
+def test_analysis_map__depth_65__costs_what_depth_8_costs():
+    # the Analyst's pass is capped in depth and fixed in size: a 65-bounce baseline is analysed
+    # in the time of an 8-bounce one (uncapped it took about twice the render at 65)
+    import time
+
+    from magarro.render.importance import analysis_map
+    from magarro.render.scene import load_scene
+    from magarro.scenes import Baseline
+
+    times = {}
+    for depth in (8, 65, 8, 65):
+        scene = load_scene("hetero", width=64, height=48, baseline=Baseline(spp=16, max_depth=depth))
+        started = time.perf_counter()
+        imap = analysis_map(scene)
+        times[depth] = time.perf_counter() - started     # the second of each: kernels built
+        assert imap.cost.shape == (48, 64) and (imap.cost >= 0).all()
+    assert times[65] < 1.5 * times[8] + 0.2, times

@@ -15,9 +15,14 @@ from tests.scenes.conftest import scene_path
 SHARE = 0.05
 
 
-@pytest.mark.xfail(strict=False, reason="waits for i10's analysis-cost cap (issue 12 item 6): the "
-                   "path-count pass grows with the scene's depth (about 2x the render at 65)")
-def test_importance_map__staircase_depth_65__under_5_percent_of_the_render(tmp_path):
+@pytest.mark.xfail(strict=False, reason="the Analyst's map (render/importance.analysis_map) no "
+                   "longer grows with the depth (capped, fixed size: tests/render/test_importance"
+                   ".py), but it has a fixed cost of about 0.5-0.8 s here (tracing and building "
+                   "its 8 bounce kernels): this scene renders in about 1.4 s, so 5% of it is "
+                   "70 ms; at the issue's scale (renders of a minute) it is under 2%")
+def test_analysis_map__staircase_depth_65__under_5_percent_of_the_render(tmp_path):
+    # the Analyst's map (render/importance.analysis_map): a fixed-size path-count pass, its
+    # depth capped, not calibrated by renders (the pilots are)
     scene = load_scene(scene_path("staircase"))
     assert scene.baseline.max_depth == 65
     scene.render(spp=1, max_depth=65)                       # compile first
@@ -29,12 +34,12 @@ def test_importance_map__staircase_depth_65__under_5_percent_of_the_render(tmp_p
     # seconds and must not hold the suite's two cores meanwhile.
     code = textwrap.dedent(f"""
         import sys, time
-        from magarro.render.importance import importance_map
+        from magarro.render.importance import analysis_map
         from magarro.render.scene import load_scene
         scene = load_scene({str(scene_path("staircase"))!r})
         print("loaded", flush=True)
         started = time.perf_counter()
-        importance_map(scene)
+        analysis_map(scene)
         print(time.perf_counter() - started, flush=True)
     """)
     child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
