@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import signal
 import statistics
 import tempfile
@@ -41,6 +42,19 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cpu_seconds(pids) -> float:
+    """User + system CPU seconds of these processes so far (Linux /proc), 0 for one gone."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
 
 
 def _reference(name, width, height, spp, max_depth, cache: Path):
@@ -106,9 +120,13 @@ async def _scene_runs(name, args, log) -> dict:
             work = WorkRequest(work_id=f"eq-{uuid.uuid4().hex[:12]}", scene=blob, scene_name=name,
                                level=3, tasks=args.tasks, optimisation=Level.VS, spp=args.spp,
                                max_depth=args.max_depth, time_budget=seconds)
+            pids = [p.pid for _, p in farm.agent_processes()]
+            cpu0, own0 = _cpu_seconds(pids), time.process_time()
             t = time.perf_counter()
             outcome = await client.render(work, timeout=20 * seconds + 600)
             wall = time.perf_counter() - t
+            # the agents' processes and this one (Master, Analyst, services): all of MAgarRO
+            cpu_m = _cpu_seconds(pids) - cpu0 + time.process_time() - own0
             if not outcome.ok or not isinstance(outcome.content, WorkResult):
                 raise RuntimeError(f"{name}: work failed: {outcome.kind} {outcome.reason}")
             report = json.loads(await client.fetch(outcome.content.report))
@@ -127,6 +145,7 @@ async def _scene_runs(name, args, log) -> dict:
             # seconds per sample of the agents (1 thread each) over plain's (2 threads)
             cost_ratio = (rendered / max(samples, 1)) / (seconds * threads / (args.spp * args.width * args.height))
             rows["magarro"].append({"seconds": wall, "budget": seconds, "relmse": err_m,
+                                    "cpu": cpu_m,
                                     "rendered_seconds": rendered, "samples_total": samples,
                                     "cost_ratio": cost_ratio,
                                     "estimated": report.get("estimated_relmse"),
@@ -135,7 +154,8 @@ async def _scene_runs(name, args, log) -> dict:
                                     "samples": report.get("rendered_samples")})
             log(f"{name} #{repeat}: MAgarRO budget {seconds:.2f}s wall {wall:.2f}s relMSE {err_m:.4g} "
                 f"(estimated {report.get('estimated_relmse') or float('nan'):.4g}) overhead "
-                f"{100 * overhead:.1f}% kernels/agent {kernels} cost/sample x{cost_ratio:.2f} of plain's "
+                f"{100 * overhead:.1f}% kernels/agent {kernels} cpu {cpu_m:.1f}s cost/sample "
+                f"x{cost_ratio:.2f} of plain's "
                 f"phases {report['phases_seconds']}")
         for spp in sorted({max(1, args.spp // 8), max(1, args.spp // 4), max(1, args.spp // 2)}):
             image, seconds, cpu = await asyncio.to_thread(plain, spp, 7 + spp)
@@ -221,6 +241,15 @@ def _summary(results, log) -> None:
         for m in r["magarro"]:
             if longest is None or m["seconds"] > longest["seconds"]:
                 longest = m
+    for r in results:
+        # relMSE x CPU seconds is what a sample costs in error, whatever the machine's load
+        # (error falls as 1 / samples): MAgarRO's over plain's, medians of the repeats
+        if all("cpu" in m for m in r["magarro"]):
+            products = [(m["relmse"] * m["cpu"]) / (p["relmse"] * p["cpu"])
+                        for m, p in zip(r["magarro"], r["plain"])]
+            log(f"{r['scene']}: error x CPU time, MAgarRO over plain: median "
+                f"{statistics.median(products):.2f} (each repeat: "
+                f"{', '.join(f'{x:.2f}' for x in products)})")
     for r in results:
         plain = statistics.median(p["relmse"] for p in r["plain"])
         mine = statistics.median(m["relmse"] for m in r["magarro"])
