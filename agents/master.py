@@ -59,8 +59,8 @@ from magarro.ontology.blackboard import (
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, PrepareScene,
-    ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed, WorkRequest,
-    WorkResult,
+    ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed,
+    WorkRequest, WorkResult,
 )
 from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent

@@ -257,7 +257,8 @@ class RenderAgent(FipaAgent):
             pilot = await asyncio.to_thread(self._pilot, scene, announcement.work_id, chosen,
                                             spp, depth, rr)
         except Exception as error:  # noqa: BLE001 (a Mitsuba error fails the profiling)
-            detail = f"{FailureKind.RENDER_ERROR.value}: pilot pass: {type(error).__name__}: {error}"
+            detail = (f"{FailureKind.RENDER_ERROR.value}: pilot pass: {type(error).__name__}: "
+                      f"{error}")
             return failure(error_content(detail), ontology=ERROR_ONTOLOGY)
         costs = []
         for outline, seconds in zip(chosen, pilot.seconds):
@@ -289,7 +290,8 @@ class RenderAgent(FipaAgent):
 
         from magarro.render.rect import Rect
 
-        rects = [(o.task_id, Rect(o.rect.x, o.rect.y, o.rect.width, o.rect.height)) for o in outlines]
+        rects = [(o.task_id, Rect(o.rect.x, o.rect.y, o.rect.width, o.rect.height))
+                 for o in outlines]
         return pilot_pass(scene, work_id, rects, spp=spp,
                           max_depth=max_depth, rr_depth=rr_depth)
 

@@ -104,8 +104,8 @@ def samples_now(figures: Mapping[str, TaskFigures], planned: Mapping[str, int], 
         raise ValueError(f"speed must be finite and > 0, got {speed}")
     ids = [t for t in dict.fromkeys([task_id, *open_ids]) if t in figures and t in planned]
     own = figures[task_id]
-    need = sum(figures[t].pixels * figures[t].cost * speed * max(0, planned[t] - figures[t].done_spp)
-               for t in ids)
+    need = sum(figures[t].pixels * figures[t].cost * speed
+               * max(0, planned[t] - figures[t].done_spp) for t in ids)
     capacity = max(0.0, wall_left * agents * AGENT_EFFICIENCY - max(0.0, busy_seconds))
     scale = min(MAX_SCALE, capacity / need) if need > 0 else MAX_SCALE
     extra = (planned[task_id] - own.done_spp) * scale
