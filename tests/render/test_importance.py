@@ -38,20 +38,21 @@ def test_importance_map__bad_spp__value_error(hetero_map):
         importance_map(scene, spp=-1)
 
 
-def test_analysis_map__depth_65__costs_what_depth_8_costs():
-    # the Analyst's pass is capped in depth and fixed in size: a 65-bounce baseline is analysed
-    # in the time of an 8-bounce one (uncapped it took about twice the render at 65)
-    import time
-
+def test_analysis_map__depth_65__traces_what_depth_8_traces():
+    # the Analyst's pass is capped in depth and fixed in size: a 65-bounce baseline launches the
+    # kernels an 8-bounce one does (one per bounce; uncapped, its cost grew with the depth to
+    # about twice the render at 65). Counted, not timed: this machine's load moves timings 2x.
     from magarro.render.importance import analysis_map
+    from magarro.render.pixel_kernel import count_kernels, kernel_history_on
     from magarro.render.scene import load_scene
     from magarro.scenes import Baseline
 
-    times = {}
-    for depth in (8, 65, 8, 65):
+    kernel_history_on()
+    launched = {}
+    for depth in (8, 65):
         scene = load_scene("hetero", width=64, height=48, baseline=Baseline(spp=16, max_depth=depth))
-        started = time.perf_counter()
+        count_kernels()
         imap = analysis_map(scene)
-        times[depth] = time.perf_counter() - started     # the second of each: kernels built
+        launched[depth] = count_kernels().launched
         assert imap.cost.shape == (48, 64) and (imap.cost >= 0).all()
-    assert times[65] < 1.5 * times[8] + 0.2, times
+    assert launched[65] == launched[8] <= 8 + 4, launched
