@@ -4,8 +4,9 @@
     budget  = render_budget(time_budget=60, elapsed=3.1, agents=2)      # agent-seconds left
     plan    = allocate(figures, baseline_spp=256, budget_seconds=budget) (rules/sample_allocation)
 
-Each task's cost of one sample of one pixel is its pilot's seconds over its pilot's samples and
-pixels, on the agent that ran it; its variance of one sample is the pilot's expected relMSE over
+Each task's cost of one sample of one pixel is the Analyst's map's cost density of the task,
+calibrated to seconds by the pilots' measured time (all of them together: one pilot's time on a
+small task is mostly fixed cost and load); its variance of one sample is the pilot's expected relMSE over
 its pixels (from the pilot's two halves, render/sample_sums.pixel_error) times the pilot's
 samples (the error of n samples is v / n). A task no pilot measured (its agent failed) takes the
 median of the others: a plan for every task, always.
@@ -49,12 +50,20 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
             if (pilot_data[r.y:r.y + r.height, r.x:r.x + r.width, W1] > 0).all():
                 error = float(rel[r.y:r.y + r.height, r.x:r.x + r.width].mean())
                 variance[t.task_id] = error * pilot_spp
-    # A pilot of a few samples on a small task is mostly a pass's fixed cost: its own figure is
-    # noise (at 40x30, costs 10x apart made one task take 97 spp of a baseline of 8). Each cost
-    # is kept within COST_SPREAD of the pooled cost of all pilots.
-    pooled = _pooled_cost(tasks, costs)
-    if pooled is not None:
-        cost = {k: min(pooled * COST_SPREAD, max(pooled / COST_SPREAD, v)) for k, v in cost.items()}
+    # A pilot of a few samples on a small task is mostly a pass's fixed cost and the machine's
+    # load: its own figure is noise (at 40x30, costs 10x apart made one task take 97 spp of a
+    # baseline of 8; at 160x120, `--opt N` rendered 176% of the baseline's samples). So the
+    # relative cost of the tasks comes from the Analyst's map (deterministic, ranks tile cost
+    # 0.93-0.99), calibrated to seconds by all the pilots' time together; without a map, each
+    # pilot's own cost, kept within COST_SPREAD of the pooled one.
+    calibrated = _map_costs(tasks, costs)
+    if calibrated is not None:
+        cost = calibrated
+    else:
+        pooled = _pooled_cost(tasks, costs)
+        if pooled is not None:
+            cost = {k: min(pooled * COST_SPREAD, max(pooled / COST_SPREAD, v))
+                    for k, v in cost.items()}
     fallback_cost = statistics.median(cost.values()) if cost else 1e-7
     fallback_var = statistics.median(variance.values()) if variance else 0.0
     return [TaskFigures(task_id=t.task_id, pixels=t.rect.size,
@@ -62,6 +71,21 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
                         cost=cost.get(t.task_id, fallback_cost),
                         done_spp=pilot_spp if t.task_id in variance else 0)
             for t in tasks]
+
+
+def _map_costs(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost]) -> dict | None:
+    """Seconds per sample per pixel of every task: the map's cost density (`outline.cost` over
+    its pixels) times one factor, so that the profiled tasks' predicted pilot time equals their
+    measured one. None when the map or the pilots give nothing to go on."""
+    if not tasks or any(t.cost <= 0 for t in tasks):
+        return None
+    density = {t.task_id: t.cost / t.rect.size for t in tasks}
+    seconds = sum(costs[t.task_id].profile_seconds for t in tasks if t.task_id in costs)
+    predicted = sum(density[t.task_id] * costs[t.task_id].profile_spp * t.rect.size
+                    for t in tasks if t.task_id in costs)
+    if seconds <= 0 or predicted <= 0:
+        return None
+    return {k: v * seconds / predicted for k, v in density.items()}
 
 
 def _pooled_cost(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost]) -> float | None:

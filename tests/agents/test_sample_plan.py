@@ -192,3 +192,18 @@ def test_task_figures__one_pilot_time_mostly_noise__cost_kept_within_4x_of_the_p
     pooled = (1.0 + 1e-6) / (4 * 32)
     assert figures["b"].cost == pytest.approx(pooled / 4)
     assert figures["a"].cost == pytest.approx(1.0 / 64)
+
+
+def test_task_figures__map_costs__relative_from_the_map_seconds_from_all_pilots():
+    # the map says b costs 3x a per pixel; the pilots' times (noisy: b measured as cheap) only
+    # set the scale: together they predict the pilots' total time
+    tasks = [TaskOutline(task_id="a", rect=Rectangle(x=0, y=0, width=4, height=H), complexity=0.5,
+                         cost=1.0),
+             TaskOutline(task_id="b", rect=Rectangle(x=4, y=0, width=4, height=H), complexity=0.5,
+                         cost=3.0)]
+    costs = {"a": TaskCost(task_id="a", cost=1.0, profile_seconds=0.030, profile_spp=4),
+             "b": TaskCost(task_id="b", cost=1.0, profile_seconds=0.010, profile_spp=4)}
+    figures = {f.task_id: f for f in task_figures(tasks, costs, _pilot(0.1, 0.1), pilot_spp=4)}
+    assert figures["b"].cost == pytest.approx(3 * figures["a"].cost)
+    predicted = sum(figures[t].cost * 4 * 16 for t in "ab")
+    assert predicted == pytest.approx(0.040)
