@@ -136,7 +136,8 @@ def check_render(args, *, memory: int | None = None, cores: int | None = None) -
                 f"in one render, Mitsuba's limit is {WAVEFRONT_LIMIT:,}")
     if args.rules is not None and str(args.rules) not in RULE_SETS \
             and not Path(args.rules).is_file():
-        c.problems.append(f"--rules {args.rules}: neither {' nor '.join(RULE_SETS)} nor a file")
+        c.problems.append(f"--rules {args.rules}: no such file (nor a rule set: "
+                          f"{', '.join(RULE_SETS)})")
     for flag, value in (("--time", getattr(args, "time_budget", None)),
                         ("--target-error", getattr(args, "target_error", None))):
         if value is not None and not (math.isfinite(value) and 0 < value < 1e7):
