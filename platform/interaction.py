@@ -25,10 +25,12 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from magarro.ontology.language import ContentError, ontology_named
 from magarro.platform.acl import AclMessage, Performative
 
 __all__ = ["ContractNetOutcome", "Incoming", "Iterate", "Outcome", "Proposal", "Reply", "agree",
-           "failed_because", "failure", "inform", "propose", "refuse", "refused_because"]
+           "decode_content", "encode_content", "failed_because", "failure", "inform", "propose",
+           "refuse", "refused_because"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,3 +146,23 @@ class ContractNetOutcome:
     silent: tuple[str, ...] = ()     # no answer to the cfp before its reply-by
     unfinished: tuple[str, ...] = ()  # accepted, but no result before the result timeout
     rounds: int = 1
+
+
+def decode_content(msg: AclMessage, ontology: str | None = None) -> Any:
+    """The decoded content of `msg` (None for empty content) in its ontology (or `ontology`);
+    ContentError otherwise."""
+    if not msg.content:
+        return None
+    name = msg.ontology or ontology or ""
+    if not name:
+        raise ContentError("content without an ontology")
+    return ontology_named(name).decode(msg.content)
+
+
+def encode_content(content: Any, ontology: str) -> str:
+    """`content` as message text: "" for None, a string as it is, a term in `ontology`."""
+    if content is None:
+        return ""
+    if isinstance(content, str):
+        return content
+    return ontology_named(ontology).encode(content)

@@ -2,10 +2,10 @@
 
 The rules themselves live in `magarro.platform.protocols` (one `ProtocolTable` per protocol);
 this module only adapts them to replay: a dialogue between a conversation's initiator and one
-party, fed one performative at a time with the side that sent it. The protocols package's own
-`Session`/`replay` also checks message links, but stops a dialogue at its first late reply
-(TIMEOUT) and tolerates a missing in-reply-to; the checker classifies those itself
-(`trace_check`), so it takes only the tables from there.
+party, fed one performative at a time with the side that sent it. This is the platform's one
+replay engine (`trace_check` on top): a live `Session` refuses a late or mislinked reply, while
+a replay records it as a violation and goes on, so the checker classifies links and deadlines
+itself and takes only the transitions from the tables.
 """
 
 from __future__ import annotations

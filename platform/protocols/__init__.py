@@ -2,8 +2,12 @@
 
 `table_for(name)` gives the `ProtocolTable` of a protocol by its FIPA name: fipa-request
 (SC00026), fipa-query (SC00027), fipa-contract-net (SC00029), fipa-iterated-contract-net
-(SC00030), fipa-subscribe (SC00035). The engine (sessions, replay for the trace checker) is in
-`magarro.platform.protocols.table`.
+(SC00030), fipa-subscribe (SC00035). The engine (tables, sessions) is in
+`magarro.platform.protocols.table`; the conversations above it, fed messages and clock values
+with no I/O, are `dialogue.DialogueInitiator` (request, query, subscribe),
+`contract_net_initiator.ContractNetInitiator` (both phases, iterated too) and
+`responder.ResponderSessions` (every protocol's responder). Traces are replayed against the same
+tables by `magarro.platform.trace_check`.
 """
 
 from magarro.platform.protocols import contract_net, query, request, subscribe

@@ -1,4 +1,4 @@
-"""The engine shared by every interaction protocol: state tables, sessions, and trace replay.
+"""The engine shared by every interaction protocol: state tables and sessions.
 
 A `ProtocolTable` maps `(state, side, performative)` to the next state, where `side` is who
 sends the message (the initiator or the responder) and `performative` may also be the input
@@ -12,26 +12,22 @@ in-reply-to must name the reply-with of the last message the other side sent (an
 in-reply-to is tolerated, for clients that do not set it), and a reply after the reply-by of the
 message it answers is late. A rejected move leaves the session unchanged.
 
-Replay (for the trace checker): `replay(steps)` groups `Step`s by conversation, takes the sender
-of a conversation's first message as its initiator, feeds each step to the session of every
-(initiator, peer) pair it concerns and returns every `Violation`. Feed each message once (the
-`send` records of a trace, or the `recv` records for messages that have no `send`).
+The conversation objects above the sessions (`dialogue`, `contract_net_initiator`, `responder`)
+drive live conversations; a recorded trace is replayed against the same tables by the one
+replay engine, `magarro.platform.trace_check` (through `magarro.platform.trace_replay`).
 
-API (stable): `Side`, `TIMEOUT`, `ProtocolTable`, `Session`, `Move`, `Step`, `Violation`,
-`replay(steps, tables=None)`, `replay_conversation(protocol, steps)`.
+API (stable): `Side`, `TIMEOUT`, `ProtocolTable`, `Session`, `Move`, `build_table`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from datetime import datetime
 from enum import StrEnum
 
 from magarro.platform.acl import AclMessage, Performative
 
-__all__ = ["TIMEOUT", "Move", "ProtocolTable", "Session", "Side", "Step", "Violation",
-           "replay", "replay_conversation"]
+__all__ = ["TIMEOUT", "Move", "ProtocolTable", "Session", "Side", "build_table"]
 
 TIMEOUT = "timeout"
 NOT_UNDERSTOOD_STATE = "NOT_UNDERSTOOD"
@@ -204,84 +200,3 @@ class Session:
                          in_reply_to=msg.in_reply_to,
                          reply_by=None if msg.reply_by is None else msg.reply_by.timestamp(),
                          now=now)
-
-
-@dataclass(frozen=True, slots=True)
-class Step:
-    """One message of a trace, as replay needs it (times are Unix seconds)."""
-
-    sender: str
-    receivers: tuple[str, ...]
-    performative: str
-    conversation_id: str = ""
-    protocol: str = ""
-    reply_with: str = ""
-    in_reply_to: str = ""
-    reply_by: float | None = None
-    t: float | None = None
-
-    @classmethod
-    def from_record(cls, record: Mapping) -> Step:
-        """A step from a trace record (docs/trace-format.md)."""
-        reply_by = record.get("reply_by")
-        return cls(sender=record.get("sender", ""), receivers=tuple(record.get("receivers", ())),
-                   performative=record.get("performative", ""),
-                   conversation_id=record.get("conversation_id", ""),
-                   protocol=record.get("protocol", ""), reply_with=record.get("reply_with", ""),
-                   in_reply_to=record.get("in_reply_to", ""),
-                   reply_by=None if not reply_by else datetime.fromisoformat(reply_by).timestamp(),
-                   t=record.get("t"))
-
-
-@dataclass(frozen=True, slots=True)
-class Violation:
-    index: int  # position of the step in the replayed sequence
-    step: Step
-    state: str
-    reason: str
-
-
-def replay_conversation(protocol: str, steps: Iterable[Step],
-                        tables: Mapping[str, ProtocolTable] | None = None) -> list[Violation]:
-    """Violations in one conversation's steps (in time order) against `protocol`'s table."""
-    from magarro.platform.protocols import table_for
-
-    table = (tables or {}).get(protocol) or table_for(protocol)
-    sessions: dict[str, Session] = {}
-    violations: list[Violation] = []
-    initiator = ""
-    for index, step in enumerate(steps):
-        if not initiator:
-            initiator = step.sender
-        if step.sender == initiator:
-            side, peers = Side.INITIATOR, step.receivers
-        else:
-            side, peers = Side.RESPONDER, (step.sender,)
-        for peer in peers:
-            session = sessions.setdefault(peer, Session(table))
-            limit = session.deadline.get(side.other)
-            if limit is not None and step.t is not None and step.t > limit and not session.done:
-                session.timeout(side.other)  # the waiting side's timer fired first
-            move = session.feed(side, step.performative, reply_with=step.reply_with,
-                                in_reply_to=step.in_reply_to, reply_by=step.reply_by, now=step.t)
-            if not move.ok:
-                violations.append(Violation(index, step, move.before,
-                                            f"{peer}: {move.reason}"))
-    return violations
-
-
-def replay(steps: Iterable[Step],
-           tables: Mapping[str, ProtocolTable] | None = None) -> dict[str, list[Violation]]:
-    """Violations per conversation-id, for every conversation whose protocol has a table."""
-    from magarro.platform.protocols import PROTOCOLS
-
-    by_conversation: dict[str, list[Step]] = {}
-    protocol_of: dict[str, str] = {}
-    for step in steps:
-        if not step.conversation_id or not step.protocol:
-            continue
-        by_conversation.setdefault(step.conversation_id, []).append(step)
-        protocol_of.setdefault(step.conversation_id, step.protocol)
-    known = {**PROTOCOLS, **(tables or {})}
-    return {conv: replay_conversation(protocol_of[conv], conv_steps, known)
-            for conv, conv_steps in by_conversation.items() if protocol_of[conv] in known}

@@ -310,3 +310,61 @@ def test_responder__iterated_cfp_in_proposed__next_round_not_reuse():
                         protocol="fipa-iterated-contract-net", conversation_id="c-1",
                         in_reply_to=proposal.reply_with, reply_with="w-2")
     assert isinstance(sessions.receive(second, T0 + 1), Admitted)
+
+
+# -- what the objects send, replayed by the trace checker (the one replay engine) ------------
+
+def _checked(sent):
+    """`sent`: (t, sender, msg) in order; the trace checker's report on them."""
+    from magarro.platform.trace_check import check_trace
+    from magarro.platform.trace_messages import trace_from_lines
+    from magarro.platform.tracing import encode_record, trace_record
+
+    lines = [encode_record(trace_record("send", who, msg, f"m-{i}", t)).decode()
+             for i, (t, who, msg) in enumerate(sent)]
+    return check_trace(trace_from_lines(lines))
+
+
+def test_contract_net_objects_both_sides__trace_checker_finds_no_violation():
+    # initiator object <-> two responder objects, all through what each one returns
+    conv = cnet(("a@x", "b@x"))
+    sides = {r: ResponderSessions("fipa-contract-net", address=r) for r in ("a@x", "b@x")}
+    sent, t = [], T0
+
+    def deliver(actions):
+        for msg in actions.send:
+            sent.append((t, msg.sender, msg))
+            (to,) = msg.receivers
+            if to == ME:
+                deliver(conv.on_message(msg, t))
+            elif isinstance(sides[to].receive(msg, t), Admitted):
+                if msg.performative is P.CFP:
+                    deliver_reply(sides[to], msg, P.PROPOSE if to == "a@x" else P.REFUSE, "1")
+                elif msg.performative is P.ACCEPT_PROPOSAL:
+                    deliver_reply(sides[to], msg, P.INFORM, '{"done":1}')
+
+    def deliver_reply(side, msg, performative, content):
+        reply, _ = side.reply(msg, performative, content, "t")
+        sent.append((t, reply.sender, reply))
+        actions = conv.on_message(reply, t)
+        for event in actions.events:
+            if isinstance(event, ProposalsDue):
+                actions = actions + conv.decide([p.sender for p in event.proposals], t)
+        deliver(actions)
+
+    deliver(conv.start("x", t))
+    assert conv.outcome is not None and conv.outcome.accepted == ("a@x",)
+    assert conv.outcome.refused == ("b@x",) and "a@x" in conv.outcome.results
+    report = _checked(sent)
+    assert report.ok, [v.describe() for v in report.violations]
+    assert report.checked_messages == len(sent) == 6  # 2 cfp, propose, refuse, accept, inform
+
+
+def test_request_object_late_inform__refused_live_and_flagged_late_on_replay():
+    conv = DialogueInitiator(opening(timeout=5.0), decode=decode)
+    request = conv.start().send[0]
+    late = answer(request, P.INFORM)
+    refused = conv.on_message(late, T0 + 6)  # the live session refuses it ...
+    assert "late" in refused.send[0].content
+    report = _checked([(T0, ME, request), (T0 + 6, PEER, late)])
+    assert [str(v.kind) for v in report.violations] == ["late-reply"]  # ... the replay flags it

@@ -1,4 +1,5 @@
-"""Protocol state tables: completeness, sessions, replay, and random performatives."""
+"""Protocol state tables: completeness, sessions, and random performatives (trace replay:
+tests/trace/test_trace_check.py and tests/platform/test_conversations.py)."""
 
 from collections import deque
 
@@ -8,8 +9,7 @@ from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
 from magarro.platform.acl import Performative as P
 from magarro.platform.protocols import PROTOCOLS, UnknownProtocol, table_for
-from magarro.platform.protocols.table import TIMEOUT, Session, Side, Step, replay, \
-    replay_conversation
+from magarro.platform.protocols.table import TIMEOUT, Session, Side
 
 I, R = Side.INITIATOR, Side.RESPONDER
 TABLES = sorted(PROTOCOLS.values(), key=lambda t: t.name)
@@ -100,38 +100,6 @@ def test_move__log_line_follows_conversation():
     s.feed(I, P.CFP)
     line = s.feed(R, P.PROPOSE).log_line("7f3a9c00", I, "render-3@localhost")
     assert line == "conv=7f3a9c00 role=initiator CFP_SENT -> PROPOSED propose peer=render-3"
-
-
-def test_replay__contract_net_with_late_proposal_and_reused_conversation():
-    # cfp -> {a: propose, b: propose after reply-by} -> accept a -> inform; then b opens again
-    steps = [
-        Step("m", ("a", "b"), "cfp", "c1", "fipa-contract-net", reply_by=10.0, t=1.0),
-        Step("a", ("m",), "propose", "c1", "fipa-contract-net", t=2.0),
-        Step("b", ("m",), "propose", "c1", "fipa-contract-net", t=11.0),
-        Step("m", ("a",), "accept-proposal", "c1", "fipa-contract-net", t=12.0),
-        Step("a", ("m",), "inform", "c1", "fipa-contract-net", t=13.0),
-        Step("m", ("a",), "cfp", "c1", "fipa-contract-net", t=14.0),
-        Step("x", ("y",), "request", "c2", "fipa-request", t=1.0),
-        Step("y", ("x",), "inform", "c2", "fipa-request", t=1.1),
-        Step("x", ("y",), "request", "c3", "unknown-protocol", t=1.0),
-    ]
-    found = replay(steps)
-    assert set(found) == {"c1", "c2"} and found["c2"] == []
-    assert [(v.index, v.state) for v in found["c1"]] == [(2, "TIMED_OUT"), (5, "DONE")]
-    assert "b:" in found["c1"][0].reason
-
-
-def test_replay__from_trace_records():
-    records = [
-        {"event": "send", "sender": "x", "receivers": ["y"], "performative": "query-ref",
-         "conversation_id": "c", "protocol": "fipa-query", "reply_with": "w",
-         "in_reply_to": "", "reply_by": "2030-01-01T00:00:00.000000Z", "t": 1.0},
-        {"event": "send", "sender": "y", "receivers": ["x"], "performative": "agree",
-         "conversation_id": "c", "protocol": "fipa-query", "reply_with": "",
-         "in_reply_to": "other", "reply_by": None, "t": 2.0},
-    ]
-    violations = replay_conversation("fipa-query", [Step.from_record(r) for r in records])
-    assert len(violations) == 1 and "does not answer" in violations[0].reason
 
 
 PERFORMATIVES = [str(p) for p in P] + [TIMEOUT]
