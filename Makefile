@@ -15,6 +15,7 @@ demo: system-run $(STAMP)
 	  --spp 64 --max-depth 8 --tasks 16 --level 3 --opt N
 
 test: system-test $(STAMP)
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
 # The pure and in-process tests only (seconds), without the slow end-to-end ones.

@@ -202,7 +202,7 @@ def main() -> int:
                   tasks=args.tasks, runs_root=runs_root, log=log)
     log(f"real runs: agents 1, 2 x {[c.key for c in configs]} x {args.repeats} repeats")
     rows = run_sweep((1, 2), configs, spp=args.spp, repeats=args.repeats, reference=reference, **common)
-    log(f"plain Mitsuba, second pass (after the real runs)")
+    log("plain Mitsuba, second pass (after the real runs)")
     samples += measure_samples(scene, reference, spps=spps, max_depth=args.max_depth,
                                repeats=args.plain_repeats, seed0=77)
     curve = curve_of(samples)

@@ -31,7 +31,6 @@ import argparse
 import heapq
 import json
 import math
-import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
 

@@ -5,7 +5,6 @@ asked by a client agent; the scene blobs are served by a loopback HTTP server.""
 
 from __future__ import annotations
 
-import asyncio
 import hashlib
 
 import aiohttp

@@ -21,7 +21,7 @@ from magarro.agents.work_progress import WorkProgress
 from magarro.ontology.agent_management import AGENT_MANAGEMENT, Register, DfAgentDescription
 from magarro.ontology.blackboard import BbAssign, BbError, BbErrorReason, BbRelease, BbRows
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, Analysis, BlobRef, ProfileReport, Rectangle, TaskOutline,
+    Analysis, BlobRef, ProfileReport, Rectangle, TaskOutline,
     WorkAnnouncement, WorkRequest,
 )
 from magarro.platform.acl import AclMessage, Performative as P

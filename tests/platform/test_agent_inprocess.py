@@ -203,7 +203,6 @@ async def test_subscribe__notified_then_cancelled(pair):
 async def test_reused_conversation_id__not_understood(pair):
     init, resp, _ = pair
     resp.serve_requests("test-agent", lambda i: _value(inform()))
-    got = []
     init.serve_requests("other", lambda i: _value(inform()))  # keeps init's catch-all honest
     msg = AclMessage(performative=P.REQUEST, receivers=(resp.address,),
                      content=TEST.encode(Ask(n=1)), ontology="test-agent",

@@ -14,9 +14,8 @@ import pytest
 from magarro.ontology.agent_management import (
     AGENT_MANAGEMENT, AgentState, AmsAgentDescription, DfAgentDescription, DfNotification,
     Deregister, Failed, FailureReason, Modify, NotificationEvent, Register, Result, Search,
-    SearchConstraints, ServiceDescription,
+    ServiceDescription,
 )
-from magarro.platform.acl import AclMessage, Performative
 from magarro.platform.membership import search_df
 
 pytestmark = pytest.mark.slow

@@ -13,7 +13,6 @@ import sys
 import uuid
 from pathlib import Path
 
-import pytest
 import pytest_asyncio
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "docs" / "examples"

@@ -11,7 +11,6 @@ An admitted agent doing the same is accepted (the control). Run on both servers.
 from __future__ import annotations
 
 import json
-import uuid
 
 import pytest
 
