@@ -482,7 +482,6 @@ def run_serve(args) -> int:
     except OptionError as error:
         print(f"magarro serve: {error}", file=sys.stderr)
         return 2
-    import asyncio
 
     from magarro.agents.farm import RenderFarm
     from magarro.platform.launcher import _run_async, admission_lines

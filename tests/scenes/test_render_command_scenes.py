@@ -97,7 +97,7 @@ def served_farm(tmp_path_factory):
 
 def _render_and_compare(served_farm, name: str, *extra: str, spp: int | None = None,
                         integrator: dict | None = None):
-    """(report, relMSE of ours, relMSEs of six plain Mitsuba seeds, brightness ratio)."""
+    """(report, relMSE of ours, relMSEs of six plain Mitsuba seeds, (brightness ratio of ours, of each plain seed))."""
     folder, env, platform = served_farm
     path = scene_path(name)
     from magarro.render.scene import load_scene
@@ -109,17 +109,21 @@ def _render_and_compare(served_farm, name: str, *extra: str, spp: int | None = N
                   str(folder / f"{name}-ref.npy"), *extra, *platform, cwd=folder, env=env)
     assert run.returncode == 0, run.stdout + run.stderr
     ours = read_exr(out.with_suffix(".exr"))
-    plain = [trimmed_relmse(plain_mitsuba(path, spp=spp, seed=s, integrator=integrator), reference)
-             for s in range(1, 7)]
+    plains = [plain_mitsuba(path, spp=spp, seed=s, integrator=integrator) for s in range(1, 7)]
+    plain = [trimmed_relmse(image, reference) for image in plains]
     report = json.loads(out.with_suffix(".json").read_text())
-    return report, trimmed_relmse(ours, reference), plain, ours.mean() / reference.mean()
+    brightness = (ours.mean() / reference.mean(), [image.mean() / reference.mean() for image in plains])
+    return report, trimmed_relmse(ours, reference), plain, brightness
 
 
-def _within_noise(ours: float, plain: list[float], brightness: float) -> None:
+def _within_noise(ours: float, plain: list[float], brightness: tuple[float, list[float]]) -> None:
     # One farm render (its task seeds are fixed) against six plain seeds: 1.1x the plain mean,
-    # with the plain seeds' own spread allowed (a single image's relMSE spreads by 5-9%).
+    # with the plain seeds' own spread allowed (a single image's relMSE spreads by 5-9%). The
+    # mean brightness within 1.5%, or within 3 standard deviations of the plain seeds' own
+    # brightness where that is wider (the particle tracer's spreads by about 2.4%).
     assert ours <= 1.1 * np.mean(plain) + 2 * np.std(plain), (ours, plain)
-    assert abs(brightness - 1) <= 0.015, brightness
+    ratio, plain_ratios = brightness
+    assert abs(ratio - 1) <= max(0.015, 3 * float(np.std(plain_ratios))), (ratio, plain_ratios)
 
 
 @pytest.mark.slow
