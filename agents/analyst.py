@@ -54,6 +54,7 @@ class AnalystAgent(FipaAgent):
         self.blobs = blobs
         self.variant = variant
         self.scenes: dict[str, object] = {}
+        self.mitsuba = asyncio.Lock()
 
     async def setup(self) -> None:
         self.serve_requests(ONTOLOGY_NAME, self._on_request)
@@ -72,7 +73,8 @@ class AnalystAgent(FipaAgent):
         except (BlobError, ScenePackageError, ValueError) as error:
             return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
         try:
-            imap, parts = await asyncio.to_thread(self._partition, scene, job)
+            async with self.mitsuba:   # one Mitsuba call at a time (see RenderAgent.mitsuba)
+                imap, parts = await asyncio.to_thread(self._partition, scene, job)
         except Exception as error:  # noqa: BLE001 (a Mitsuba error becomes a FIPA failure)
             return failed_because(f"analysis of {scene.name} failed: {error}")
         return inform(Analysis(
@@ -86,8 +88,9 @@ class AnalystAgent(FipaAgent):
         if key not in self.scenes:
             data = await self.blobs.fetch(job.scene)
             # Unpacked once into the cache's folder of its digest, shared with the agents.
-            self.scenes[key] = await asyncio.to_thread(
-                unpack_scene, data, None, variant=job.variant or self.variant)
+            async with self.mitsuba:
+                self.scenes[key] = await asyncio.to_thread(
+                    unpack_scene, data, None, variant=job.variant or self.variant)
             while len(self.scenes) > SCENES_KEPT:
                 self.scenes.pop(next(iter(self.scenes)))
         return self.scenes[key]

@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "magarro.rules.commands",           # rules check | export-fcl
     "magarro.agents.commands",          # render (through the agents, or --local: magarro.render)
     "magarro.agents.agent_command",     # agent (one render agent process)
+    "magarro.agents.queue_commands",    # submit, status, cancel, pause, resume, retry
     "magarro.agents.scene_commands",    # upgrade (0.x scenes), cache clean | show
 )
 

@@ -230,6 +230,40 @@ class RenderClient:
         await asyncio.gather(task, return_exceptions=True)
         raise ConnectionLost(f"the connection to the XMPP server {self.endpoint.domain}:"
                              f"{self.endpoint.port} was lost while waiting for the work")
+    # -- the queue (magarro-farm, docs/ontology-farm.md) ------------------------------------
+
+    async def submit(self, submit, *, timeout: float = 30.0):
+        """Queues a work (`submit-work`); the Outcome's content is `work-queued`."""
+        from magarro.ontology.farm import ONTOLOGY_NAME as FARM
+
+        return await self.agent.request(self.jids["master"], submit, ontology=FARM,
+                                        timeout=timeout)
+
+    async def control(self, work_id: str, action, *, timeout: float = 30.0):
+        """cancel | pause | resume | retry a work; the Outcome's content is `done`, or the
+        failure's reason says why not."""
+        from magarro.ontology.farm import ONTOLOGY_NAME as FARM, Action, ControlWork
+
+        return await self.agent.request(
+            self.jids["master"], ControlWork(work_id=work_id, action=Action(action)),
+            ontology=FARM, timeout=timeout)
+
+    async def queue_status(self, work_id: str | None = None, *, timeout: float = 30.0):
+        """The Master's `queue-status` (all works, or only `work_id`): an Outcome."""
+        from magarro.ontology.farm import ONTOLOGY_NAME as FARM, QueueQuery
+
+        return await self.agent.query(self.jids["master"], QueueQuery(work_id=work_id),
+                                      ontology=FARM, timeout=timeout)
+
+    async def watch_queue(self, on_status, work_id: str | None = None, *,
+                          timeout: float = 24 * 3600.0):
+        """Subscribes to the queue: `on_status(queue_status)` on every change; the handle's
+        `await cancel()` ends it."""
+        from magarro.ontology.farm import ONTOLOGY_NAME as FARM, QueueQuery
+
+        return await self.agent.subscribe(self.jids["master"], QueueQuery(work_id=work_id),
+                                          ontology=FARM, timeout=timeout,
+                                          on_inform=lambda incoming: on_status(incoming.content))
 
     async def tasks(self, work_id: str):
         """The work's Blackboard rows (first page), or () when the Blackboard does not answer."""

@@ -66,6 +66,12 @@ def register(subparsers) -> None:
     parser.add_argument("--baseline-run", action="store_true",
                         help="also render the unoptimised image in this process (plain Mitsuba, "
                              "the scene's settings) and report time saved and error paid")
+    parser.add_argument("--detach", action="store_true",
+                        help="with --xmpp: queue the work on the served farm, print its id and "
+                             "return (`magarro status ID`); the Master writes its image")
+    from magarro.agents.queue_commands import add_work_arguments
+
+    add_work_arguments(parser)
     parser.set_defaults(run=run)
     register_serve(subparsers)
 
@@ -90,6 +96,14 @@ def rule_choice(value: str) -> tuple[str, Path | None]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.detach:
+        from magarro.agents.queue_commands import submit_detached
+
+        return submit_detached(args)
+    if args.frames:
+        print("magarro render: --frames renders a frame range through the queue: use "
+              "--xmpp ... --detach, or `magarro submit`", file=sys.stderr)
+        return 2
     from magarro.agents.render_options import OptionError, check_render
 
     try:

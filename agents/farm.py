@@ -190,11 +190,13 @@ class RenderFarm:
     async def _referenced_blobs(self) -> set[str]:
         """What the Repository keeps: the tiles the Blackboard's rows name and the scenes of
         the works running now (images and reports are fetched by the client within the
-        Repository's grace period)."""
+        Repository's grace period), and the scenes of queued works."""
         if self._blackboard is None or self._blackboard.store is None or self._master is None:
             raise RuntimeError("the farm is not started: no roots, nothing may be collected")
         keep = await self._blackboard.store.result_blobs()
-        return keep | {run.work.scene.sha256 for run in self._master.runs.values()}
+        return keep | {run.work.scene.sha256 for run in self._master.runs.values()} \
+            | self._master.queue.referenced_blobs()
+
     async def _import_mitsuba(self) -> None:
         """Imports Mitsuba and selects its variant here, in one thread, before any service can
         (the Analyst and the Master load scenes and images in worker threads)."""

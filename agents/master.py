@@ -3,6 +3,9 @@
 Role and protocols:
 - fipa-request responder for `work-request` (magarro-rendering): agree at once, then inform a
   `work-result` (image and report as blobs in the Model Repository) or fail with `work-failed`;
+  the work goes through the queue (`magarro.agents.master_queue`) at priority 0;
+- the queue in magarro-farm (docs/ontology-farm.md): fipa-request `submit-work` and
+  `control-work`, fipa-query and fipa-subscribe `queue-query`;
 - fipa-request initiator to the Analyst (`analyse-scene`), to the render agents
   (`work-announcement`: fetch the scene, profile these tasks) and to the Blackboard (create the
   work, assign and release tasks);
@@ -46,6 +49,8 @@ from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.credits import Outcome
 from magarro.agents.bidding import profile_spp
 from magarro.agents.master_composition import compose_work, fetch_sums, fetch_tile
+from magarro.agents.master_queue import FarmQueue, WorkCancelled
+from magarro.agents.work_queue import Demand, share_agents
 from magarro.agents.master_report import work_report
 from magarro.agents.work_progress import WorkProgress
 from magarro.ontology.agent_management import (
@@ -61,6 +66,10 @@ from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, PrepareScene,
     ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed,
     WorkRequest, WorkResult,
+)
+from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
+from magarro.ontology.farm import (
+    ONTOLOGY_NAME as FARM, ControlWork, Done, QueueQuery, SubmitWork, WorkQueued,
 )
 from magarro.platform.admission import AdmissionCheck, Everyone, not_admitted
 from magarro.platform.agent import FipaAgent
@@ -79,6 +88,7 @@ RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own dea
 LIVENESS_PERIOD_S = 2.0         # how often busy agents are looked up in the DF
 NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
 MIN_FREE_BYTES = 1 << 20        # less free space than this under the state folder: full
+REFUSED_REST_S = 1.0            # an agent that refused a run's cfp is not asked again sooner
 
 
 class WorkError(Exception):
@@ -125,6 +135,7 @@ class _Run:
     in_flight: dict = field(default_factory=dict)     # task id -> (predicted s, monotonic award)
     measured: list = field(default_factory=list)      # (T_real, predicted s) of finished tasks
     kernels: dict[str, int] = field(default_factory=dict)   # agent -> kernels compiled
+    resting: dict[str, float] = field(default_factory=dict)  # agent -> monotonic end of rest
 
     @property
     def by_samples(self) -> bool:
@@ -170,36 +181,90 @@ class MasterAgent(FipaAgent):
         self.runs: dict[str, _Run] = {}
         self.reserved: set[str] = set()   # work ids requested and not finished (runs or not)
         self._background: set[asyncio.Future] = set()
+        self.queue = FarmQueue(self, self.state_dir)
 
     async def setup(self) -> None:
+        # One fipa-request responder for both ontologies: the content's type picks the handler.
         self.serve_requests(RENDERING, self._on_request)
+        self.serve_queries(FARM, self._on_query)
+        self.serve_subscriptions(FARM, self._on_subscribe, self._on_unsubscribe)
+        self.queue.start()
+
+    async def stop(self) -> None:
+        await self.queue.stop()
+        await super().stop()
 
     async def _on_request(self, incoming: Incoming) -> Reply:
         if not self.admission.admitted(incoming.sender):
             return refused_because(not_admitted(incoming.sender, "ask the Master for a work"))
         match incoming.content:
             case WorkRequest() as work:
+                # A second request for a work that one awaits is refused; a work the queue
+                # holds without one (resumed by a restarted Master) is joined, not restarted.
                 if work.work_id in self.reserved:
                     return refused_because(f"work {work.work_id} is already running")
                 self.reserved.add(work.work_id)
                 return agree(then=lambda: self._work(work))
+            case SubmitWork() as submit:
+                try:
+                    queued = self.queue.submit(submit)
+                except ValueError as error:
+                    return refused_because(str(error))
+
+                async def queued_reply() -> Reply:
+                    return inform(WorkQueued(work_id=queued.work_id), ontology=FARM)
+                return agree(then=queued_reply)
+            case ControlWork() as control:
+                try:
+                    state = self.queue.control(control.work_id, control.action)
+                except ValueError as error:
+                    return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
+                return inform(Done(work_id=control.work_id, state=state.value), ontology=FARM)
             case other:
-                return refused_because(f"{type(other).__name__} is not a work-request")
+                return refused_because(f"{type(other).__name__} is not a work-request, "
+                                       "submit-work or control-work")
+
+    async def _on_query(self, incoming: Incoming) -> Reply:
+        if not self.admission.admitted(incoming.sender):
+            return refused_because(not_admitted(incoming.sender, "read the queue"))
+        if not isinstance(incoming.content, QueueQuery):
+            return refused_because(f"{type(incoming.content).__name__} is not a "
+                                        "queue-query")
+        return inform(self.queue.status(incoming.content), ontology=FARM)
+
+    async def _on_subscribe(self, incoming: Incoming, subscription) -> Reply:
+        if not self.admission.admitted(incoming.sender):
+            return refused_because(not_admitted(incoming.sender, "watch the queue"))
+        if not isinstance(incoming.content, QueueQuery):
+            return refused_because(f"{type(incoming.content).__name__} is not a "
+                                        "queue-query")
+        self.queue.subscribe(subscription, incoming.content)
+        return agree()
+
+    async def _on_unsubscribe(self, subscription) -> None:
+        self.queue.unsubscribe(subscription)
 
     # -- one work ------------------------------------------------------------------------------
 
     async def _work(self, work: WorkRequest) -> Reply:
-        started = time.perf_counter()
+        """A work-request: one work through the queue, answered with its result."""
         try:
-            result = await self._run_work(work, started)
+            result = await self.queue.render(work)
         except WorkError as error:
             log.warning("work=%s failed: %s", work.work_id, error)
             return failure(WorkFailed(work_id=work.work_id, reason=str(error)[:4000],
                                       task_id=error.task_id, failures=error.failures[:16]))
+        except (WorkCancelled, ValueError) as error:
+            return failure(WorkFailed(work_id=work.work_id, reason=str(error)[:4000]))
+        except Exception as error:  # noqa: BLE001 (blob or disk errors writing its output)
+            return failure(WorkFailed(work_id=work.work_id, reason=f"{error}"[:4000]))
         finally:
-            self.runs.pop(work.work_id, None)
             self.reserved.discard(work.work_id)
         return inform(result)
+
+    async def run_one(self, work: WorkRequest) -> WorkResult:
+        """One image of the queue (a work, or one frame of it): WorkError, WorkCancelled."""
+        return await self._run_work(work, time.perf_counter())
 
     async def _run_work(self, work: WorkRequest, started: float) -> WorkResult:
         t0 = time.perf_counter()
@@ -219,6 +284,8 @@ class MasterAgent(FipaAgent):
             phases["profiling"] = time.perf_counter() - t0
             if run.by_samples:
                 self._allocate(run)
+            if self.queue.control_of(work.work_id).cancelled:
+                raise WorkCancelled(f"work {work.work_id} was cancelled")
             t0 = time.perf_counter()
             await self._auction_until_done(run)
             phases["rendering"] = time.perf_counter() - t0
@@ -472,6 +539,10 @@ class MasterAgent(FipaAgent):
                 for task in rounds:
                     task.cancel()
                 raise WorkError(run.fatal)
+            control = self.queue.control_of(run.work.work_id)
+            if control.cancelled:
+                await self._drop(run, "the work was cancelled")
+                raise WorkCancelled(f"work {run.work.work_id} was cancelled")
             verdict = progress.failure()
             if verdict is not None:
                 for task in rounds:
@@ -485,8 +556,7 @@ class MasterAgent(FipaAgent):
             if time.monotonic() - last_liveness > LIVENESS_PERIOD_S:
                 last_liveness = time.monotonic()
                 await self._check_liveness(run)
-            idle = sorted(a for a in run.agents - progress.busy_agents() - run.bidding
-                          if progress.ledger.may_bid(a))
+            idle = [] if control.paused else self._idle_for(run)
             if idle and progress.open:
                 run.bidding.update(idle)
                 round_task = asyncio.ensure_future(self._round(run, idle))
@@ -506,6 +576,31 @@ class MasterAgent(FipaAgent):
             except TimeoutError:
                 pass
 
+    def _idle_for(self, run: _Run) -> list[str]:
+        """The free agents this run may call now: free in every run of the Master, shared
+        by priority among the runs (`magarro.agents.work_queue.share_agents`)."""
+        runs = list(self.runs.values())
+        busy = set().union(*(r.progress.busy_agents() | r.bidding for r in runs))
+        free = set().union(*(r.agents for r in runs)) - busy
+        demands = []
+        for r in runs:
+            control = self.queue.control_of(r.work.work_id)
+            demands.append(Demand(
+                run_id=r.work.work_id, priority=control.priority, order=control.order,
+                frame_index=control.frame_index, open_tasks=len(r.progress.open),
+                paused=control.paused or control.cancelled,
+                eligible=frozenset(a for a in r.agents if r.progress.ledger.may_bid(a))))
+        now = time.monotonic()
+        return [a for a in share_agents(demands, free).get(run.work.work_id, [])
+                if run.resting.get(a, 0.0) <= now]
+
+    async def _drop(self, run: _Run, reason: str) -> None:
+        """A cancelled run: its assigned tasks released on the Blackboard; their tiles, when
+        they come, are dropped, and their agents count as free at once."""
+        for task_id in list(run.progress.assigned):
+            await self._bb(BbRelease(id_work=run.work.work_id, id_task=task_id, reason=reason))
+        run.progress.events.append(reason)
+
     async def _round(self, run: _Run, idle: list[str]) -> None:
         progress = run.progress
         open_tasks = tuple(OpenTask(task_id=t, complexity=progress.complexity[t],
@@ -522,6 +617,10 @@ class MasterAgent(FipaAgent):
             run.bidding.difference_update(idle)
             run.changed.set()
             return
+        # Refusals (busy with another work's tile, scene not there) would come back at once:
+        # without a rest, a run whose agents all refuse sends thousands of cfps a minute.
+        for agent in (*outcome.refused, *outcome.not_understood, *outcome.silent):
+            run.resting[agent] = time.monotonic() + REFUSED_REST_S
         for agent in outcome.unfinished:
             task_id = progress.task_of(agent)
             if task_id:
@@ -531,6 +630,9 @@ class MasterAgent(FipaAgent):
     async def _evaluate(self, run: _Run, idle: list[str], proposals) -> dict[str, RenderTask]:
         progress = run.progress
         bids = []
+        control = self.queue.control_of(run.work.work_id)
+        if control.paused or control.cancelled:   # no new awards: every bid is rejected
+            proposals = ()
         for p in proposals:
             if isinstance(p.content, Bid) and p.content.work_id == run.work.work_id:
                 bids.append(auction.Proposal(
@@ -609,6 +711,10 @@ class MasterAgent(FipaAgent):
 
     async def _on_result(self, run: _Run, incoming: Incoming) -> None:
         agent, progress = incoming.sender, run.progress
+        if self.queue.control_of(run.work.work_id).cancelled or run.work.work_id not in self.runs:
+            progress.events.append(f"result of {agent} dropped: the work was cancelled")
+            run.changed.set()
+            return
         match incoming.content:
             case TileResult() as tile if not self.admission.admitted(agent):
                 await self._give_back(run, tile.task_id, agent, Outcome.FAILED,

@@ -146,6 +146,10 @@ class RenderAgent(FipaAgent):
         self.rendering: tuple[str, str] | None = None           # (work, task) being rendered
         self.pending_until = 0.0                                 # monotonic end of a proposal
         self._loading: dict[str, asyncio.Task] = {}
+        # Mitsuba calls one at a time: with works of the queue running at once, a scene loading
+        # (its parser sets the process-wide file resolver) beside a render crashed the agent
+        # process (general protection fault in a drjit thread).
+        self.mitsuba = asyncio.Lock()
         self._http: aiohttp.ClientSession | None = None
         self._blobs: BlobClient | None = None
         self._repository_url: str | None = None
@@ -221,7 +225,8 @@ class RenderAgent(FipaAgent):
                                       rr_depth=scene.baseline.rr_depth)
                 return built.compiled
 
-            built = await asyncio.to_thread(build)
+            async with self.mitsuba:
+                built = await asyncio.to_thread(build)
             self.kernels[prepare.scene.sha256] = self.kernels.get(prepare.scene.sha256, 0) + built
         except RenderFailure as error:
             return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
@@ -254,8 +259,9 @@ class RenderAgent(FipaAgent):
             self.log.warning("work %s: asked to profile unknown task %s", announcement.work_id,
                              task_id)
         try:
-            pilot = await asyncio.to_thread(self._pilot, scene, announcement.work_id, chosen,
-                                            spp, depth, rr)
+            async with self.mitsuba:
+                pilot = await asyncio.to_thread(self._pilot, scene, announcement.work_id,
+                                                chosen, spp, depth, rr)
         except Exception as error:  # noqa: BLE001 (a Mitsuba error fails the profiling)
             detail = (f"{FailureKind.RENDER_ERROR.value}: pilot pass: {type(error).__name__}: "
                       f"{error}")
@@ -316,8 +322,9 @@ class RenderAgent(FipaAgent):
         except BlobError as error:
             raise RenderFailure(_kind_of(error), error.detail) from None
         try:
-            scene = await asyncio.to_thread(unpack_scene, data, self.work_dir / "scenes" /
-                                            ref.sha256)
+            async with self.mitsuba:
+                scene = await asyncio.to_thread(unpack_scene, data,
+                                                self.work_dir / "scenes" / ref.sha256)
         except (ScenePackageError, SceneError) as error:
             raise RenderFailure(FailureKind.SCENE_UNAVAILABLE, f"blob {ref.sha256[:12]} is not "
                                 f"a loadable scene: {error}") from None
@@ -351,7 +358,9 @@ class RenderAgent(FipaAgent):
         if not isinstance(cfp, CallForBids):
             return refuse(error_content(f"{type(cfp).__name__} is not a call-for-bids"),
                           ontology=ERROR_ONTOLOGY)
-        loaded = {w for w, s in self.works.items() if s.scene_sha256 in self.scenes}
+        # Every work announced here may be bid for: a scene evicted since (works of the queue
+        # running at once load more than MAX_SCENES) is loaded again when a task is accepted.
+        loaded = set(self.works)
         work = self.works.get(cfp.work_id)
         analyst = {t.task_id: t.cost for t in work.announcement.tasks} if work else {}
         decision = decide_bid(cfp, busy=self.busy, loaded_works=loaded, vcp=self.vcp,
@@ -431,7 +440,8 @@ class RenderAgent(FipaAgent):
                 return sums, built.compiled
 
             try:
-                tile, kernels = await asyncio.to_thread(render)
+                async with self.mitsuba:
+                    tile, kernels = await asyncio.to_thread(render)
             except Exception as error:  # noqa: BLE001 (Mitsuba raises RuntimeError and others)
                 raise RenderFailure(FailureKind.RENDER_ERROR, f"{type(error).__name__}: "
                                     f"{error}") from None

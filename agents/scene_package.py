@@ -55,10 +55,15 @@ class ScenePackageError(ValueError):
 
 def pack_scene(source: str | Path, *, width: int | None = None, height: int | None = None,
                baseline: Baseline | None = None, options: dict | None = None,
-               asset_dirs: tuple[Path, ...] | list[Path] = ()) -> bytes:
-    """The scene package of a built-in scene (by name) or of a Mitsuba XML file (by path)."""
+               asset_dirs: tuple[Path, ...] | list[Path] = (),
+               params: dict[str, str] | None = None) -> bytes:
+    """The scene package of a built-in scene (by name) or of a Mitsuba XML file (by path).
+    `params`: the XML's `$name` parameters (a frame's `$frame`), kept in the manifest and
+    given to Mitsuba's parser wherever the package is loaded."""
     manifest: dict = {"format": FORMAT, "width": width, "height": height,
                       "baseline": _baseline_dict(baseline), "options": dict(options or {})}
+    if params:
+        manifest["params"] = {str(k): str(v) for k, v in params.items()}
     buffer = io.BytesIO()
     with tarfile.open(fileobj=buffer, mode="w") as tar:
         text = str(source)
@@ -68,7 +73,7 @@ def pack_scene(source: str | Path, *, width: int | None = None, height: int | No
             path = Path(text)
             if not path.is_file():
                 raise ScenePackageError(f"{path}: no such scene file (built-ins: {', '.join(BUILTINS)})")
-            shipped = scene_files(path, asset_dirs=asset_dirs)
+            shipped = scene_files(path, asset_dirs=asset_dirs, params=params)
             root = Path(os.path.commonpath([str(f.resolved.parent) for f in shipped]))
             total = 0
             for file in sorted({f.resolved for f in shipped}):
@@ -92,7 +97,7 @@ class ShippedFile:
     resolved: Path
 
 
-def scene_files(xml_path: Path, *, asset_dirs=()) -> list[ShippedFile]:
+def scene_files(xml_path: Path, *, asset_dirs=(), params=None) -> list[ShippedFile]:
     """What Mitsuba reads to load `xml_path` (see the module docstring), each checked against
     the rules *inside* and *exists*; a ScenePackageError names the file, where it is referenced
     and the rule."""
@@ -105,7 +110,7 @@ def scene_files(xml_path: Path, *, asset_dirs=()) -> list[ShippedFile]:
         if not folder.is_dir():
             raise ScenePackageError(f"--asset-dir {folder}: no such folder")
     try:
-        with parse_xml(xml_path, variant=select_variant(None)) as parsed:
+        with parse_xml(xml_path, variant=select_variant(None), params=params) as parsed:
             shipped = [ShippedFile("", f) for f in parsed.xml_files]
             shipped += [ShippedFile(f.value, f.resolved) for f in parsed.data_files]
             where = {f.resolved: f"{f.location}, {f.plugin} filename \"{f.value}\""
@@ -160,7 +165,7 @@ def unpack_scene(data: bytes, folder: Path | None = None, *, variant: str | None
     files = _unpacked(data, folder) / "files"
     remap = {value: str(files / rel) for value, rel in (manifest.get("remap") or {}).items()}
     return load_scene(files / manifest["name"], **size, baseline=baseline, variant=variant,
-                      remap=remap, confine_to=files)
+                      remap=remap, confine_to=files, params=manifest.get("params") or None)
 
 
 def _unpacked(data: bytes, folder: Path | None) -> Path:

@@ -226,7 +226,8 @@ class LoadedScene:
 def load_scene(source: str | Path, *, width: int | None = None, height: int | None = None,
                baseline: Baseline | None = None, variant: str | None = None,
                options: dict | None = None, remap: dict[str, str] | None = None,
-               confine_to: Path | None = None) -> LoadedScene:
+               confine_to: Path | None = None, params: dict[str, str] | None = None
+               ) -> LoadedScene:
     """Load a built-in scene by name or a Mitsuba XML file by path.
 
     `width`/`height` override the image size, `baseline` the scene's own settings (built-ins:
@@ -234,7 +235,8 @@ def load_scene(source: str | Path, *, width: int | None = None, height: int | No
     count, read from the parsed plugins). `options` go to a built-in's builder (e.g.
     `light_scale`, `black` for the Cornell box). For XML files, `remap` replaces `filename`
     values before Mitsuba resolves them and `confine_to` refuses any file outside that folder
-    (a render agent loading a scene package reads nothing but what the package shipped).
+    (a render agent loading a scene package reads nothing but what the package shipped);
+    `params` set the XML's `$name` parameters (a frame's `$frame`).
 
     Loading runs with at least two drjit threads: with one (one thread per agent), reading an
     EXR texture or environment map deadlocks inside Mitsuba, as EXR I/O does.
@@ -250,7 +252,8 @@ def load_scene(source: str | Path, *, width: int | None = None, height: int | No
             raise SceneError(f"{text}: builder options apply only to built-in scenes "
                              f"({', '.join(BUILTINS)})")
         else:
-            scene = _load_xml(Path(text), width, height, baseline, chosen, remap, confine_to)
+            scene = _load_xml(Path(text), width, height, baseline, chosen, remap, confine_to,
+                              params)
     check_emitters(scene)
     return scene
 
@@ -276,12 +279,14 @@ def _load_builtin(name, width, height, baseline, variant, options) -> LoadedScen
                        mi_scene=mp.instantiate(config, state), integrator_tree=tree)
 
 
-def _load_xml(path: Path, width, height, baseline, variant, remap, confine_to) -> LoadedScene:
+def _load_xml(path: Path, width, height, baseline, variant, remap, confine_to,
+              params=None) -> LoadedScene:
     if not path.is_file():
         raise SceneError(f"{path}: no such scene file (and it is not a built-in scene: "
                          f"{', '.join(BUILTINS)})")
     try:
-        with parse_xml(path, variant=variant, remap=remap, size=(width, height)) as parsed:
+        with parse_xml(path, variant=variant, remap=remap, size=(width, height),
+                       params=params) as parsed:
             if confine_to is not None:
                 _confine(parsed, Path(confine_to).resolve())
             scene = parsed.instantiate()
@@ -292,7 +297,8 @@ def _load_xml(path: Path, width, height, baseline, variant, remap, confine_to) -
     digest = hashlib.sha256()
     for file in (*parsed.xml_files, *(f.resolved for f in parsed.data_files)):
         digest.update(file.read_bytes())
-    digest.update(json.dumps([width, height]).encode())
+    digest.update(json.dumps([width, height] + ([sorted(params.items())] if params else []))
+                  .encode())
     tree = parsed.integrator
     own = depths_of(tree, scene.integrator())
     spp = max(1, int(scene.sensors()[0].sampler().sample_count()))

@@ -97,9 +97,12 @@ class ParsedXml:
 
 @contextlib.contextmanager
 def parse_xml(path: Path, *, variant: str, remap: dict[str, str] | None = None,
-              size: tuple[int | None, int | None] = (None, None)):
+              size: tuple[int | None, int | None] = (None, None),
+              params: dict[str, str] | None = None):
     """Parse `path` (see the module docstring); yields a `ParsedXml`. `size` overrides the
-    film's width and/or height before anything is built (as a `$resx` parameter would)."""
+    film's width and/or height before anything is built (as a `$resx` parameter would);
+    `params` are the scene's `$name` parameters (`frame` of a frame range), as
+    `mi.load_file(path, name=value)` takes them."""
     import mitsuba as mi
     import mitsuba.parser as mp
 
@@ -111,7 +114,8 @@ def parse_xml(path: Path, *, variant: str, remap: dict[str, str] | None = None,
     try:
         config = mp.ParserConfig(variant)
         try:
-            state = mp.parse_file(config, str(path))
+            state = mp.parse_file(config, str(path), **{k: str(v) for k, v in
+                                                        (params or {}).items()})
             mp.transform_all(config, state)
         except Exception as error:  # noqa: BLE001 (Mitsuba's parser error, passed on as it is)
             raise XmlSceneError(mitsuba_message(error)) from None
