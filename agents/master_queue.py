@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import sqlite3
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,8 +75,13 @@ class FarmQueue:
     def __init__(self, master, state_dir: Path) -> None:
         self.master = master
         self.output_root = Path(state_dir) / "outputs"
-        self.store = QueueStore(Path(state_dir) / "queue.sqlite3")
-        self.works: dict[str, QueuedWork] = {w.work_id: w for w in self.store.load()}
+        self.store_path = Path(state_dir) / "queue.sqlite3"
+        self.store: QueueStore | None = None
+        self.works: dict[str, QueuedWork] = {}
+        try:
+            self._open()
+        except (sqlite3.Error, OSError) as error:   # e.g. a full disk: said when a work comes
+            log.error("the queue cannot be kept in %s: %s", self.store_path, error)
         self.active: dict[str, tuple[str, int, asyncio.Task]] = {}   # run id -> work, frame
         self.counts: dict[str, tuple[int, int]] = {}    # run id -> (tasks, done) once finished
         self.waiters: dict[str, list[asyncio.Future]] = {}  # work id -> work-requests' results
@@ -84,6 +90,13 @@ class FarmQueue:
         self.seen: dict[str, tuple[float, float, int]] = {}   # agent -> V_cp, credits, failures
         self.changed = asyncio.Event()
         self._loop_task: asyncio.Task | None = None
+
+    def _open(self) -> QueueStore:
+        if self.store is None:
+            store = QueueStore(self.store_path)
+            self.works = {w.work_id: w for w in store.load()}
+            self.store = store
+        return self.store
 
     # -- the Master's side ------------------------------------------------------------------
 
@@ -95,7 +108,8 @@ class FarmQueue:
             task.cancel()
         if self._loop_task is not None:
             self._loop_task.cancel()
-        self.store.close()
+        if self.store is not None:
+            self.store.close()
 
     def control_of(self, run_id: str) -> RunControl:
         entry = self.active.get(run_id)
@@ -121,15 +135,19 @@ class FarmQueue:
         """Queues a work (ValueError: its id is queued or running already, or its frames and
         scenes do not match)."""
         FARM.decode(FARM.encode(submit))
+        try:
+            store = self._open()
+        except (sqlite3.Error, OSError) as error:
+            raise ValueError(f"the queue cannot be kept in {self.store_path}: {error}") from None
         frames = submit.frames.frames() if submit.frames is not None else []
         if submit.frame_scenes and len(submit.frame_scenes) != len(frames):
             raise ValueError(f"{len(submit.frame_scenes)} frame scenes for {len(frames)} frames")
         old = self.works.get(submit.request.work_id)
         if old is not None and old.state not in work_queue.FINAL:
             raise ValueError(f"work {old.work_id} is already {old.state.value}")
-        work = new_work(submit, seq=self.store.next_seq())
+        work = new_work(submit, seq=store.next_seq())
         self.works[work.work_id] = work
-        self.store.save(work)
+        store.save(work)
         log.info("work=%s queued: priority %d, %d frame(s)", work.work_id, work.priority,
                  len(work.frames))
         self.changed.set()
