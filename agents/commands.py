@@ -485,6 +485,12 @@ def register_serve(subparsers) -> None:
                         "Master state and of the farm's secrets (join token), kept across "
                         "restarts")
     parser.add_argument("--live", action="store_true", help="serve the live trace viewer")
+    parser.add_argument("--web", type=int, metavar="PORT",
+                        help="serve the dashboard (queue, previews, agents, trace, controls) "
+                             "on this port (0: a free one); see docs/dashboard.md")
+    parser.add_argument("--web-bind", default="127.0.0.1", metavar="HOST",
+                        help="the dashboard's address (default loopback; any other address "
+                             "requires the farm's join token of every request)")
     parser.set_defaults(run=run_serve)
 
 
@@ -496,12 +502,14 @@ def run_serve(args) -> int:
     except OptionError as error:
         print(f"magarro serve: {error}", file=sys.stderr)
         return 2
+    import contextlib
 
     from magarro.agents.farm import RenderFarm
     from magarro.platform.launcher import _run_async, admission_lines
 
-    for option, port in (("--port", args.port), ("--repository-port", args.repository_port)):
-        if not 0 <= port < 65536:
+    for option, port in (("--port", args.port), ("--repository-port", args.repository_port),
+                         ("--web", args.web)):
+        if port is not None and not 0 <= port < 65536:
             print(f"magarro: {option} {port}: expected 1 to 65535, or 0 for a free port",
                   file=sys.stderr)
             return 2
@@ -511,7 +519,8 @@ def run_serve(args) -> int:
                               bind=args.bind, advertise=args.advertise, port=args.port,
                               repository_port=args.repository_port, password=args.password,
                               ca_file=args.ca_file, rules=args.rules, variant=args.variant,
-                              state_dir=args.state, live_view=args.live) as farm:
+                              state_dir=args.state,
+                              live_view=args.live) as farm, contextlib.AsyncExitStack() as stack:
             endpoint = farm.info.endpoint
             print(f"farm up: xmpp={endpoint.domain}:{endpoint.port} ams={farm.info.ams} "
                   f"master={farm.jids['master']} repository={farm.repository.base_url} "
@@ -521,6 +530,16 @@ def run_serve(args) -> int:
             print(admission_lines(farm.info), flush=True)
             if farm.live is not None:
                 print(f"live trace viewer: {farm.live.url}", flush=True)
+            if args.web is not None:
+                from magarro.agents.dashboard import FarmDashboard
+                try:
+                    dashboard = await stack.enter_async_context(
+                        FarmDashboard(farm, host=args.web_bind, port=args.web))
+                except OSError as error:
+                    print(f"magarro serve: --web {args.web_bind}:{args.web}: {error}",
+                          file=sys.stderr)
+                    return 1
+                print(f"dashboard: {dashboard.url}", flush=True)
             try:
                 reason = await farm.broken()
             finally:

@@ -48,7 +48,9 @@ from magarro.agents import auction
 from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.credits import Outcome
 from magarro.agents.bidding import profile_spp
-from magarro.agents.master_composition import compose_work, fetch_sums, fetch_tile
+from magarro.agents.master_composition import (
+    PreviewClock, compose_work, fetch_sums, fetch_tile, preview_png,
+)
 from magarro.agents.master_queue import FarmQueue, WorkCancelled
 from magarro.agents.work_queue import Demand, share_agents
 from magarro.agents.master_report import work_report
@@ -63,7 +65,8 @@ from magarro.ontology.blackboard import (
 )
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, CallForBids, OpenTask, PrepareScene,
+    ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BlobRef, CallForBids, OpenTask,
+    PrepareScene,
     ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed,
     WorkRequest, WorkResult,
 )
@@ -135,6 +138,8 @@ class _Run:
     in_flight: dict = field(default_factory=dict)     # task id -> (predicted s, monotonic award)
     measured: list = field(default_factory=list)      # (T_real, predicted s) of finished tasks
     kernels: dict[str, int] = field(default_factory=dict)   # agent -> kernels compiled
+    preview: BlobRef | None = None                   # the tiles so far, for the dashboard
+    preview_clock: PreviewClock = field(default_factory=PreviewClock)
     resting: dict[str, float] = field(default_factory=dict)  # agent -> monotonic end of rest
 
     @property
@@ -570,6 +575,7 @@ class MasterAgent(FipaAgent):
                                     "that may bid", failures=())
             else:
                 alone_since = None
+            await self._refresh_preview(run)
             run.changed.clear()
             try:
                 await asyncio.wait_for(run.changed.wait(), timeout=0.5)
@@ -729,6 +735,7 @@ class MasterAgent(FipaAgent):
                     if planned is not None and planned[0] > 0:
                         run.measured.append((tile.t_real, planned[0]))
                     run.kernels[agent] = run.kernels.get(agent, 0) + tile.kernels
+                    run.preview_clock.tile_arrived()
                     log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,
                              tile.task_id, agent, tile.t_real)
             case TaskFailed() as failed if failed.work_id == run.work.work_id:
@@ -740,6 +747,20 @@ class MasterAgent(FipaAgent):
                     await self._give_back(run, task_id, agent, Outcome.FAILED,
                                           f"unreadable result: {incoming.message.performative}")
         run.changed.set()
+
+    async def _refresh_preview(self, run: _Run) -> None:
+        """A new preview (`run.preview`, shown by the dashboard through work-status) once tiles
+        arrived since the last, at most every `PREVIEW_INTERVAL_S`, while anyone subscribes to
+        the queue (a `magarro render` has no one to show it to); a failed one is only logged:
+        the preview is a view, the work does not depend on it."""
+        if not self.queue.subscriptions or not run.preview_clock.due(time.monotonic()):
+            return
+        try:
+            png = await asyncio.to_thread(preview_png, run.analysis, dict(run.progress.done),
+                                          dict(run.pixels))
+            run.preview = await self.blobs.upload(self.services.repository_url, png)
+        except (BlobError, ValueError, OSError) as error:
+            log.warning("work=%s preview not updated: %s", run.work.work_id, error)
 
     async def _give_back(self, run: _Run, task_id: str, agent: str, outcome: Outcome,
                          reason: str) -> None:

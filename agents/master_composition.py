@@ -156,3 +156,55 @@ async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysi
     exr_ref = await blobs.upload(repository_url, exr)
     png_ref = await blobs.upload(repository_url, png)
     return exr_ref, png_ref, composed
+
+
+# -- the preview of a running work (the dashboard's partially composed image) -------------------
+
+PREVIEW_INTERVAL_S = 1.0   # at most one preview a second: a PNG encode and an upload each
+PREVIEW_MAX_SIDE = 512     # pixels: the dashboard shows it small; a 4K frame would cost seconds
+
+
+def preview_png(analysis: Analysis, done: dict, sums: dict) -> bytes:
+    """A PNG of the tasks finished so far (`done`: task id -> `Finished`, and `sums`: task id
+    -> its checked sample sums, copies, since this runs in a thread while tiles arrive): each
+    done task's own rectangle resolved from its sums into a black image, without the pilots or
+    the band blending of the final composition, scaled down to `PREVIEW_MAX_SIDE`. Tasks reused
+    from an earlier run and not fetched yet stay black. Pure and blocking: run it in a thread."""
+    import io
+
+    from PIL import Image
+
+    from magarro.render.image_io import to_srgb8
+    from magarro.render.sample_sums import resolve
+
+    width, height = analysis.image_width, analysis.image_height
+    image = np.zeros((height, width, 3), dtype=np.float32)
+    for task_id, finished in done.items():
+        data = sums.get(task_id)
+        if data is None:
+            continue
+        r, g = finished.result.spec.rect, finished.result.sums_region
+        image[r.y:r.y + r.height, r.x:r.x + r.width] = \
+            resolve(data[r.y - g.y:r.y - g.y + r.height, r.x - g.x:r.x - g.x + r.width])
+    step = max(1, -(-max(width, height) // PREVIEW_MAX_SIDE))
+    out = io.BytesIO()
+    Image.fromarray(to_srgb8(image[::step, ::step])).save(out, format="PNG")
+    return out.getvalue()
+
+
+class PreviewClock:
+    """When the next preview is due: after a tile arrives, at most every `interval` seconds."""
+
+    def __init__(self, interval: float = PREVIEW_INTERVAL_S) -> None:
+        self.interval = interval
+        self.last = -float("inf")
+        self.pending = False   # a tile arrived that no preview shows yet
+
+    def tile_arrived(self) -> None:
+        self.pending = True
+
+    def due(self, now: float) -> bool:
+        if self.pending and now - self.last >= self.interval:
+            self.pending, self.last = False, now
+            return True
+        return False

@@ -204,9 +204,15 @@ class FarmQueue:
     def _work_status(self, work: QueuedWork) -> WorkStatus:
         total = done = 0
         views: list[TaskView] = []
+        # The preview (dashboard): the newest partial composition of a running frame, else
+        # the image of the last finished frame.
+        finished = [f.output_png for f in work.frames if f.output_png is not None]
+        preview = finished[-1] if finished else None
         for index, frame in enumerate(work.frames):
             run_id = run_id_of(work, index)
             run = self.master.runs.get(run_id)
+            if run is not None and run.preview is not None:
+                preview = run.preview
             if run is not None:
                 progress = run.progress
                 total += len(progress.complexity)
@@ -229,6 +235,7 @@ class FarmQueue:
             tasks_total=total, tasks_done=done, submitted_at=work.submitted_at,
             started_at=work.started_at, finished_at=work.finished_at,
             waiting_for=self._waiting_for(work), tasks=tuple(views), reason=work.reason[:4096],
+            preview=preview,
             output=str(self.output_root / work.work_id)[:4096])
 
     def _waiting_for(self, work: QueuedWork) -> str:
