@@ -15,7 +15,6 @@ Exit status: 0, 1 (refused, failed, unreachable), 2 (bad arguments).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 import uuid
