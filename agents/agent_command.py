@@ -2,7 +2,7 @@
 
     magarro agent --xmpp HOST:PORT --token-file FILE --ca-file CERT --ams ams@HOST
                   --name render-1 [--password P] [--threads N] [--rules FILE] [--variant V]
-                  [--cache-dir DIR] [--lease S]
+                  [--tag gpu --tag big-mem] [--cache-dir DIR] [--lease S]
 
 It sets drjit's thread count, loads its rule file, benchmarks itself on first start (cached by
 variant and threads under the cache folder) for its initial V_cp, connects (in-band
@@ -11,6 +11,10 @@ registration), joins the platform (AMS, DF) and serves until it is stopped (SIGI
 with back-off (1, 2, 4, ... 30 s between tries) for up to `--reconnect` seconds, then exits 3 so
 that a supervisor restarts it. A platform that does not let it join at the first try exits 2
 with one line saying why.
+
+Capabilities: its `render` service at the DF advertises the variant it runs, its threads (as
+cores), this machine's memory and the `--tag`s, so that works that require a tag or a variant
+(`magarro render --require-tag gpu`) are auctioned only to agents that have them.
 
 SPADE connects to the JID's domain as the TCP host: `--domain` (default: the host of --xmpp)
 must resolve to the server from this machine. A farm on another machine is started with
@@ -60,6 +64,9 @@ def register(subparsers) -> None:
     parser.add_argument("--rules", type=Path, help="fuzzy rule file (default: the shipped "
                                                     "path-tracing set)")
     parser.add_argument("--variant", help="Mitsuba variant (default: llvm_ad_rgb if usable)")
+    parser.add_argument("--tag", action="append", default=[], type=tag, metavar="TAG",
+                        help="a capability this agent advertises (repeatable: --tag gpu "
+                             "--tag big-mem); works that require it go only to such agents")
     parser.add_argument("--cache-dir", type=Path, help="benchmark cache and scene folder "
                                                        "(default: $MAGARRO_CACHE_DIR or "
                                                        "TMP/magarro-cache)")
@@ -186,6 +193,7 @@ async def _serve_once(args: argparse.Namespace, domain: str, port: int) -> int:
     from magarro.platform.credentials import SecretsError
     from magarro.platform.xmpp_server import XmppEndpoint
     from magarro.render.variant import VariantError, select_variant
+    from magarro.ontology.rendering import Capabilities
     from magarro.rules.expert import Expert
 
     def fail(line: str) -> int:
@@ -207,9 +215,11 @@ async def _serve_once(args: argparse.Namespace, domain: str, port: int) -> int:
             own_password(cache_dir / "agents" / args.name)
     except (SecretsError, OSError) as error:
         return fail(str(error))
+    capabilities = Capabilities(variant=variant, cores=args.threads,
+                                memory_gib=memory_gib(), tags=tuple(dict.fromkeys(args.tag)))
     agent = RenderAgent(jid, password, port=port, ams=args.ams or f"ams@{domain}", vcp=bench.vcp,
                         expert=expert, work_dir=cache_dir, lease=args.lease,
-                        threads=args.threads, token=args.token)
+                        threads=args.threads, token=args.token, capabilities=capabilities)
     endpoint = XmppEndpoint(domain=domain, port=port, certificate=args.ca_file)
     try:
         await start_agent(agent, endpoint)
@@ -224,13 +234,36 @@ async def _serve_once(args: argparse.Namespace, domain: str, port: int) -> int:
             return fail(f"could not join the platform: {error or 'no answer in 30 s'}{hint}")
         print(f"render agent {jid} up: V_cp {bench.vcp:.3f} ({'cached' if bench.cached else 'measured'}"
               f" benchmark {bench.seconds:.3f} s, {variant}, {args.threads} threads), rules "
-              f"{expert.name}", flush=True)
+              f"{expert.name}" + (f", tags {' '.join(capabilities.tags)}" if capabilities.tags
+                                  else ""), flush=True)
         return await _until_stopped_or_disconnected(agent)
     finally:
         try:
             await asyncio.wait_for(agent.stop(), 5.0)
         except Exception:  # noqa: BLE001 (leaving anyway)
             pass
+
+
+TAG_PATTERN = r"[a-z0-9][a-z0-9._-]{0,31}"   # the ontology's `tag` (magarro-rendering)
+
+
+def tag(text: str) -> str:
+    """An argparse type: a capability tag, lower case, as the ontology allows it."""
+    import re
+
+    if not re.fullmatch(TAG_PATTERN, text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a tag: lower-case letters, digits, "
+                                         "'.', '_' or '-', at most 32, starting with a letter "
+                                         "or digit")
+    return text
+
+
+def memory_gib() -> float:
+    """This machine's physical memory in GiB (0 where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError, AttributeError):
+        return 0.0
 
 
 def own_password(folder: Path) -> str:

@@ -38,7 +38,7 @@ class AgentProcesses:
     variant: str | None = None
     processes: list[tuple[str, subprocess.Popen]] = field(default_factory=list)
 
-    def start(self, count: int, *, threads: int | None = None) -> None:
+    def start(self, count: int, *, threads: int | None = None, tags: tuple[str, ...] = ()) -> None:
         total = threads or os.cpu_count() or 1
         share = max(1, total // count) if count else 1
         for i in range(count):
@@ -56,6 +56,8 @@ class AgentProcesses:
                 command += ["--rules", str(self.rules)]
             if self.variant:
                 command += ["--variant", self.variant]
+            for tag in tags:
+                command += ["--tag", tag]
             self.log_folder.mkdir(parents=True, exist_ok=True)
             with open(self.log_folder / f"{name}.log", "wb") as log:
                 process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,

@@ -29,15 +29,19 @@ from dataclasses import dataclass
 import aiohttp
 
 from magarro.agents.blob_store import BlobClient
+from magarro.agents.eligibility import advertised, is_empty
+from magarro.agents.eligibility import waiting_for as eligibility_waiting_for
 from magarro.agents.upload_credentials import upload_credential_of
-from magarro.ontology.agent_management import ApDescription, GetDescription
+from magarro.ontology.agent_management import (
+    ApDescription, DfAgentDescription, GetDescription, ServiceDescription,
+)
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbQuery, BbRows, TaskState
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, RepositoryInfo, RepositoryQuery, WorkRequest,
+    ONTOLOGY_NAME as RENDERING, Capabilities, RepositoryInfo, RepositoryQuery, WorkRequest,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.launcher import PlatformError, start_agent
-from magarro.platform.membership import MembershipError, ask, join
+from magarro.platform.membership import MembershipError, ask, join, search_df
 from magarro.platform.xmpp_server import ServerError, XmppEndpoint, wait_until_answering
 
 SERVICES = ("master", "blackboard", "repository")
@@ -59,6 +63,7 @@ class WorkStatus:
     total: int
     elapsed: float          # seconds since the work was sent
     phase_elapsed: float    # seconds since this phase was first seen
+    waiting_for: str = ""   # phase "waiting": why no agent takes the work ("no agent with tag X")
 
 
 def phase_of(rows) -> str:
@@ -171,7 +176,7 @@ class RenderClient:
     async def render(self, work: WorkRequest, *, timeout: float = 24 * 3600.0,
                      on_progress=None):
         """Sends the work to the Master and waits for its answer (an `Outcome`)."""
-        watcher = asyncio.ensure_future(self._watch(work.work_id, on_progress)) \
+        watcher = asyncio.ensure_future(self._watch(work, on_progress)) \
             if on_progress else None
         try:
             return await self.until_disconnected(self._while_platform_answers(
@@ -271,19 +276,40 @@ class RenderClient:
                                          ontology=BLACKBOARD, timeout=5.0)
         return outcome.content.rows if outcome.ok and isinstance(outcome.content, BbRows) else ()
 
-    async def _watch(self, work_id: str, on_progress) -> None:
+    async def render_agents(self) -> dict[str, Capabilities | None]:
+        """The agents offering `render` at the DF, with the capabilities they advertise."""
+        template = DfAgentDescription(services=(ServiceDescription(type="render"),))
+        try:
+            return advertised(await search_df(self.agent, self.membership.df, template))
+        except MembershipError:
+            return {}
+
+    async def waiting_for(self, work: WorkRequest) -> str:
+        """Why no agent at the DF meets the work's requirement ("" when one does, or it has
+        none), by the Master's own rule (`magarro.agents.eligibility`); the agents the Master
+        cut off or isolated are its own to tell."""
+        if is_empty(work.requires):
+            return ""
+        return eligibility_waiting_for(await self.render_agents(), work.requires)
+
+    async def _watch(self, work: WorkRequest, on_progress) -> None:
         """Calls `on_progress(WorkStatus)` about once a second. A poll, not a subscription:
         the phase is read from the rows as they are, and the Blackboard has no notification
-        for a work that has no rows yet (analysis)."""
+        for a work that has no rows yet (analysis). Before any task is awarded, a work with a
+        requirement that no agent at the DF meets is in phase "waiting"."""
         started = time.monotonic()
         phase, since = "", started
         while True:
-            rows = await self.tasks(work_id)
+            rows = await self.tasks(work.work_id)
+            current, waiting = phase_of(rows), ""
+            if current in ("analysis", "profiling"):
+                waiting = await self.waiting_for(work)
+                current = "waiting" if waiting else current
             now = time.monotonic()
-            current = phase_of(rows)
             if current != phase:
                 phase, since = current, now
             done = sum(1 for r in rows if r.state is TaskState.DONE)
             on_progress(WorkStatus(phase=phase, done=done, total=len(rows),
-                                   elapsed=now - started, phase_elapsed=now - since))
+                                   elapsed=now - started, phase_elapsed=now - since,
+                                   waiting_for=waiting))
             await asyncio.sleep(1.0)

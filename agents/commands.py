@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+from magarro.agents.agent_command import tag
+
 LEVELS = ("VS", "S", "N", "B", "VB")
 EXIT_FARM_BROKEN = 3      # `serve`: its XMPP server or a service connection is gone
 
@@ -54,6 +56,12 @@ def register(subparsers) -> None:
                         help="wall-time budget of the work (from its request to the image)")
     parser.add_argument("--target-error", type=float, metavar="RELMSE",
                         help="stop at this relMSE, estimated from the samples' own variance")
+    parser.add_argument("--require-tag", action="append", default=[], type=tag, metavar="TAG",
+                        help="only agents advertising this tag render the work (repeatable; "
+                             "with --xmpp: `magarro agent --tag TAG`); it waits for one")
+    parser.add_argument("--require-variant", type=backend, metavar="VARIANT",
+                        help="only agents running this variant render the work: a backend "
+                             "(llvm, scalar, cuda) or a full name (llvm_ad_rgb)")
     parser.add_argument("--state", type=Path,
                         help="folder of the Blackboard, Repository and Master state (a rerun "
                              "with the same state and work renders nothing twice)")
@@ -74,6 +82,16 @@ def register(subparsers) -> None:
     add_work_arguments(parser)
     parser.set_defaults(run=run)
     register_serve(subparsers)
+
+
+def backend(text: str) -> str:
+    """An argparse type: a Mitsuba backend or variant name, as a requirement names it."""
+    import re
+
+    if not re.fullmatch(r"(scalar|llvm|cuda)(_[a-z_]+)?", text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a variant: scalar, llvm or cuda, or "
+                                         "a full name such as llvm_ad_rgb")
+    return text
 
 
 def _token_options(parser) -> None:
@@ -131,6 +149,16 @@ def blob_failure(what: str, error) -> str:
     hint = " (a farm for other machines names its host with --bind ADDRESS or --advertise " \
         "HOST: docs/multi-host.md)" if error.fault == "unavailable" else ""
     return f"magarro render: {what}: {error}{hint}"
+
+
+def requirement_of(args):
+    """The work's `requirement` from --require-tag / --require-variant (None: any agent)."""
+    from magarro.ontology.rendering import Requirement
+
+    tags = tuple(dict.fromkeys(args.require_tag))
+    if not tags and not args.require_variant:
+        return None
+    return Requirement(tags=tags, variant=args.require_variant)
 
 
 def work_id_of(scene_sha256: str, args) -> str:
@@ -233,7 +261,8 @@ async def _render(args) -> int:
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
                            optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
                            variant=args.variant, rules=RuleSet(args.rule_set),
-                           time_budget=args.time_budget, target_error=args.target_error)
+                           time_budget=args.time_budget, target_error=args.target_error,
+                           requires=requirement_of(args))
         progress.end()
         print(f"work {work.work_id}: {args.scene} at level {args.level}, --opt {args.opt}, "
               f"{agents}; run folder {run_dir}", flush=True)
@@ -401,6 +430,9 @@ def progress_text(status, wall: float) -> str:
     filled = int(width * done / total) if total else 0
     eta = f"ETA {status.phase_elapsed * (total - done) / done:4.0f}s" \
         if done and status.phase == "rendering" else ""
+    if getattr(status, "waiting_for", ""):
+        return (f"{status.phase:<10} {status.phase_elapsed:5.1f}s: {status.waiting_for}  "
+                f"wall {wall:5.1f}s")
     return (f"{status.phase:<10} {status.phase_elapsed:5.1f}s [{'#' * filled}{'.' * (width - filled)}]"
             f" {done}/{total} tasks  wall {wall:5.1f}s  {eta}").rstrip()
 

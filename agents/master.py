@@ -29,11 +29,20 @@ announcement within `AGREE_TIMEOUT_S` (a silent DF registrant no longer stalls p
 the whole `ANNOUNCE_TIMEOUT_S`); an agent that left the DF and comes back (a hang that ended)
 is announced the work again and bids again; the report names every agent that took part; a
 Blackboard that cannot write (disk full) stops the work with that reason.
+
+Capabilities (`magarro.agents.eligibility`): a work's cfps and announcements go only to the
+agents whose DF entry meets its `requires`, less those cut off from it or isolated by the farm's
+failure record (`magarro.agents.failure_record`, in `state_dir`). While nobody is left, the run's
+`waiting_for` says why ("no agent with tag gpu"); a work with a requirement waits for a matching
+agent for as long as it takes, woken by a DF subscription for such agents (fipa-subscribe
+initiator, cancelled once it no longer waits). `capabilities` holds what each render agent
+advertised at the last DF search, `failures` the farm's record (`isolated()`, `cut_off(work)`).
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import json
 import logging
@@ -44,10 +53,11 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from magarro.agents import auction
+from magarro.agents import auction, eligibility
 from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.credits import Outcome
 from magarro.agents.bidding import profile_spp
+from magarro.agents.failure_record import FailureRecord
 from magarro.agents.master_composition import (
     PreviewClock, compose_work, fetch_sums, fetch_tile, preview_png,
 )
@@ -65,10 +75,9 @@ from magarro.ontology.blackboard import (
 )
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BlobRef, CallForBids, OpenTask,
-    PrepareScene,
-    ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult, WorkAnnouncement, WorkFailed,
-    WorkRequest, WorkResult,
+    ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BlobRef, CallForBids, Capabilities,
+    OpenTask, PrepareScene, ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult,
+    WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.farm import (
@@ -141,6 +150,7 @@ class _Run:
     preview: BlobRef | None = None                   # the tiles so far, for the dashboard
     preview_clock: PreviewClock = field(default_factory=PreviewClock)
     resting: dict[str, float] = field(default_factory=dict)  # agent -> monotonic end of rest
+    waiting_for: str = ""     # why no agent may be offered its tasks now ("" while some may)
 
     @property
     def by_samples(self) -> bool:
@@ -187,6 +197,8 @@ class MasterAgent(FipaAgent):
         self.reserved: set[str] = set()   # work ids requested and not finished (runs or not)
         self._background: set[asyncio.Future] = set()
         self.queue = FarmQueue(self, self.state_dir)
+        self.failures = FailureRecord(self.state_dir)    # cut-offs and isolation, persisted
+        self.capabilities: dict[str, Capabilities | None] = {}   # as the last DF search said
 
     async def setup(self) -> None:
         # One fipa-request responder for both ontologies: the content's type picks the handler.
@@ -400,24 +412,79 @@ class MasterAgent(FipaAgent):
     # -- agents --------------------------------------------------------------------------------
 
     async def render_agents(self) -> list[str]:
-        """The agents offering the `render` service at the DF now (at most `max_agents`)."""
+        """The agents offering the `render` service at the DF now (at most `max_agents`); what
+        each advertises is kept in `capabilities`."""
         template = DfAgentDescription(services=(ServiceDescription(type=RENDER_SERVICE),))
         outcome = await self.request(self.services.df, Search(description=template),
                                      ontology=AGENT_MANAGEMENT)
         if not outcome.ok or not isinstance(outcome.content, Result):
             log.warning("DF search failed: %s %s", outcome.kind, outcome.reason)
             return []
-        names = sorted({item.name for item in outcome.content.items
-                        if item.name and self.admission.admitted(item.name)})
-        return names[: self.max_agents] if self.max_agents else names
+        found = eligibility.advertised((item for item in outcome.content.items
+                                        if self.admission.admitted(item.name)), RENDER_SERVICE)
+        names = sorted(found)
+        names = names[: self.max_agents] if self.max_agents else names
+        self.capabilities = {name: found[name] for name in names}
+        return names
+
+    def _offered(self, run: _Run, names) -> list[str]:
+        """The agents among `names` this work's tasks may be offered to now (by what they
+        advertised at the last DF search); sets `run.waiting_for`."""
+        agents = {name: self.capabilities.get(name) for name in names}
+        cut_off, isolated = self.failures.cut_off(run.work.work_id), self.failures.isolated()
+        run.waiting_for = eligibility.waiting_for(agents, run.work.requires, cut_off=cut_off,
+                                                  isolated=isolated)
+        return eligibility.offered(agents, run.work.requires, cut_off=cut_off, isolated=isolated)
+
+    def _excluded(self, run: _Run) -> set[str]:
+        """Agents of the run not to be offered its tasks now: cut off from it, or isolated."""
+        return set(self.failures.cut_off(run.work.work_id)) | set(self.failures.isolated())
+
+    async def _wait_for_offered(self, run: _Run) -> list[str]:
+        """Until some agent may be offered the work's tasks. Without a requirement and with no
+        render agent at all, for `NO_AGENT_PATIENCE_S` (then none); otherwise for as long as it
+        takes: a DF subscription for agents with the required tags wakes it as one registers,
+        and an isolation's end by its time."""
+        deadline = time.monotonic() + NO_AGENT_PATIENCE_S
+        agents = await self.render_agents()
+        offered = self._offered(run, agents)
+        if offered:
+            return offered
+        changed = asyncio.Event()
+        template = DfAgentDescription(services=(ServiceDescription(
+            type=RENDER_SERVICE, properties=eligibility.template_properties(run.work.requires)),))
+        subscription = await self.subscribe(self.services.df, Search(description=template),
+                                            ontology=AGENT_MANAGEMENT, timeout=5.0,
+                                            on_inform=lambda _: changed.set())
+        log.info("work=%s waiting: %s", run.work.work_id, run.waiting_for)
+        try:
+            while not offered:
+                patient = bool(agents) or not eligibility.is_empty(run.work.requires)
+                if not patient and time.monotonic() > deadline:
+                    return []
+                ends = [until - time.time() for until in self.failures.isolated().values()]
+                if not patient:
+                    ends.append(deadline - time.monotonic())
+                if not subscription.active:  # the DF refused it: look again every few seconds
+                    ends.append(5.0)
+                timeout = min([*ends, 3600.0])
+                try:
+                    await asyncio.wait_for(changed.wait(), max(timeout, 0.05))
+                except TimeoutError:
+                    pass
+                changed.clear()
+                agents = await self.render_agents()
+                offered = self._offered(run, agents)
+        finally:
+            if subscription.active:  # bounded: a stopping farm waits for this, its DF may be gone
+                with contextlib.suppress(Exception):
+                    await asyncio.wait_for(subscription.cancel(timeout=1.0), 2.0)
+        log.info("work=%s no longer waiting: %s", run.work.work_id, ", ".join(offered))
+        return offered
 
     async def _announce(self, run: _Run) -> None:
         """Workflow step 4: every render agent fetches the scene and profiles some tasks."""
-        deadline = time.monotonic() + NO_AGENT_PATIENCE_S
-        agents = await self.render_agents()
-        while not agents and time.monotonic() < deadline:
-            await asyncio.sleep(1.0)
-            agents = await self.render_agents()
+        agents = await self._wait_for_offered(run)
         if not agents:
             raise WorkError("no render agent offers the render service at the DF")
         run.announced.update(agents)
@@ -561,20 +628,23 @@ class MasterAgent(FipaAgent):
             if time.monotonic() - last_liveness > LIVENESS_PERIOD_S:
                 last_liveness = time.monotonic()
                 await self._check_liveness(run)
+            excluded = self._excluded(run)
             idle = [] if control.paused else self._idle_for(run)
             if idle and progress.open:
                 run.bidding.update(idle)
                 round_task = asyncio.ensure_future(self._round(run, idle))
                 rounds.add(round_task)
                 round_task.add_done_callback(rounds.discard)
-            usable = [a for a in run.agents if progress.ledger.may_bid(a)]
+            usable = [a for a in run.agents - excluded if progress.ledger.may_bid(a)]
             if not usable and progress.open:
                 alone_since = alone_since or time.monotonic()
-                if time.monotonic() - alone_since > NO_AGENT_PATIENCE_S:
+                run.waiting_for = self._waiting_in_round(run)
+                patient = not eligibility.is_empty(run.work.requires)  # a matching agent may join
+                if not patient and time.monotonic() - alone_since > NO_AGENT_PATIENCE_S:
                     raise WorkError(f"{len(progress.open)} tasks open and no render agent left "
                                     "that may bid", failures=())
             else:
-                alone_since = None
+                alone_since, run.waiting_for = None, ""
             await self._refresh_preview(run)
             run.changed.clear()
             try:
@@ -595,7 +665,8 @@ class MasterAgent(FipaAgent):
                 run_id=r.work.work_id, priority=control.priority, order=control.order,
                 frame_index=control.frame_index, open_tasks=len(r.progress.open),
                 paused=control.paused or control.cancelled,
-                eligible=frozenset(a for a in r.agents if r.progress.ledger.may_bid(a))))
+                eligible=frozenset(a for a in r.agents - self._excluded(r)
+                                   if r.progress.ledger.may_bid(a))))
         now = time.monotonic()
         return [a for a in share_agents(demands, free).get(run.work.work_id, [])
                 if run.resting.get(a, 0.0) <= now]
@@ -768,6 +839,12 @@ class MasterAgent(FipaAgent):
         if run.progress.give_back(task_id, agent, outcome, reason):
             log.warning("work=%s task=%s %s on %s: %s", run.work.work_id, task_id,
                         outcome.value, agent, reason)
+            if outcome in (Outcome.FAILED, Outcome.TIMED_OUT):  # a vanished agent is not blamed
+                decided = self.failures.task_failed(agent, run.work.work_id)
+                await asyncio.to_thread(self.failures.save)
+                if decided:
+                    log.warning("work=%s %s", run.work.work_id, decided)
+                    run.progress.events.append(decided)
             verdict = run.progress.failure()
             await self._bb(BbRelease(id_work=run.work.work_id, id_task=task_id,
                                      reason=reason[:4000], give_up=verdict is not None), run)
@@ -791,12 +868,21 @@ class MasterAgent(FipaAgent):
         for agent in run.agents - present:
             run.agents.discard(agent)
             run.departed.add(agent)
-        # New agents, and agents that left and came back (a hang that ended, a reconnect).
-        joined = (present - run.agents - run.announced) | (present & run.departed)
+        # New agents, and agents that left and came back (a hang that ended, a reconnect),
+        # of those this work may be offered to (its requirement, cut-offs, isolation).
+        candidates = (present - run.agents - run.announced) | (present & run.departed)
+        joined = candidates & set(self._offered(run, present)) if candidates else set()
         run.departed -= joined
         run.announced.update(joined)
         if joined:
             await asyncio.gather(*(self._join(run, a) for a in sorted(joined)))
+
+    def _waiting_in_round(self, run: _Run) -> str:
+        """Why no agent of the run may bid: the eligibility line, or the credits' verdict."""
+        why = eligibility.waiting_for(self.capabilities, run.work.requires,
+                                      cut_off=self.failures.cut_off(run.work.work_id),
+                                      isolated=self.failures.isolated())
+        return why or "no agent left that may bid (too many failures)"
 
     async def _join(self, run: _Run, agent: str) -> None:
         outcome = await self.request(agent, self._announcement(run, ()), ontology=RENDERING,

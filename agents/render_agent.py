@@ -4,7 +4,9 @@ Role (workflow steps 1, 5 and 6 of DESIGN section 5):
 
 - joins the platform (`magarro.platform.membership.join`): AMS get-description and register,
   directed presence to the AMS, a `render` service at the DF (protocols fipa-contract-net and
-  fipa-request, ontology magarro-rendering) with a lease renewed at half its length, and a
+  fipa-request, ontology magarro-rendering; its properties advertise the agent's capabilities,
+  variant, cores, memory and tags, `magarro.agents.eligibility`, kept true by `advertise`) with
+  a lease renewed at half its length, and a
   heartbeat (AMS modify) every `heartbeat` seconds; the Blackboard and the Repository are found
   in the AMS's platform description (asked again when it does not name them yet);
 - fipa-request responder, `work-announcement`: agree at once, then fetch the scene from the
@@ -41,19 +43,23 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import aiohttp
+from msgspec.structs import replace
 from spade.behaviour import OneShotBehaviour
 
 from magarro.agents.adaptation import update_vcp
 from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost
 from magarro.agents.blob_store import BlobClient, BlobError, BlobFault
+from magarro.agents.eligibility import properties_of
 from magarro.agents.upload_credentials import upload_credential_of
 from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_samples, plan_tile
-from magarro.ontology.agent_management import ApDescription, GetDescription, ServiceDescription
+from magarro.ontology.agent_management import (
+    ApDescription, Done, GetDescription, Modify, ServiceDescription,
+)
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, PrepareScene, ProfileReport,
-    Rectangle, RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
+    ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, Capabilities, FailureKind, PrepareScene,
+    ProfileReport, Rectangle, RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.membership import Membership, MembershipError, ask, join
@@ -125,7 +131,8 @@ class RenderAgent(FipaAgent):
 
     def __init__(self, jid: str, password: str, *, ams: str, vcp: float, expert,
                  work_dir: Path, lease: float = 60.0, heartbeat: float = 2.0,
-                 threads: int | None = None, token: str | None = None, **kwargs) -> None:
+                 threads: int | None = None, token: str | None = None,
+                 capabilities: Capabilities | None = None, **kwargs) -> None:
         super().__init__(jid, password, **kwargs)
         self.token = token  # the farm's join token, presented to the AMS (admission)
         self.vcp = float(vcp)
@@ -135,9 +142,8 @@ class RenderAgent(FipaAgent):
         self.threads = threads
         self.ams = ams
         self.heartbeat = heartbeat
-        self.service = ServiceDescription(name=f"render-{self.jid.user}", type=SERVICE_TYPE,
-                                          protocols=(contract_net.NAME, request.NAME),
-                                          ontologies=(RENDERING,))
+        self.capabilities = capabilities
+        self.service = self._service(capabilities)
         self.membership: Membership | None = None
         self.described_at = float("-inf")
         self.scenes: OrderedDict[str, object] = OrderedDict()   # blob sha256 -> LoadedScene
@@ -155,6 +161,25 @@ class RenderAgent(FipaAgent):
         self._repository_url: str | None = None
         self.joined: asyncio.Future = asyncio.get_event_loop().create_future()
         self.log = logging.getLogger(f"magarro.agent.{self.jid.user}")
+
+    def _service(self, capabilities: Capabilities | None) -> ServiceDescription:
+        return ServiceDescription(name=f"render-{self.jid.user}", type=SERVICE_TYPE,
+                                  protocols=(contract_net.NAME, request.NAME),
+                                  ontologies=(RENDERING,),
+                                  properties=properties_of(capabilities) if capabilities else ())
+
+    async def advertise(self, capabilities: Capabilities) -> None:
+        """Keeps the DF entry true when what this agent can do changes: a DF modify now, and
+        the lease renewals (and a registration after the DF dropped us) carry the new entry."""
+        self.capabilities = capabilities
+        self.service = self._service(capabilities)
+        membership = self.membership
+        if membership is None or membership.entry is None:
+            return  # not joined yet: the join registers the new service
+        entry = replace(membership.entry, services=(self.service,))
+        done = await ask(self, membership.df, Modify(description=entry))
+        membership.entry = done.description if isinstance(done, Done) and done.description \
+            else entry
 
     # -- wiring -----------------------------------------------------------------------------
 

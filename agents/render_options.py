@@ -13,7 +13,8 @@ nothing but a probe file in the output folder (removed at once). The limits:
 - `--width` x `--height`: the image passes through buffers of about `BYTES_PER_PIXEL` per pixel
   (importance map, film, composition, EXR and PNG), which must fit in the available memory;
   `--spp` times the pixels of one render must stay below 2^32 (Mitsuba's wavefront limit);
-- `-o`: `.png` or `.exr` (both are written, side by side), in a folder this process may write.
+- `-o`: `.png` or `.exr` (both are written, side by side), in a folder this process may write;
+- `--require-tag` only with `--xmpp` (the agents a render starts advertise no tags).
 
 Memory is `MemAvailable` of /proc/meminfo (the kernel's estimate of what can be allocated
 without swapping), else the physical memory.
@@ -150,6 +151,9 @@ def check_render(args, *, memory: int | None = None, cores: int | None = None) -
             parse_xmpp_address(args.xmpp)
         except PlatformError as error:
             c.problems.append(str(error))
+    elif getattr(args, "require_tag", None):   # the work would wait for ever
+        c.problems.append(f"--require-tag {' '.join(args.require_tag)}: needs --xmpp (the "
+                          "agents this render starts advertise no tags)")
     c.problems.extend(_output_problems(Path(args.output)))
     if args.state is not None:
         c.problems.extend(_folder_problems(f"--state {args.state}:", Path(args.state)))

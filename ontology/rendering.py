@@ -166,6 +166,27 @@ class TaskOutline(_Value, tag="task-outline", kw_only=True):
     uniform: bool = False
 
 
+Tag = Annotated[str, Meta(pattern=r"^[a-z0-9][a-z0-9._-]{0,31}$")]
+Backend = Annotated[str, Meta(pattern=r"^(scalar|llvm|cuda)(_[a-z_]+)?$")]
+
+
+class Requirement(_Value, tag="requirement", kw_only=True):
+    """What a work asks of the agents that render it: every tag, and a variant (a backend such
+    as `llvm`, or a full name such as `llvm_ad_rgb`). Agents that do not match get no cfp."""
+
+    tags: Annotated[tuple[Tag, ...], Meta(max_length=16)] = ()
+    variant: Backend | None = None
+
+
+class Capabilities(_Value, tag="capabilities", kw_only=True):
+    """What a render agent can do, as it advertises it in its DF service description."""
+
+    variant: Variant
+    cores: Annotated[int, Meta(ge=1, le=4096)]
+    memory_gib: Annotated[float, Meta(ge=0, le=1 << 20)]
+    tags: Annotated[tuple[Tag, ...], Meta(max_length=16)] = ()
+
+
 class WorkRequest(_Value, tag="work-request", kw_only=True):
     """The user's request to the Master: render `scene` (already in the Repository)."""
 
@@ -182,6 +203,7 @@ class WorkRequest(_Value, tag="work-request", kw_only=True):
     rules: RuleSet = RuleSet.SAMPLES
     time_budget: Seconds | None = None   # wall seconds from the request to the image
     target_error: Annotated[float, Meta(gt=0, le=1e3)] | None = None  # estimated relMSE to reach
+    requires: Requirement | None = None   # None: any render agent
 
 
 class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
@@ -429,7 +451,7 @@ RENDERING = register_ontology(Ontology(
     ONTOLOGY_NAME, WorkRequest, PrepareScene, WorkAnnouncement, ProfileReport, TaskCost, AnalyseScene, Analysis,
     CallForBids, Bid, RenderTask, BidRejected,
     TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo, BlobStored,
-    BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice))
+    BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice, Requirement, Capabilities))
 
 
 def check(term):

@@ -35,6 +35,7 @@ def magarro(*args, cwd):
     (["--width", "60000", "--height", "60000"], "3,600,000,000 pixels need about 214.6 GiB"),
     (["--max-depth", "0"], "--max-depth 0: expected 1 to 1024, or -1"),
     (["-o", "x.jpg"], "-o x.jpg: MAgarRO writes PNG (sRGB) and EXR (linear) images"),
+    (["--require-tag", "gpu"], "--require-tag gpu: needs --xmpp"),
 ])
 def test_render__bad_option__refused_in_seconds_naming_it_before_any_process(tmp_path, options,
                                                                              expected):
