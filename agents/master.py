@@ -325,7 +325,9 @@ class MasterAgent(FipaAgent):
         (about 1-3 s cold that would otherwise follow the analysis). Best effort: silence or a
         failure here changes nothing, the work-announcement loads what is missing."""
         try:
-            agents = await self.render_agents()
+            agents = eligibility.offered(  # only those its tasks may go to
+                {a: self.capabilities.get(a) for a in await self.render_agents()}, work.requires,
+                cut_off=self.failures.cut_off(work.work_id), isolated=self.failures.isolated())
             prepare = PrepareScene(work_id=work.work_id, scene=work.scene,
                                    max_depth=work.max_depth, variant=work.variant)
             await asyncio.gather(*(self.request(a, prepare, ontology=RENDERING,
