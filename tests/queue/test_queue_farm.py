@@ -98,8 +98,9 @@ def test_three_works_at_once__priority_first__one_cancelled__frames_written__tra
     submits = {
         "high": ["hetero", "--width", "32", "--height", "24", "--spp", "4", "--tasks", "4",
                  "--priority", "10"],
-        "mid": ["cornell", "--width", "96", "--height", "72", "--spp", "1024", "--tasks", "24",
-                "--priority", "5"],
+        # heavy enough (the scene's own samples: --opt VS) to be seen rendering and cancelled
+        "mid": ["cornell", "--width", "128", "--height", "96", "--spp", "4096", "--opt", "VS",
+                "--tasks", "24", "--priority", "5"],
         "frames": [str(DATA / "moving_sphere.xml"), "--frames", "1-3", "--tasks", "4",
                    "--priority", "0"],
     }
