@@ -39,7 +39,7 @@ from aiohttp import web
 from magarro.agents.blob_store import BlobError
 from magarro.agents.dashboard_client import ACTIONS, FarmError, SceneSubmission
 from magarro.ontology.rendering import BlobRef
-from magarro.platform.trace_live import LiveServer, make_live_app
+from magarro.platform.trace_live import LiveServer, make_live_app, serve_app
 
 HEARTBEAT_S = 15.0
 TOKEN_HEADER = "X-Magarro-Token"
@@ -271,15 +271,7 @@ async def serve_dashboard(farm: Farm, host: str = "127.0.0.1", port: int = 0, *,
     needs = not is_loopback(host) if require_token is None else require_token
     app = make_dashboard_app(farm, token=token, loopback=not needs, trace_path=trace_path,
                              scene_root=Path.cwd() if needs else None)
-    runner = web.AppRunner(app, access_log=None, shutdown_timeout=1.0)
-    await runner.setup()
-    site = web.TCPSite(runner, host, port)
-    try:
-        await site.start()
-    except OSError:
-        await runner.cleanup()
-        raise
-    return LiveServer(runner=runner, host=host, port=runner.addresses[0][1])
+    return await serve_app(app, host, port)
 
 
 class FarmDashboard:

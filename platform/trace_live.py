@@ -228,8 +228,13 @@ class LiveServer:
 async def serve_live(trace_path: str | os.PathLike, host: str = "127.0.0.1", port: int = 0, *,
                      title: str | None = None, poll_interval: float = 0.2) -> LiveServer:
     """Serve the live viewer of `trace_path` (port 0: a free one); the file may not exist yet."""
-    runner = web.AppRunner(make_live_app(trace_path, title=title, poll_interval=poll_interval),
-                           access_log=None, shutdown_timeout=1.0)
+    return await serve_app(make_live_app(trace_path, title=title, poll_interval=poll_interval),
+                           host, port)
+
+
+async def serve_app(app: web.Application, host: str, port: int) -> LiveServer:
+    """Serve an aiohttp `app` on `host`:`port` (0: a free one); cleaned up if the bind fails."""
+    runner = web.AppRunner(app, access_log=None, shutdown_timeout=1.0)
     await runner.setup()
     site = web.TCPSite(runner, host, port)
     try:
