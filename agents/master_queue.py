@@ -248,6 +248,11 @@ class FarmQueue:
             return f"{ahead} work(s) ahead in the queue" if ahead else "a free slot"
         if work.state is WorkState.RUNNING and not self.agents:
             return "no render agent at the DF"
+        if work.state is WorkState.RUNNING:   # a run no agent may take ("no agent with tag X")
+            for index in range(len(work.frames)):
+                run = self.master.runs.get(run_id_of(work, index))
+                if run is not None and run.waiting_for:
+                    return run.waiting_for
         return ""
 
     @staticmethod
@@ -267,6 +272,7 @@ class FarmQueue:
         over the works of this Master (finished runs and running ones)."""
         views = []
         runs = list(self.master.runs.values())
+        isolated = self.master.failures.isolated()
         for name in self.agents:
             vcp, credit, failures = self.seen.get(name, (0.0, 0.0, 0))
             state, work_id = "idle", ""
@@ -279,7 +285,9 @@ class FarmQueue:
                 credit += run.progress.ledger.credit(name)
                 failures += self._failures(run, name)
             views.append(AgentView(name=name, vcp=min(max(vcp, 0.0), 1e6), credits=credit,
-                                   failures=failures, state=state, work_id=work_id))
+                                   failures=failures, state=state, work_id=work_id,
+                                   capabilities=self.master.capabilities.get(name),
+                                   isolated=name in isolated))
         return views
 
     def subscribe(self, subscription, query: QueueQuery) -> None:
@@ -337,7 +345,8 @@ class FarmQueue:
         # A queue resumed by a restarted farm holds the last Repository's URLs (its port
         # changes; the blobs, in the state folder, stay).
         scene = rebased(scene, self.master.services.repository_url)
-        request = msgspec.structs.replace(submit.request, work_id=run_id, scene=scene)
+        request = msgspec.structs.replace(submit.request, work_id=run_id, scene=scene,
+                                          requires=submit.requires or submit.request.requires)
         state, reason, refs, result, caught = FrameState.FAILED, "", {}, None, None
         try:
             result = await self.master.run_one(request)

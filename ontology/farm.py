@@ -24,7 +24,11 @@ from typing import Annotated
 from msgspec import Meta
 
 from magarro.ontology.language import Ontology, Term, register_ontology
-from magarro.ontology.rendering import BlobRef, Id, Rectangle, Text, WorkRequest
+# A work's requirement and an agent's capabilities are the rendering ontology's terms (a
+# work-request carries its requirement too), listed in this ontology as well.
+from magarro.ontology.rendering import (
+    BlobRef, Capabilities, Id, Rectangle, Requirement, Tag, Text, WorkRequest,
+)
 
 ONTOLOGY_NAME = "magarro-farm"
 
@@ -32,7 +36,6 @@ Frame = Annotated[int, Meta(ge=-1_000_000, le=1_000_000)]
 Priority = Annotated[int, Meta(ge=-1000, le=1000)]
 Count = Annotated[int, Meta(ge=0, le=1 << 30)]
 Stamp = Annotated[float, Meta(ge=0, le=1e11)]    # seconds since the epoch; 0: not yet
-Tag = Annotated[str, Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")]
 MAX_FRAMES = 10_000
 
 
@@ -49,13 +52,6 @@ class FrameRange(_Value, tag="frame-range", kw_only=True):
 
     def frames(self) -> list[int]:
         return list(range(self.first, self.last + 1, self.step))
-
-
-class Requirement(_Value, tag="requirement", kw_only=True):
-    """What an agent must offer to be given the work's tasks (capabilities, issue 14 item 4)."""
-
-    tags: Annotated[tuple[Tag, ...], Meta(max_length=32)] = ()
-    variant: Text | None = None
 
 
 class SubmitWork(_Value, tag="submit-work", kw_only=True):
@@ -154,15 +150,6 @@ class WorkStatus(_Value, tag="work-status", kw_only=True):
     tasks: Annotated[tuple[TaskView, ...], Meta(max_length=4096)] = ()
     reason: Text = ""             # why it failed
     output: Text = ""             # the folder on the Master's machine its frames are written to
-
-
-class Capabilities(_Value, tag="capabilities", kw_only=True):
-    """What a render agent offers (its DF service description, issue 14 item 4)."""
-
-    variant: Text = ""
-    cores: Count = 0
-    memory_gib: Annotated[float, Meta(ge=0, le=1 << 20)] = 0.0
-    tags: Annotated[tuple[Tag, ...], Meta(max_length=32)] = ()
 
 
 class AgentView(_Value, tag="agent-view", kw_only=True):
