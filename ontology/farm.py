@@ -27,8 +27,9 @@ from magarro.ontology.language import Ontology, Term, register_ontology
 # A work's requirement and an agent's capabilities are the rendering ontology's terms (a
 # work-request carries its requirement too), listed in this ontology as well.
 from magarro.ontology.rendering import (
-    BlobRef, Capabilities, Id, Rectangle, Requirement, Tag, Text, WorkRequest,
+    BlobRef, Capabilities, Id, Rectangle, Requirement, Text, WorkRequest,
 )
+from magarro.ontology.rendering import Tag  # noqa: F401 (re-exported: the dashboard's tags)
 
 ONTOLOGY_NAME = "magarro-farm"
 
