@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +16,7 @@ import aiohttp
 import pytest
 import pytest_asyncio
 from chromium import Chromium
+from tests.process_group import stop_group
 
 pytestmark = [
     pytest.mark.slow,
@@ -63,11 +63,7 @@ def served(tmp_path_factory):
         assert url.startswith("http://127.0.0.1:"), url
         yield url, folder / "state"
     finally:
-        os.killpg(serve.pid, signal.SIGTERM)
-        try:
-            serve.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(serve.pid, signal.SIGKILL)
+        stop_group(serve)
 
 
 @pytest_asyncio.fixture(loop_scope="session", scope="module")

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -15,6 +14,7 @@ import numpy as np
 import pytest
 
 from magarro.render.image_io import read_exr
+from tests.process_group import stop_group
 from tests.scenes.conftest import plain_mitsuba, scene_path, trimmed_relmse
 
 
@@ -88,11 +88,7 @@ def served_farm(tmp_path_factory):
         yield folder, env, ["--xmpp", address, "--ams", ams, "--token-file", token_file,
                             "--ca-file", certificate]
     finally:
-        os.killpg(serve.pid, signal.SIGTERM)
-        try:
-            serve.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(serve.pid, signal.SIGKILL)
+        stop_group(serve)
 
 
 def _render_and_compare(served_farm, name: str, *extra: str, spp: int | None = None,
