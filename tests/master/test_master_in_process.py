@@ -1,0 +1,171 @@
+"""The Master in one process against scripted render agents (and a scripted Analyst), over the
+embedded XMPP server with the real AMS, DF, Blackboard and Repository: the award order, a failed
+task awarded again, credits, refusals, malformed and late replies, an agent that joins late, and
+the image composed from the sums the agents shipped."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from magarro.ontology.blackboard import TaskState
+from magarro.ontology.rendering import RuleSet, WorkFailed, WorkResult
+from tests.master.conftest import TASKS
+from tests.master.scripted_agents import (
+    BAD_TILE, FAIL, LATE, MALFORMED, REFUSE, TILE, Script,
+)
+
+pytestmark = pytest.mark.timeout(90)
+
+RED, GREEN, BLUE, GREY = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (0.5, 0.5, 0.5)
+BY_COMPLEXITY = ["t1", "t3", "t2", "t0"]
+
+
+def _accepted(script: Script) -> list[str]:
+    return [task for performative, task in script.log if performative == "accept-proposal"]
+
+
+def _strip(image: np.ndarray, task_id: str) -> np.ndarray:
+    rect = next(t.rect for t in TASKS if t.task_id == task_id)
+    return image[rect.y:rect.y + rect.height, rect.x:rect.x + rect.width]
+
+
+def _colour_of(agent_name: str, scripts: dict) -> tuple:
+    return next(s.colour for name, s in scripts.items() if agent_name.startswith(name))
+
+
+async def test_master__two_agents_bid_for_all__most_complex_first_and_image_is_their_sums(farm):
+    # announce -> {a, b}: profile-report; cfp -> {a: bid all (t_est 0.05), b: bid all (0.08)}
+    # --> accept a: t1 (most complex, the lower estimate wins the tie of credits), b: t3; then
+    # t2 and t0 as they come free; the image's pixels are the colour of the agent of each task
+    scripts = {"a": Script(colour=RED, seconds=0.05), "b": Script(colour=GREEN, seconds=0.08)}
+    async with farm.agents(**scripts) as agents:
+        outcome = await farm.render(farm.work(tag="order", rules=RuleSet.PAPER))
+    assert outcome.ok and isinstance(outcome.content, WorkResult), outcome
+    a, b = scripts["a"], scripts["b"]
+    assert ("work-announcement", outcome.content.work_id) in a.log
+    assert _accepted(a)[0] == "t1" and _accepted(b)[0] == "t3"
+    assert sorted(_accepted(a) + _accepted(b)) == sorted(BY_COMPLEXITY)  # each task once
+
+    report = await farm.report(outcome)
+    rendered_by = {t["task"]: t["agent"] for t in report["per_task"]}
+    rows = await farm.rows(outcome.content.work_id)
+    assert {t: r.state for t, r in rows.items()} == {t: TaskState.DONE for t in BY_COMPLEXITY}
+    assert {t: r.agent for t, r in rows.items()} == rendered_by
+    assert set(rendered_by.values()) == {agents["a"].address, agents["b"].address}
+    # a finished task earns credit: both agents' records say what they finished
+    for name, agent in agents.items():
+        record = report["credits"][agent.address]
+        assert record["finished"] == len(_accepted(scripts[name])) and record["failed"] == 0
+        assert record["credit"] > 0
+    assert report["uncovered_pixels"] == 0 and report["composition"] == "sums"
+
+    image = await farm.image(outcome)
+    assert image.shape == (8, 16, 3)
+    for task_id, agent in rendered_by.items():
+        np.testing.assert_allclose(_strip(image, task_id), np.broadcast_to(
+            _colour_of(agent.split("@")[0].split("-")[0], scripts), (8, 4, 3)), atol=1e-5)
+
+
+async def test_master__task_failed__awarded_again_to_another_agent_and_failer_loses_credit(farm):
+    # accept a: t1 -> failure(task-failed); t1 re-auctioned without a (it failed it before):
+    # accept b: t1 -> inform; the Blackboard counts two attempts of t1, the last one b's
+    scripts = {"a": Script(colour=RED, accept=(FAIL, TILE), seconds=0.05),
+               "b": Script(colour=GREEN, seconds=0.08)}
+    async with farm.agents(**scripts) as agents:
+        outcome = await farm.render(farm.work(tag="refail", rules=RuleSet.PAPER))
+    assert outcome.ok, outcome
+    a, b = agents["a"].address, agents["b"].address
+    assert _accepted(scripts["a"])[0] == "t1" and "t1" in _accepted(scripts["b"])
+    assert _accepted(scripts["a"]).count("t1") == 1          # never offered t1 again
+    rows = await farm.rows(outcome.content.work_id)
+    assert rows["t1"].agent == b and rows["t1"].attempts == 2
+    report = await farm.report(outcome)
+    assert report["credits"][a]["failed"] == 1
+    assert report["credits"][a]["credit"] < report["credits"][b]["credit"]
+    assert any("t1: failed on " + a in e for e in report["events"]), report["events"]
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(_strip(image, "t1"), np.broadcast_to(GREEN, (8, 4, 3)), atol=1e-5)
+
+
+async def test_master__refusal_malformed_and_late_bids__only_the_good_agent_renders(
+        farm, quick_rounds):
+    # cfp -> {r: refuse, m: propose(no choices: not-understood), l: propose after reply-by,
+    # g: bid} --> accept g, every round; r, m and l are never accepted
+    scripts = {"r": Script(colour=RED, cfp=(REFUSE,)), "m": Script(colour=RED, cfp=(MALFORMED,)),
+               "l": Script(colour=RED, cfp=(LATE,)), "g": Script(colour=BLUE)}
+    async with farm.agents(**scripts):
+        outcome = await farm.render(farm.work(tag="replies", rules=RuleSet.PAPER))
+    assert outcome.ok, outcome
+    for name in "rml":
+        assert _accepted(scripts[name]) == [] and any(p == "cfp" for p, _ in scripts[name].log)
+    assert _accepted(scripts["g"]) == BY_COMPLEXITY     # one at a time, most complex first
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(image, np.broadcast_to(BLUE, image.shape), atol=1e-5)
+
+
+async def test_master__tile_with_wrong_shape__counted_failed_and_rendered_again(farm):
+    # accept a: t1 -> inform(tile-result, sums one row too tall): the Master's check fails it;
+    # t1 goes to b; the unusable sums never reach the image
+    scripts = {"a": Script(colour=RED, accept=(BAD_TILE, TILE)),
+               "b": Script(colour=GREEN, seconds=0.08)}
+    async with farm.agents(**scripts) as agents:
+        outcome = await farm.render(farm.work(tag="badtile", rules=RuleSet.PAPER))
+    assert outcome.ok, outcome
+    report = await farm.report(outcome)
+    assert report["credits"][agents["a"].address]["failed"] == 1
+    rows = await farm.rows(outcome.content.work_id)
+    assert rows["t1"].agent == agents["b"].address
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(_strip(image, "t1"), np.broadcast_to(GREEN, (8, 4, 3)), atol=1e-5)
+
+
+async def test_master__three_agents_fail_one_task__work_failed_names_it(farm):
+    # every accept -> failure on a, b and c: the first task that three different agents failed
+    # --> failure(work-failed naming it and them); the Blackboard marks that task failed
+    scripts = {name: Script(colour=GREY, accept=(FAIL,)) for name in "abc"}
+    async with farm.agents(**scripts) as agents:
+        work = farm.work(tag="giveup", rules=RuleSet.PAPER)
+        outcome = await farm.render(work)
+    assert not outcome.ok and isinstance(outcome.content, WorkFailed), outcome
+    task, reason = outcome.content.task_id, outcome.content.reason
+    assert task in BY_COMPLEXITY and f"task {task} failed on 3 different agents" in reason
+    assert all(agent.address in reason for agent in agents.values())
+    assert all(task in _accepted(s) for s in scripts.values())
+    assert (await farm.rows(work.work_id))[task].state is TaskState.FAILED
+
+
+async def test_master__agent_joins_during_rendering__announced_and_given_tasks(farm):
+    # a alone is announced the work; j registers at the DF while a renders --> the Master's DF
+    # look-up finds j, announces the work to it (work-announcement), and j wins tasks
+    scripts = {"a": Script(colour=RED, seconds=0.05, delay=1.5)}
+    joiner = Script(colour=GREEN, seconds=0.05)
+    async with farm.agents(**scripts):
+        rendering = asyncio.ensure_future(farm.render(farm.work(tag="joins", rules=RuleSet.PAPER)))
+        while not _accepted(scripts["a"]):
+            await asyncio.sleep(0.05)
+        async with farm.agents(j=joiner):
+            outcome = await rendering
+    assert outcome.ok, outcome
+    assert ("work-announcement", outcome.content.work_id) in joiner.log
+    assert _accepted(joiner), joiner.log
+    report = await farm.report(outcome)
+    assert any("joined the work" in e for e in report["events"]), report["events"]
+
+
+async def test_master__rules_samples__pilot_and_tasks_compose_to_the_agents_colour(farm):
+    # rules samples: announce -> a: profile-report with its pilot's sums (its colour); the
+    # allocation gives each task its samples; pilot + task sums add up to the same colour
+    scripts = {"a": Script(colour=BLUE)}
+    async with farm.agents(**scripts):
+        outcome = await farm.render(farm.work(tag="samples"))
+    assert outcome.ok, outcome
+    report = await farm.report(outcome)
+    assert report["rules"] == "samples" and report["pilot"]["added"]
+    assert report["pilot"]["tasks"] == len(TASKS)
+    assert all(t["spp"] >= 1 for t in report["per_task"])
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(image, np.broadcast_to(BLUE, image.shape), atol=1e-5)
+
