@@ -85,8 +85,9 @@ def cost_from_profile(profile_seconds: float, fraction: float, vcp: float) -> fl
     """A task's cost in reference seconds from a profiling render on this agent.
 
     The profile traced `fraction` of the final rays in `profile_seconds` on a machine of power
-    `vcp`; the full task is assumed to scale linearly with the rays (DESIGN section 6 measured a
-    fixed cost of a few ms per render call, which the caller may subtract first).
+    `vcp`; the full task is assumed to scale linearly with the rays (each render call has a fixed
+    cost of about 4 ms, docs/measured-facts.md#mitsuba-391-and-drjit-150, which the caller may
+    subtract first).
     """
     fraction = _positive_finite("fraction", fraction)
     if fraction > 1.0:

@@ -102,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"magarro agent: {error}", file=sys.stderr)
         return EXIT_JOIN_FAILED
     try:
-        import uvloop  # the TLS handshake race of the standard loop (DESIGN section 3)
+        # uvloop: the standard loop's TLS handshake race (docs/measured-facts.md#xmpp-servers)
+        import uvloop
         runner = uvloop.run
     except ImportError:
         runner = asyncio.run

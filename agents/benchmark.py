@@ -6,8 +6,9 @@ samples), rendered once to compile its kernels and then `RUNS` times; the fastes
 
 **V_cp = 1 is the reference machine**: one core of the project's development machine with the
 `llvm_ad_rgb` variant, which renders the benchmark in `REFERENCE_SECONDS` = 0.15 s (about 1.75
-Msamples per second, DESIGN section 6 measured 1.7-1.9). An agent whose benchmark takes 0.075 s
-has V_cp = 2. Task costs on the Blackboard are seconds of that machine.
+Msamples per second; docs/measured-facts.md#mitsuba-391-and-drjit-150: 1.7-1.9). An agent
+whose benchmark takes 0.075 s has V_cp = 2. Task costs on the Blackboard are seconds of that
+machine.
 
 The result is cached under the cache folder by (variant, threads), one small JSON file each
 (`benchmark-<variant>-t<threads>.json`), so an agent restarted by its supervisor does not render

@@ -1,4 +1,4 @@
-"""The Blackboard's table, in SQLite (paper, "Blackboard service"; DESIGN section 5).
+"""The Blackboard's table, in SQLite (paper, "Blackboard service").
 
 One row per task with the paper's seven fields, IdWork, IdTask, Size, Complexity, T_est, T_real
 and Agent, plus the workflow's state (open -> assigned -> done, or back to open on release, or

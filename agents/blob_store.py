@@ -1,7 +1,9 @@
 """The Model Repository's core: content-addressed blobs on disk, served over HTTP.
 
-Scenes, tiles, images and reports travel out of band (DESIGN section 3): an ACL message carries a
-`blob-ref` (URL, SHA-256, size) and the receiver fetches the bytes over HTTP and checks them.
+Scenes, tiles, images and reports travel out of band (XMPP servers cap stanzas, Prosody at
+256 KiB by default, and ACL content here at 64 KiB, `magarro.platform.acl`): an ACL message
+carries a `blob-ref` (URL, SHA-256, size) and the receiver fetches the bytes over HTTP and
+checks them.
 
 - `BlobStore`: blobs in a folder, named by their SHA-256 (`<root>/ab/abcd...`). A blob is written
   to a temporary file in `<root>/.tmp`, flushed to disk, checked (size limit, digest when one is

@@ -1,6 +1,6 @@
 """The Render agent: profiles, bids for and renders the tasks of a work (paper, "Render agents").
 
-Role (workflow steps 1, 5 and 6 of DESIGN section 5):
+Role (steps 1, 5 and 6 of the paper's workflow, its Figure 2; docs/architecture.md walks it):
 
 - joins the platform (`magarro.platform.membership.join`): AMS get-description and register,
   directed presence to the AMS, a `render` service at the DF (protocols fipa-contract-net and

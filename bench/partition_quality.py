@@ -4,8 +4,9 @@ Prints, for the heterogeneous scene: the rank correlation (Spearman) between pre
 measured per-tile render time on a grid of equal tiles (goal >= 0.8); the slowest/mean task time
 at partitioning levels 1, 2, 3 for about 8, 16 and 64 tasks; and the importance map's time as a
 fraction of the full render's (goal <= 3%). Every render is warmed up once first (kernel
-compilation is cached, DESIGN section 6). Times are this process's CPU seconds by default
-(`--clock wall` for wall time): on a shared machine wall times mostly measure the neighbours.
+compilation is cached, docs/measured-facts.md#mitsuba-391-and-drjit-150). Times are this
+process's CPU seconds by default (`--clock wall` for wall time): on a shared machine wall times
+mostly measure the neighbours.
 
     .venv/bin/python bench/partition_quality.py --width 160 --height 120 --spp 1024
 """

@@ -41,7 +41,8 @@ class Performative(StrEnum):
 
 
 # Content larger than this is refused before sending: XMPP servers cap stanza sizes (Prosody's
-# default is 256 KiB) and large payloads travel out of band, by reference (DESIGN section 3).
+# default is 256 KiB) and large payloads travel out of band, by reference
+# (docs/measured-facts.md#xmpp-servers).
 MAX_CONTENT_BYTES = 64 * 1024
 
 CONTENT_LANGUAGE = "json"

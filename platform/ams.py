@@ -10,7 +10,8 @@ every other address from it.
 State: the `WhitePages` table (magarro.platform.directory, pure), with the life-cycle state of
 each agent and when it was last heard from.
 
-Liveness, two signals (DESIGN section 3, measured): XMPP presence and the platform's heartbeat.
+Liveness, two signals (docs/measured-facts.md#xmpp-servers): XMPP presence and the platform's
+heartbeat.
 - An agent that joins sends directed presence to the AMS (magarro.platform.membership); when its
   session ends the server sends the AMS `unavailable` (Prosody does within ~20 ms of a SIGKILL;
   pyjabber never does), and the AMS marks it gone at once.

@@ -1,6 +1,6 @@
 """XMPP servers the platform starts and stops itself: pyjabber (SPADE's embedded server) and Prosody.
 
-Why not `spade.run(..., embedded_xmpp_server=True)` (DESIGN section 3, measured here): it
+Why not `spade.run(..., embedded_xmpp_server=True)` (docs/measured-facts.md#xmpp-servers): it
 hard-codes localhost and ports 5222/5269/9090, keeps its database in memory (gone after the first
 client disconnects), exits 1 silently when a port is taken and leaves forked workers holding its
 ports after a SIGKILL. So this module:

@@ -1,6 +1,7 @@
 """Final images on disk: EXR (linear, through Mitsuba) and PNG (sRGB, through Pillow).
 
-EXR reads and writes deadlock when drjit runs with 0 or 1 threads (DESIGN section 6), so the
+EXR reads and writes deadlock when drjit runs with 0 or 1 threads (docs/measured-facts.md
+#mitsuba-391-and-drjit-150), so the
 thread count is raised to at least 2 around them and restored afterwards. PNG is written from
 numpy, never through `mi.util.write_bitmap`, which turns NaN black silently.
 """

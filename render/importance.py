@@ -104,7 +104,8 @@ def importance_map(scene: LoadedScene, *, method: str = "auto", spp: int | None 
 
 
 # Seconds of one unit of path cost (one ray query of one sample) when the map is not calibrated
-# by timed renders: about 1.8 Msamples per CPU-second of a few queries each (DESIGN, llvm).
+# by timed renders: about 1.8 Msamples per CPU-second of a few queries each (llvm,
+# docs/measured-facts.md#mitsuba-391-and-drjit-150).
 # The agents' pilots measure the real costs; the partition needs only the map's ranks.
 NOMINAL_UNIT_SECONDS = 1.0 / 6e6
 

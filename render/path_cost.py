@@ -5,7 +5,8 @@ roulette from `rr_depth` with the same survival rule, at most `max_depth` vertic
 is a weighted sum over its ray queries (`CostWeights`): 1 per surface hit, `MISS` per ray that
 leaves the scene, `SHADOW_RAY` per shadow ray (emitter sampling at every non-specular vertex),
 and `DENSE_MESH x log2(faces) / 16` more for a hit on a mesh of 1000 faces or more, whose BVH is
-deeper (DESIGN section 6: counting bounces alone misses a dense mesh).
+deeper (counting bounces alone correlated only 0.65-0.72 with measured tile cost: it misses a
+dense mesh; docs/measured-facts.md#mitsuba-391-and-drjit-150).
 Glass and mirrors keep paths alive, background pixels stop after one query.
 
 Works in the vectorised variants (llvm, cuda), one evaluated step per bounce.

@@ -1,8 +1,8 @@
 """One task rendered as a film crop of a loaded scene, grown by its interpolation band.
 
-A `TileResult` carries everything needed to redo it (STYLE 8): scene digest, variant, the task's
+A `TileResult` carries everything needed to redo it: scene digest, variant, the task's
 rectangle and the grown one, samples, depth, band and seed. Tiles travel as raw `.npy` arrays
-(EXR I/O deadlocks with one drjit thread, DESIGN section 6).
+(EXR I/O deadlocks with one drjit thread, docs/measured-facts.md#mitsuba-391-and-drjit-150).
 """
 
 from __future__ import annotations

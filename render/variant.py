@@ -2,8 +2,8 @@
 
 Order: an explicit request (option), then the `MAGARRO_VARIANT` environment variable, then
 `llvm_ad_rgb` if drjit finds libLLVM >= 16 (older ones abort the process with "Cannot select
-fminimum", DESIGN section 6), else `scalar_rgb` with one warning. `cuda_ad_rgb` only when asked
-for, and only where a CUDA device exists.
+fminimum", docs/measured-facts.md#mitsuba-391-and-drjit-150), else `scalar_rgb` with one
+warning. `cuda_ad_rgb` only when asked for, and only where a CUDA device exists.
 """
 
 from __future__ import annotations

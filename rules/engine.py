@@ -1,6 +1,6 @@
 """The fuzzy engine: a validated rule set evaluated on scikit-fuzzy 0.5.0, fast and safe.
 
-Measured on scikit-fuzzy 0.5.0 (DESIGN section 7) and handled here:
+Measured on scikit-fuzzy 0.5.0 (docs/measured-facts.md#scikit-fuzzy-050) and handled here:
 
 - `ControlSystem.rules` re-derives the rule order on every access (17-26 ms per evaluation of 28
   rules): `_OrderedControlSystem` derives it once per graph and keeps it; one simulation is built

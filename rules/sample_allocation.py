@@ -9,7 +9,8 @@ one pixel (seconds, from the pilot), n_i samples per pixel give
 
 Minimising E for a given T (Lagrange) gives n_i = lam * sqrt(v_i / c_i): samples go where the
 variance is high and the sample cheap. Allocating by variance alone (n_i ~ v_i, or ~ sqrt(v_i)
-ignoring cost) spends the budget on expensive pixels and measured worse than uniform (DESIGN).
+ignoring cost) spends the budget on expensive pixels and measured worse than uniform
+(docs/measured-facts.md#sample-allocation).
 Each n_i is clamped to [the pilot's samples + 1, `MAX_FACTOR` x the baseline]: a pilot of a few
 samples can miss a rare bright path, and a task never gets fewer samples than it already has.
 `lam` is found by bisection, for a time budget (cost of the samples still to render) and/or a

@@ -1,9 +1,10 @@
 """Load-time checks of a rule set: everything that would make an evaluation silently wrong.
 
-scikit-fuzzy 0.5.0 checks none of this (DESIGN section 7): an unknown label is a KeyError deep in
-a simulation, a gap in an input's coverage or an input combination that no rule covers gives a
-missing output key at run time, and a vertical edge inside a universe is sampled as a ramp. Here
-each is an error at load, naming the variable, term or rule (with its line):
+scikit-fuzzy 0.5.0 checks none of this (docs/measured-facts.md#scikit-fuzzy-050): an unknown
+label is a KeyError deep in a simulation, a gap in an input's coverage or an input combination
+that no rule covers gives a missing output key at run time, and a vertical edge inside a universe
+is sampled as a ramp. Here each is an error at load, naming the variable, term or rule (with
+its line):
 
 - names: duplicate variables, terms or rule ids; a rule that names an unknown variable or label,
   uses an input twice, or concludes an output twice; an output no rule concludes; a bad default;

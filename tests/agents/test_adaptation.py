@@ -1,4 +1,5 @@
-"""V_cp adaptation: the log-space update stays positive, finite and converges (DESIGN section 5)."""
+"""V_cp adaptation: the log-space update stays positive, finite and converges (the form is argued in
+agents/adaptation.py)."""
 
 import math
 import random

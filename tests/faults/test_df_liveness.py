@@ -36,7 +36,7 @@ async def _names(asker: FipaAgent, df: DfAgent) -> list[str]:
 async def test_df__owner_session_ends__entry_gone_with_its_presence_or_lease(xmpp):
     # owner registers (asking a 1 h lease; this DF grants at most 2 s), sends the DF directed
     # presence, then its session ends --> Prosody tells the DF at once; pyjabber never tells
-    # (DESIGN, measured), so there the capped lease ends it
+    # (docs/measured-facts.md#xmpp-servers), so there the capped lease ends it
     df = DfAgent(xmpp.unique_jid("df"), "pw", port=xmpp.port, recorder=None, max_lease=2.0)
     owner = FipaAgent(xmpp.unique_jid("owner"), "pw", port=xmpp.port, recorder=None)
     asker = FipaAgent(xmpp.unique_jid("asker"), "pw", port=xmpp.port, recorder=None)

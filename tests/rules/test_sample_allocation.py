@@ -42,7 +42,8 @@ def test_allocate__random_tasks__never_worse_than_uniform_at_equal_cost():
 
 
 def test_allocate__by_variance_alone__loses_to_sqrt_v_over_c():
-    # the case DESIGN measured: expensive pixels are also the noisy ones
+    # the case measured (docs/measured-facts.md#sample-allocation): expensive pixels are also
+    # the noisy ones
     tasks = [_task("cheap", variance=1.0, cost=1e-7), _task("dear", variance=4.0, cost=1e-5)]
     budget = 1000 * (1e-7 + 1e-5) * 64
     plan = allocate(tasks, baseline_spp=64, budget_seconds=budget)
