@@ -22,11 +22,9 @@ from magarro.agents.adaptation import AdaptationError, cost_from_profile, estima
 from magarro.ontology.rendering import Bid, BidChoice, CallForBids, OpenTask
 
 MAX_CHOICES = 3
-# The paper profiles with about 5% of the final rays. Each profiled crop is rendered twice (the
-# first render compiles the crop's kernel: crop and samples are compiled in, measured here), so
-# 5% cost 10% of the baseline's rays, a third of the rendering work at --opt N (benchmarks).
-# 1.6% of the samples predicted tile cost with log-correlation 0.993 (docs/measured-facts.md
-# #mitsuba-391-and-drjit-150): 2%.
+# The paper profiles with about 5% of the final rays; here 2%: 1.6% of the samples predicted
+# tile cost with log-correlation 0.993 (docs/measured-facts.md#mitsuba-391-and-drjit-150), and
+# the profile is the pilot pass (render/pilot.py), whose samples are kept in the image.
 PROFILE_FRACTION = 0.02
 # Each render call costs a few ms whatever its samples (about 4 ms, docs/measured-facts.md):
 # that part does not scale with the samples, so it is not divided by the profiled fraction.

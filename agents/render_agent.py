@@ -10,17 +10,21 @@ Role (steps 1, 5 and 6 of the paper's workflow, its Figure 2; docs/architecture.
   heartbeat (AMS modify) every `heartbeat` seconds; the Blackboard and the Repository are found
   in the AMS's platform description (asked again when it does not name them yet);
 - fipa-request responder, `work-announcement`: agree at once, then fetch the scene from the
-  Repository (digest checked), load it in a worker thread, profile each task it is asked to
-  with about 5% of the baseline samples, write each cost (reference seconds) to the Blackboard
-  (`bb-write-estimate`) and inform a `profile-report`; failure with a magarro-error whose
-  reason starts with the failure kind (`digest-mismatch: ...`, `scene-unavailable: ...`);
+  Repository (digest checked), load it in a worker thread, run the pilot pass of each task it
+  is asked to profile (the announcement's `pilot-spp`, 2% of the baseline samples, at least 2:
+  `magarro.render.pilot`), write each cost (reference seconds) to the Blackboard
+  (`bb-write-estimate`) and inform a `profile-report` with the pilot's sums; failure with a
+  magarro-error whose reason starts with the failure kind (`digest-mismatch: ...`,
+  `scene-unavailable: ...`);
 - fipa-contract-net responder: a `call-for-bids` gets refuse (busy, scene not loaded) or a
   `bid` for up to 3 tasks, most complex first (`magarro.agents.bidding`); accept-proposal with a
-  `render-task`: choose Rl, Ls, Ibs with the agent's fuzzy rules minus what the task does not
-  need (`magarro.agents.tile_plan`), render the tile grown by its band in a worker thread,
-  store its `.npy` pixels in the Repository, write T_real (with the result) to the Blackboard,
-  adapt V_cp, inform a `tile-result`; any error is a failure with a `task-failed`, and a tile
-  with NaN or Inf is never shipped (kind nonfinite-pixels). reject-proposal: nothing to do.
+  `render-task`: render the samples it names (rules `samples`: `tile_plan.plan_samples`) or
+  choose Rl, Ls, Ibs with the agent's fuzzy rules minus what the task does not need (rules
+  `paper`: `magarro.agents.tile_plan`), render the task grown by its band in a worker thread,
+  store its sample sums (`.npy`) in the Repository, write T_real (with the result) to the
+  Blackboard, adapt V_cp, inform a `tile-result`; any error is a failure with a `task-failed`,
+  and a tile with NaN or Inf is never shipped (kind nonfinite-pixels). reject-proposal: nothing
+  to do.
 
 The T_est of a tile-result is this agent's estimate for what it rendered: the bid's estimate
 (at the baseline settings) scaled by the samples and pixels actually rendered; V_cp adapts on

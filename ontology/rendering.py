@@ -7,11 +7,13 @@ travels in, is docs/ontology-rendering.md. In brief:
 | conversation | performative: term |
 |---|---|
 | user -> Master, fipa-request | request: `work-request`; inform: `work-result`; failure: `work-failed` |
+| Master -> Analyst, fipa-request | request: `analyse-scene`; inform: `analysis` |
 | Master -> render agents, fipa-request | request: `prepare-scene` (load it, build its kernel); inform: the same |
 | Master -> render agents, fipa-request | request: `work-announcement` (scene, image size, task outlines); inform: `profile-report` |
-| Master <-> render agents, fipa-contract-net | cfp: `call-for-bids`; propose: `bid`; accept-proposal: `render-task`; reject-proposal: `bid-rejected`; inform: `tile-result`; failure: `task-failed` |
+| Master <-> render agents, fipa-contract-net | cfp: `call-for-bids`; propose: `bid`; accept-proposal: `render-task`; reject-proposal: the `bid` back; inform: `tile-result`; failure: `task-failed` |
 | anyone -> Model Repository, fipa-query | query-ref: `repository-query`; inform: `repository-info` |
-| Model Repository -> subscribers | inform: `blob-stored` |
+
+`bid-rejected` and `blob-stored` are defined and sent by no agent (docs/ontology-rendering.md).
 
 Large payloads (scenes, tiles, images, reports) never travel in ACL: a `blob-ref` names them by
 URL, SHA-256 and size, and the receiver checks the digest of what it fetched.
