@@ -46,6 +46,13 @@ def test_render__two_agent_processes_on_embedded_server__image_report_and_clean_
     assert "time:" in out.with_suffix(".txt").read_text()
     check = magarro("trace", "check", str(out.with_suffix(".trace.jsonl")), cwd=tmp_path)
     assert check.returncode == 0, check.stdout + check.stderr
+    # docs/architecture.md's sequence diagram draws the kinds of message this render sent
+    sys.path.insert(0, str(ROOT / "docs"))
+    import make_sequence_diagram as diagram
+    drawn = diagram.parse(diagram.in_document(diagram.DOC.read_text()))
+    fresh = diagram.arrows(diagram.read(out.with_suffix(".trace.jsonl")))
+    assert diagram.compare(drawn, fresh) == ([], []), \
+        "(not sent, not drawn): redraw with docs/make_sequence_diagram.py"
 
 
 async def _assigned_row(client, work_id):
