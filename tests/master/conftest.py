@@ -50,6 +50,7 @@ async def farm(embedded_xmpp, tmp_path_factory):
                    heartbeat_timeout=30.0, services=(
                        ApService(name="df", type="fipa-df", addresses=(jid["df"],)),
                        ApService(name="blackboard", type="blackboard", addresses=(jid["bb"],)),
+                       ApService(name="repository", type="repository", addresses=(jid["repo"],)),
                        ApService(name="master", type="master", addresses=(jid["master"],))))
     blackboard = BlackboardAgent(jid["bb"], pw(jid["bb"]), port=ep.port,
                                  db_path=tmp / "bb.sqlite3", masters=(jid["master"],))
@@ -114,8 +115,9 @@ class Farm:
         return agent
 
     def work(self, **fields) -> WorkRequest:
+        fields.setdefault("scene", self.scene)
         return WorkRequest(work_id=f"w{next(self._ids)}-{fields.pop('tag', 'work')}",
-                           scene=self.scene, tasks=len(TASKS), **fields)
+                           tasks=len(TASKS), **fields)
 
     async def render(self, work: WorkRequest, timeout: float = 60.0):
         """The user's fipa-request: agree, then work-result or work-failed."""

@@ -5,7 +5,7 @@ The render side of the Master's protocol lives here, in one place, as main speak
 | conversation | the Master sends | a scripted agent answers |
 |---|---|---|
 | fipa-request | `prepare-scene` | inform, the same term |
-| fipa-request | `work-announcement` | agree, then inform `profile-report` (a cost per task it was asked to profile, its pilot's sums) or refuse |
+| fipa-request | `work-announcement` | agree, then inform `profile-report` (a cost per task it was asked to profile, its pilot's sums); or refuse; or silence |
 | fipa-contract-net | cfp `call-for-bids` | propose `bid` (the open tasks, most complex first), refuse, a malformed propose, or a propose after the reply-by |
 | | accept-proposal `render-task` | `bb-write-real` to the Blackboard, then inform `tile-result` (sums in the Repository); or failure `task-failed`; or a tile whose sums have the wrong shape |
 | | reject-proposal (the bid) | nothing |
@@ -48,6 +48,9 @@ VARIANT = "llvm_ad_rgb"
 TILE = "tile"              # renders: its colour, the task's region, t_real `seconds`
 FAIL = "fail"              # failure task-failed (render-error)
 BAD_TILE = "bad-tile"      # inform tile-result whose sums have the wrong shape
+
+# What it does with a work-announcement (besides "profile").
+SILENT = "silent"          # never answers (not even agree)
 
 # What it does with a cfp.
 BID = "bid"                # propose every open task, most complex first
@@ -100,7 +103,7 @@ class Script:
     """What one scripted render agent does; `log` records what it was sent, in order."""
 
     colour: tuple[float, float, float]
-    announce: str = "profile"                 # or REFUSE
+    announce: str = "profile"                 # or REFUSE, SILENT
     cfp: Sequence[str] = (BID,)               # per cfp, in order (the last repeats)
     accept: Sequence[str] = (TILE,)           # per accept-proposal, in order (the last repeats)
     seconds: float = 0.05                     # the t_real it reports (and its bids' t_est)
@@ -151,6 +154,8 @@ class ScriptedRenderAgent(FipaAgent):
                 if self.script.announce == REFUSE:
                     return refuse(error_content("scripted: not taking works"),
                                   ontology=ERROR_ONTOLOGY)
+                if self.script.announce == SILENT:
+                    await asyncio.Event().wait()     # until the agent stops
                 self.announcements[announcement.work_id] = announcement
                 return agree(then=lambda: self._profile(announcement))
             case _:

@@ -14,7 +14,7 @@ from magarro.ontology.blackboard import TaskState
 from magarro.ontology.rendering import RuleSet, WorkFailed, WorkResult
 from tests.master.conftest import TASKS
 from tests.master.scripted_agents import (
-    BAD_TILE, FAIL, LATE, MALFORMED, REFUSE, TILE, Script,
+    BAD_TILE, FAIL, LATE, MALFORMED, REFUSE, SILENT, TILE, Script,
 )
 
 pytestmark = pytest.mark.timeout(90)
@@ -169,3 +169,57 @@ async def test_master__rules_samples__pilot_and_tasks_compose_to_the_agents_colo
     image = await farm.image(outcome)
     np.testing.assert_allclose(image, np.broadcast_to(BLUE, image.shape), atol=1e-5)
 
+
+
+async def test_master__agent_silent_at_announcement__left_out_after_agree_timeout(farm, monkeypatch):
+    # work-announcement -> {s: (nothing), g: agree, profile-report}; after the agree timeout
+    # s takes no part: no cfp reaches it, g renders every task
+    monkeypatch.setattr(farm.master, "agree_timeout", 1.0)
+    scripts = {"s": Script(colour=RED, announce=SILENT), "g": Script(colour=BLUE)}
+    async with farm.agents(**scripts) as agents:
+        outcome = await farm.render(farm.work(tag="silent", rules=RuleSet.PAPER))
+    assert outcome.ok, outcome
+    assert [p for p, _ in scripts["s"].log] == ["prepare-scene", "work-announcement"]
+    assert sorted(_accepted(scripts["g"])) == sorted(BY_COMPLEXITY)
+    report = await farm.report(outcome)
+    assert any(e.startswith(f"{agents['s'].address} did not take part") for e in report["events"])
+    assert agents["s"].address not in report["agents"]
+
+
+async def test_master__same_work_requested_again__finished_tasks_come_from_the_blackboard(farm):
+    # a work done, then the same work-request again --> the saved analysis and the Blackboard's
+    # done rows: no announcement, no cfp; the image composed again from the stored sums
+    scripts = {"a": Script(colour=RED), "b": Script(colour=GREEN, seconds=0.08)}
+    async with farm.agents(**scripts):
+        work = farm.work(tag="again", rules=RuleSet.PAPER)
+        first = await farm.render(work)
+        assert first.ok, first
+        sent = {name: len(script.log) for name, script in scripts.items()}
+        again = await farm.render(work)
+    assert again.ok, again
+    for name, script in scripts.items():   # only prepare-scene (best effort, before the analysis)
+        assert {p for p, _ in script.log[sent[name]:]} <= {"prepare-scene"}, script.log
+    report = await farm.report(again)
+    assert all(t["reused"] for t in report["per_task"]) and len(report["per_task"]) == 4
+    np.testing.assert_allclose(await farm.image(again), await farm.image(first), atol=1e-6)
+
+
+async def test_client__stores_the_scene_renders_and_reports_progress(farm):
+    # the user's RenderClient: AMS get-description, register; Repository query; PUT the scene;
+    # request(work-request) with its progress line fed while the work runs
+    from magarro.agents.client import RenderClient
+
+    statuses = []
+    scripts = {"a": Script(colour=GREEN, delay=0.5)}   # 2 s of rendering
+    async with farm.agents(**scripts):
+        async with RenderClient(farm.endpoint, ams=farm.ams) as client:
+            scene = await client.store(b"the client's scene, never opened")
+            work = farm.work(tag="client", rules=RuleSet.PAPER, scene=scene)
+            outcome = await client.render(work, timeout=60, on_progress=statuses.append)
+            image_png = await client.fetch(outcome.content.image_png)
+    assert outcome.ok and isinstance(outcome.content, WorkResult), outcome
+    assert image_png.startswith(b"\x89PNG")
+    order = ["analysis", "waiting", "profiling", "rendering", "composing"]
+    phases = [s.phase for s in statuses]
+    assert phases and phases == sorted(phases, key=order.index), phases
+    assert "rendering" in phases and all(s.total in (0, len(TASKS)) for s in statuses)
