@@ -116,8 +116,8 @@ class Farm:
 
     def work(self, **fields) -> WorkRequest:
         fields.setdefault("scene", self.scene)
-        return WorkRequest(work_id=f"w{next(self._ids)}-{fields.pop('tag', 'work')}",
-                           tasks=len(TASKS), **fields)
+        fields.setdefault("tasks", len(TASKS))
+        return WorkRequest(work_id=f"w{next(self._ids)}-{fields.pop('tag', 'work')}", **fields)
 
     async def render(self, work: WorkRequest, timeout: float = 60.0):
         """The user's fipa-request: agree, then work-result or work-failed."""

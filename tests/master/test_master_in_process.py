@@ -1,7 +1,9 @@
-"""The Master in one process against scripted render agents (and a scripted Analyst), over the
-embedded XMPP server with the real AMS, DF, Blackboard and Repository: the award order, a failed
-task awarded again, credits, refusals, malformed and late replies, an agent that joins late, and
-the image composed from the sums the agents shipped."""
+"""The Master in one process against scripted render agents (and a scripted Analyst, or the real
+one), over the embedded XMPP server with the real AMS, DF, Blackboard and Repository: the award
+order, a failed task awarded again, credits, refusals, malformed, late and silent replies, an
+agent that joins late, a work resumed from the Blackboard, the user's RenderClient, and the image
+composed from the sums the agents shipped. The protocol the scripted agents speak is in one
+place, `scripted_agents.py`."""
 
 from __future__ import annotations
 
@@ -223,3 +225,38 @@ async def test_client__stores_the_scene_renders_and_reports_progress(farm):
     phases = [s.phase for s in statuses]
     assert phases and phases == sorted(phases, key=order.index), phases
     assert "rendering" in phases and all(s.total in (0, len(TASKS)) for s in statuses)
+
+
+async def test_master_with_the_real_analyst__its_partition_rendered_and_composed(farm, monkeypatch):
+    # the real Analyst on a packed cornell box: analyse-scene -> importance map, partition at
+    # level 3 --> the scripted agent renders every task; the tasks cover the image exactly once
+    import dataclasses
+
+    from magarro.agents.analyst import AnalystAgent
+    from magarro.agents.scene_package import pack_scene
+    from magarro.scenes import Baseline
+
+    jid = farm.endpoint.unique_jid("analyst")
+    analyst = AnalystAgent(jid, farm.endpoint.password_for(jid), blobs=farm.blobs,
+                           port=farm.endpoint.port)
+    await asyncio.wait_for(analyst.start(auto_register=True), 15)
+    monkeypatch.setattr(farm.master, "services",
+                        dataclasses.replace(farm.master.services, analyst=analyst.address))
+    scene = await farm.blobs.upload(farm.repository_url, await asyncio.to_thread(
+        pack_scene, "cornell", width=24, height=16, baseline=Baseline(spp=4, max_depth=4)))
+    try:
+        async with farm.agents(a=Script(colour=GREEN)):
+            outcome = await farm.render(farm.work(tag="analyst", scene=scene, tasks=6, level=3,
+                                                  rules=RuleSet.PAPER))
+    finally:
+        await analyst.stop()
+    assert outcome.ok, outcome
+    report = await farm.report(outcome)
+    assert report["image"] == [24, 16] and report["tasks"] == len(report["per_task"]) > 1
+    cover = np.zeros((16, 24), dtype=int)
+    for task in report["per_task"]:
+        x, y, w, h = task["rect"]
+        cover[y:y + h, x:x + w] += 1
+    assert (cover == 1).all()
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(image, np.broadcast_to(GREEN, image.shape), atol=1e-5)
