@@ -16,8 +16,8 @@ from __future__ import annotations
 import asyncio
 import time
 
-from magarro.agents.blob_store import BlobClient, BlobError
-from magarro.agents.scene_package import ScenePackageError, unpack_scene
+from magarro.agents.blob_store import BlobClient
+from magarro.agents.scene_cache import SceneCache, SceneUnavailable
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME, AnalyseScene, Analysis, Rectangle, TaskOutline,
 )
@@ -51,10 +51,9 @@ class AnalystAgent(FipaAgent):
     def __init__(self, jid: str, password: str, *, blobs: BlobClient, variant: str | None = None,
                  **kwargs) -> None:
         super().__init__(jid, password, **kwargs)
-        self.blobs = blobs
-        self.variant = variant
-        self.scenes: dict[str, object] = {}
         self.mitsuba = asyncio.Lock()
+        # Unpacked into the cache's folder of its digest, shared with this machine's agents.
+        self.scenes = SceneCache(blobs, mitsuba=self.mitsuba, keep=SCENES_KEPT, variant=variant)
 
     async def setup(self) -> None:
         self.serve_requests(ONTOLOGY_NAME, self._on_request)
@@ -69,8 +68,8 @@ class AnalystAgent(FipaAgent):
     async def _analyse(self, job: AnalyseScene) -> Reply:
         started = time.perf_counter()
         try:
-            scene = await self._scene(job)
-        except (BlobError, ScenePackageError, ValueError) as error:
+            scene = await self.scenes.scene(job.scene, variant=job.variant)
+        except SceneUnavailable as error:
             return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
         try:
             async with self.mitsuba:   # one Mitsuba call at a time (see RenderAgent.mitsuba)
@@ -82,18 +81,6 @@ class AnalystAgent(FipaAgent):
             baseline_spp=scene.baseline.spp, baseline_max_depth=scene.baseline.max_depth,
             tasks=outlines(parts), left_out=tuple(parts.left_out)[:64],
             seconds=time.perf_counter() - started))
-
-    async def _scene(self, job: AnalyseScene):
-        key = f"{job.scene.sha256}:{job.variant or self.variant}"
-        if key not in self.scenes:
-            data = await self.blobs.fetch(job.scene)
-            # Unpacked once into the cache's folder of its digest, shared with the agents.
-            async with self.mitsuba:
-                self.scenes[key] = await asyncio.to_thread(
-                    unpack_scene, data, None, variant=job.variant or self.variant)
-            while len(self.scenes) > SCENES_KEPT:
-                self.scenes.pop(next(iter(self.scenes)))
-        return self.scenes[key]
 
     @staticmethod
     def _partition(scene, job: AnalyseScene):

@@ -31,17 +31,17 @@ import aiohttp
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.eligibility import advertised, is_empty
 from magarro.agents.eligibility import waiting_for as eligibility_waiting_for
-from magarro.agents.upload_credentials import upload_credential_of
+from magarro.agents.service_directory import ServiceDirectory, ServiceUnavailable
 from magarro.ontology.agent_management import (
-    ApDescription, DfAgentDescription, GetDescription, ServiceDescription,
+    DfAgentDescription, ServiceDescription,
 )
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbQuery, BbRows, TaskState
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, Capabilities, RepositoryInfo, RepositoryQuery, WorkRequest,
+    ONTOLOGY_NAME as RENDERING, Capabilities, WorkRequest,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.launcher import PlatformError, start_agent
-from magarro.platform.membership import MembershipError, ask, join, search_df
+from magarro.platform.membership import MembershipError, join, search_df
 from magarro.platform.xmpp_server import ServerError, XmppEndpoint, wait_until_answering
 
 SERVICES = ("master", "blackboard", "repository")
@@ -92,6 +92,7 @@ class RenderClient:
         self.agent: FipaAgent | None = None
         self.session: aiohttp.ClientSession | None = None
         self.blobs: BlobClient | None = None
+        self.directory: ServiceDirectory | None = None
         self.jids: dict[str, str] = {}
         self.repository_url = ""
 
@@ -116,14 +117,11 @@ class RenderClient:
         jid = self.endpoint.unique_jid("user")
         self.agent = FipaAgent(jid, XmppEndpoint.password_for(jid), port=self.endpoint.port)
         await start_agent(self.agent, self.endpoint)
+        self.directory = ServiceDirectory(self.agent, self.ams, timeout=DISCOVERY_TIMEOUT_S)
         try:
-            platform = await ask(self.agent, self.ams, GetDescription(),
-                                 timeout=DISCOVERY_TIMEOUT_S)
-        except MembershipError as error:
-            raise PlatformError(f"no MAgarRO platform answers at {self.ams}: {error}") from None
-        if not isinstance(platform, ApDescription):
-            raise PlatformError(f"{self.ams} answered {type(platform).__name__}, "
-                                "not a platform description")
+            await self.directory.describe()
+        except ServiceUnavailable as error:
+            raise PlatformError(str(error)) from None
         try:  # registered with the AMS, kept alive by the membership's heartbeat
             self.membership = await join(self.agent, self.ams, token=self.token,
                                          timeout=DISCOVERY_TIMEOUT_S)
@@ -131,21 +129,19 @@ class RenderClient:
             raise PlatformError(f"the platform at {self.ams} did not admit this client: {error}"
                                 + ("" if self.token else " (no join token given: --token-file "
                                    "or --token, as `magarro serve` printed)")) from None
-        for kind in SERVICES:
-            address = platform.address_of(kind)
-            if address is None:
-                raise PlatformError(f"the platform at {self.ams} has no {kind} "
-                                    "(start it with `magarro serve`)")
-            self.jids[kind] = address
-        info = await self.agent.query(self.jids["repository"], RepositoryQuery(),
-                                      ontology=RENDERING, timeout=DISCOVERY_TIMEOUT_S)
-        if not info.ok or not isinstance(info.content, RepositoryInfo):
-            raise PlatformError(f"the Model Repository {self.jids['repository']} did not say "
-                                f"where its blobs are: {info.kind} {info.reason}")
-        self.repository_url = info.content.base_url
+        try:
+            for kind in SERVICES:
+                self.jids[kind] = await self.directory.require(kind)
+        except ServiceUnavailable as error:
+            raise PlatformError(f"{error} (start it with `magarro serve`)") from None
+        try:
+            repository = await self.directory.repository()
+        except ServiceUnavailable as error:
+            raise PlatformError(str(error)) from None
+        self.repository_url = repository.base_url
         self.session = aiohttp.ClientSession()
         self.blobs = BlobClient(self.session)
-        self.blobs.remember_credential(self.repository_url, upload_credential_of(info.message))
+        self.blobs.remember_credential(self.repository_url, repository.credential)
 
     async def close(self) -> None:
         if self.session is not None:

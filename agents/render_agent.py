@@ -52,12 +52,13 @@ from spade.behaviour import OneShotBehaviour
 
 from magarro.agents.adaptation import update_vcp
 from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost
-from magarro.agents.blob_store import BlobClient, BlobError, BlobFault
+from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.eligibility import properties_of
-from magarro.agents.upload_credentials import upload_credential_of
+from magarro.agents.scene_cache import SceneCache, SceneUnavailable
+from magarro.agents.service_directory import ServiceDirectory, ServiceUnavailable
 from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_samples, plan_tile
 from magarro.ontology.agent_management import (
-    ApDescription, Done, GetDescription, Modify, ServiceDescription,
+    Done, Modify, ServiceDescription,
 )
 from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
@@ -74,7 +75,6 @@ MAX_SCENES = 2
 MAX_WORKS = 16
 PENDING_GRACE = 10.0   # seconds after a cfp's reply-by that an unanswered proposal still binds
 SERVICE_TYPE = "render"
-REFRESH_AFTER = 2.0    # seconds: a platform description younger than this is not asked again
 
 
 class RenderFailure(Exception):
@@ -93,12 +93,6 @@ class WorkState:
     @property
     def scene_sha256(self) -> str:
         return self.announcement.scene.sha256
-
-
-def _kind_of(error: BlobError) -> FailureKind:
-    if error.fault in (BlobFault.DIGEST_MISMATCH, BlobFault.SIZE_MISMATCH):
-        return FailureKind.DIGEST_MISMATCH
-    return FailureKind.SCENE_UNAVAILABLE
 
 
 def expected_seconds(t_est: float, *, baseline_spp: int, spp: int, rect_px: int,
@@ -121,7 +115,7 @@ class _Join(OneShotBehaviour):
                 agent.joined.set_exception(
                     error if isinstance(error, MembershipError) else MembershipError(str(error)))
             return
-        agent.described_at = time.monotonic()
+        agent.directory = ServiceDirectory(agent, agent.ams, agent.membership.platform)
         agent.log.info("joined the platform: df=%s services=%s", agent.membership.df,
                        [s.type for s in agent.membership.platform.services])
         if not agent.joined.done():
@@ -149,20 +143,18 @@ class RenderAgent(FipaAgent):
         self.capabilities = capabilities
         self.service = self._service(capabilities)
         self.membership: Membership | None = None
-        self.described_at = float("-inf")
-        self.scenes: OrderedDict[str, object] = OrderedDict()   # blob sha256 -> LoadedScene
+        self.directory: ServiceDirectory | None = None   # the platform's services, once joined
         self.kernels: dict[str, int] = {}      # kernels built by prepare-scene, not yet reported
         self.works: OrderedDict[str, WorkState] = OrderedDict()
         self.rendering: tuple[str, str] | None = None           # (work, task) being rendered
         self.pending_until = 0.0                                 # monotonic end of a proposal
-        self._loading: dict[str, asyncio.Task] = {}
         # Mitsuba calls one at a time: with works of the queue running at once, a scene loading
         # (its parser sets the process-wide file resolver) beside a render crashed the agent
         # process (general protection fault in a drjit thread).
         self.mitsuba = asyncio.Lock()
         self._http: aiohttp.ClientSession | None = None
+        self.scenes: SceneCache | None = None   # the loaded scenes, made with the HTTP session
         self._blobs: BlobClient | None = None
-        self._repository_url: str | None = None
         self.joined: asyncio.Future = asyncio.get_event_loop().create_future()
         self.log = logging.getLogger(f"magarro.agent.{self.jid.user}")
 
@@ -192,6 +184,8 @@ class RenderAgent(FipaAgent):
         self._http = aiohttp.ClientSession(timeout=aiohttp.ClientTimeout(
             total=None, sock_connect=10, sock_read=60))
         self._blobs = BlobClient(self._http)
+        self.scenes = SceneCache(self._blobs, mitsuba=self.mitsuba, keep=MAX_SCENES,
+                                 cache_dir=self.work_dir)
         self.serve_requests(RENDERING, self._on_request)
         self.serve_contract_net(RENDERING, self._on_cfp, self._on_accept, self._on_reject)
         self.add_behaviour(_Join())
@@ -210,18 +204,10 @@ class RenderAgent(FipaAgent):
             self._http = None
 
     async def address_of(self, service_type: str) -> str | None:
-        """A platform service's address from the AMS's description, asked again (at most every
-        `REFRESH_AFTER` s) when it does not name the service: one that started after us."""
-        if self.membership is None:
+        """A platform service's address (`magarro.agents.service_directory`)."""
+        if self.directory is None:
             raise MembershipError("not joined to the platform")
-        address = self.membership.platform.address_of(service_type)
-        if address is None and time.monotonic() - self.described_at > REFRESH_AFTER:
-            self.described_at = time.monotonic()
-            description = await ask(self, self.ams, GetDescription())
-            if isinstance(description, ApDescription):
-                self.membership.platform = description
-                address = description.address_of(service_type)
-        return address
+        return await self.directory.address_of(service_type)
 
     @property
     def busy(self) -> bool:
@@ -331,37 +317,11 @@ class RenderAgent(FipaAgent):
                           max_depth=max_depth, rr_depth=rr_depth)
 
     async def _scene(self, ref: BlobRef):
-        """The loaded scene of blob `ref` (fetched, checked and loaded once; RenderFailure)."""
-        if ref.sha256 in self.scenes:
-            self.scenes.move_to_end(ref.sha256)
-            return self.scenes[ref.sha256]
-        loading = self._loading.get(ref.sha256)
-        if loading is None:
-            loading = asyncio.ensure_future(self._load(ref))
-            self._loading[ref.sha256] = loading
-            loading.add_done_callback(lambda _: self._loading.pop(ref.sha256, None))
-        return await asyncio.shield(loading)
-
-    async def _load(self, ref: BlobRef):
-        from magarro.agents.scene_package import ScenePackageError, unpack_scene
-        from magarro.render.scene import SceneError
-
+        """The loaded scene of blob `ref` (`magarro.agents.scene_cache`; RenderFailure)."""
         try:
-            data = await self._blobs.fetch(ref)
-        except BlobError as error:
-            raise RenderFailure(_kind_of(error), error.detail) from None
-        try:
-            async with self.mitsuba:
-                scene = await asyncio.to_thread(unpack_scene, data,
-                                                self.work_dir / "scenes" / ref.sha256)
-        except (ScenePackageError, SceneError) as error:
-            raise RenderFailure(FailureKind.SCENE_UNAVAILABLE, f"blob {ref.sha256[:12]} is not "
-                                f"a loadable scene: {error}") from None
-        self.scenes[ref.sha256] = scene
-        while len(self.scenes) > MAX_SCENES:
-            self.scenes.popitem(last=False)
-        self.log.info("scene %s loaded: %s", ref.sha256[:12], scene)
-        return scene
+            return await self.scenes.scene(ref)
+        except SceneUnavailable as error:
+            raise RenderFailure(error.kind, error.detail) from None
 
     async def _write_estimates(self, work_id: str, costs: list[TaskCost]) -> None:
         try:
@@ -434,7 +394,7 @@ class RenderAgent(FipaAgent):
                                   kind=kind, detail=detail[:4000]))
 
     def _variant(self) -> str:
-        scene = next(reversed(self.scenes.values()), None)
+        scene = self.scenes.latest() if self.scenes is not None else None
         return scene.variant if scene is not None else ""
 
     async def _render(self, task: RenderTask) -> Reply:
@@ -521,27 +481,18 @@ class RenderAgent(FipaAgent):
         try:
             return await self._blobs.upload(url, data)
         except BlobError as error:
-            self._repository_url = None  # ask again next time: the Repository may have moved
+            self.directory.forget("repository")  # ask again next time: it may have moved
             raise RenderFailure(FailureKind.STORE_FAILED, error.detail) from None
 
     async def _repository(self) -> str:
-        if self._repository_url:
-            return self._repository_url
-        from magarro.ontology.rendering import RepositoryInfo, RepositoryQuery
-
+        if self.directory is None:
+            raise RenderFailure(FailureKind.STORE_FAILED, "not joined to the platform")
         try:
-            address = await self.address_of("repository")
-        except MembershipError as error:
+            access = await self.directory.repository()
+        except ServiceUnavailable as error:
             raise RenderFailure(FailureKind.STORE_FAILED, str(error)) from None
-        if address is None:
-            raise RenderFailure(FailureKind.STORE_FAILED, "the platform names no repository")
-        outcome = await self.query(address, RepositoryQuery(), ontology=RENDERING)
-        if not outcome.ok or not isinstance(outcome.content, RepositoryInfo):
-            raise RenderFailure(FailureKind.STORE_FAILED, f"repository {address} answered "
-                                f"{outcome.kind} {outcome.reason}".strip())
-        self._repository_url = outcome.content.base_url
-        self._blobs.remember_credential(self._repository_url, upload_credential_of(outcome.message))
-        return self._repository_url
+        self._blobs.remember_credential(access.base_url, access.credential)
+        return access.base_url
 
     async def _write_real(self, result: TileResult) -> None:
         try:

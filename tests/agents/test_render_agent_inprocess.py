@@ -253,7 +253,7 @@ async def test_render_agent__nan_tile__failure_nonfinite_not_shipped(platform):
     # accept(render-task) -> failure(task-failed nonfinite-pixels), no blob stored
     render = platform["render"]
     fake = BlobRef(url=f"{platform['repo_url']}/blobs/{'e' * 64}", sha256="e" * 64, size=1)
-    render.scenes[fake.sha256] = _NanScene()
+    render.scenes.put(fake.sha256, _NanScene())
     task = _render_task("w-nan", "t1", fake)
     blobs_before = sorted(platform["blob_root"].rglob("*"))
     reply = await render._on_accept(type("In", (), {"content": task})())
@@ -262,7 +262,7 @@ async def test_render_agent__nan_tile__failure_nonfinite_not_shipped(platform):
     assert reply.content.spec.rect == RECTS["t1"] and "NaN or Inf" in reply.content.detail
     assert sorted(platform["blob_root"].rglob("*")) == blobs_before
     assert render.rendering is None
-    del render.scenes[fake.sha256]
+    render.scenes.drop(fake.sha256)
 
 
 async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_work(platform):
@@ -275,7 +275,7 @@ async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_w
     outcome = await platform["master"].request(render.address, prepare, ontology=RENDERING,
                                                timeout=30)
     assert outcome.ok and outcome.agreed and outcome.content == prepare
-    assert platform["scene"].sha256 in render.scenes
+    assert render.scenes.loaded(platform["scene"].sha256) is not None
     built = render.kernels.get(platform["scene"].sha256, 0)
     assert built <= 1
     report = (await _announce(platform, "w-prep")).content
