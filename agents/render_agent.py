@@ -48,7 +48,6 @@ from pathlib import Path
 
 import aiohttp
 from msgspec.structs import replace
-from spade.behaviour import OneShotBehaviour
 
 from magarro.agents.adaptation import update_vcp
 from magarro.agents.bidding import decide_bid, profile_spp, profiled_cost
@@ -66,6 +65,7 @@ from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, Capabilities, FailureKind, PrepareScene,
     ProfileReport, Rectangle, RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
 )
+from magarro.platform.activities import run_once
 from magarro.platform.agent import FipaAgent
 from magarro.platform.membership import Membership, MembershipError, ask, join
 from magarro.platform.interaction import Incoming, Reply, agree, failure, inform, propose, refuse
@@ -100,26 +100,6 @@ def expected_seconds(t_est: float, *, baseline_spp: int, spp: int, rect_px: int,
     """The bid's T_est (baseline samples over the task's rectangle) scaled to what was rendered:
     the chosen samples over the rectangle grown by its band."""
     return t_est * (spp / baseline_spp) * (tile_px / max(rect_px, 1))
-
-
-class _Join(OneShotBehaviour):
-    async def run(self) -> None:
-        agent: RenderAgent = self.agent
-        try:
-            agent.membership = await join(agent, agent.ams, services=(agent.service,),
-                                          lease=agent.lease, heartbeat=agent.heartbeat,
-                                          token=agent.token)
-        except Exception as error:  # noqa: BLE001 (told to whoever waits on `joined`)
-            agent.log.error("could not join the platform: %s", error)
-            if not agent.joined.done():
-                agent.joined.set_exception(
-                    error if isinstance(error, MembershipError) else MembershipError(str(error)))
-            return
-        agent.directory = ServiceDirectory(agent, agent.ams, agent.membership.platform)
-        agent.log.info("joined the platform: df=%s services=%s", agent.membership.df,
-                       [s.type for s in agent.membership.platform.services])
-        if not agent.joined.done():
-            agent.joined.set_result(agent.membership.platform)
 
 
 class RenderAgent(FipaAgent):
@@ -188,7 +168,24 @@ class RenderAgent(FipaAgent):
                                  cache_dir=self.work_dir)
         self.serve_requests(RENDERING, self._on_request)
         self.serve_contract_net(RENDERING, self._on_cfp, self._on_accept, self._on_reject)
-        self.add_behaviour(_Join())
+        run_once(self, self._join)
+
+    async def _join(self) -> None:
+        try:
+            self.membership = await join(self, self.ams, services=(self.service,),
+                                         lease=self.lease, heartbeat=self.heartbeat,
+                                         token=self.token)
+        except Exception as error:  # noqa: BLE001 (told to whoever waits on `joined`)
+            self.log.error("could not join the platform: %s", error)
+            if not self.joined.done():
+                self.joined.set_exception(
+                    error if isinstance(error, MembershipError) else MembershipError(str(error)))
+            return
+        self.directory = ServiceDirectory(self, self.ams, self.membership.platform)
+        self.log.info("joined the platform: df=%s services=%s", self.membership.df,
+                      [s.type for s in self.membership.platform.services])
+        if not self.joined.done():
+            self.joined.set_result(self.membership.platform)
 
     async def stop(self) -> None:
         """Leaves the platform (DF and AMS deregister, when they answer), then disconnects."""

@@ -20,10 +20,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Awaitable, Callable
-from datetime import datetime, timedelta
 from pathlib import Path
-
-from spade.behaviour import PeriodicBehaviour
 
 from magarro.agents.blob_store import (
     DEFAULT_MAX_BLOB_BYTES, DEFAULT_MAX_TOTAL_BYTES, BlobServer, BlobStore,
@@ -32,19 +29,12 @@ from magarro.agents.upload_credentials import UPLOAD_CREDENTIAL_PARAM, UploadCre
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import ONTOLOGY_NAME, RepositoryInfo, RepositoryQuery
 from magarro.platform.admission import not_admitted
+from magarro.platform.activities import run_every
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, inform, refuse
 
 GC_PERIOD_S = 300.0
 GC_GRACE_S = 3600.0  # an upload's time to be named by a work (a scene before its work-request)
-
-
-class _Collector(PeriodicBehaviour):
-    async def run(self) -> None:
-        try:
-            await self.agent.collect()
-        except Exception:  # noqa: BLE001 (one failed sweep must not stop the next)
-            self.agent.log.exception("garbage collection failed")
 
 
 class RepositoryAgent(FipaAgent):
@@ -72,8 +62,7 @@ class RepositoryAgent(FipaAgent):
         self.base_url = await self.server.start()
         self.serve_queries(ONTOLOGY_NAME, self._on_query)
         if self.roots is not None:  # first sweep one period after start: the farm is up then
-            self.add_behaviour(_Collector(period=self.gc_period, start_at=datetime.now()
-                + timedelta(seconds=self.gc_period)))  # SPADE compares naive local times
+            run_every(self, self.gc_period, self.collect, first_after=self.gc_period)
 
     async def stop(self) -> None:
         await super().stop()
