@@ -16,10 +16,14 @@ COMMAND_MODULES = (
     "magarro.platform.launcher",        # up, demo (platform demonstration)
     "magarro.platform.trace_commands",  # trace view | show | check
     "magarro.rules.commands",           # rules check | export-fcl
-    "magarro.agents.commands",          # render (through the agents, or --local: magarro.render)
-    "magarro.agents.agent_command",     # agent (one render agent process)
-    "magarro.agents.queue_commands",    # submit, status, cancel, pause, resume, retry
-    "magarro.agents.scene_commands",    # upgrade (0.x scenes), cache clean | show
+    "magarro.agents.commands.render",   # render (through the agents, or --local)
+    "magarro.agents.commands.serve",    # serve (keep a render farm running)
+    "magarro.agents.commands.agent",    # agent (one render agent process)
+    "magarro.agents.commands.submit",   # submit (queue a work on a served farm)
+    "magarro.agents.commands.status",   # status [--watch]
+    "magarro.agents.commands.control",  # cancel, pause, resume, retry
+    "magarro.agents.commands.upgrade",  # upgrade (a Mitsuba 0.x scene)
+    "magarro.agents.commands.cache",    # cache clean | show
 )
 
 

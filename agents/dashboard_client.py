@@ -182,8 +182,8 @@ def checked_packages(s: SceneSubmission) -> tuple[list[bytes], str]:
     Runs in a worker process: Mitsuba loading a scene in one thread while the Analyst renders
     in another of the same process breaks that render (measured: `jit_var_gather(): attempted
     to gather from an empty array!`)."""
-    from magarro.agents.commands import scene_baseline
-    from magarro.agents.queue_commands import frame_sources
+    from magarro.agents.work_settings import scene_baseline
+    from magarro.agents.commands.submit import frame_sources
     from magarro.agents.scene_package import ScenePackageError, pack_scene
     from magarro.render.scene import SceneError, load_scene
     from magarro.render.variant import VariantError

@@ -49,6 +49,7 @@ def _rect(r: Rectangle):
 async def fetch_sums(blobs: BlobClient, ref: BlobRef, region: Rectangle,
                      what: str) -> tuple[np.ndarray | None, str]:
     """The sums of `region` and "", or None and what is wrong with them."""
+    from magarro.render.finite import nonfinite_pixels
     from magarro.render.sample_sums import sums_from_npy
 
     try:
@@ -56,7 +57,7 @@ async def fetch_sums(blobs: BlobClient, ref: BlobRef, region: Rectangle,
         sums = await asyncio.to_thread(sums_from_npy, data, shape=(region.height, region.width))
     except (BlobError, ValueError) as error:
         return None, f"{what} unusable: {error}"
-    bad = int((~np.isfinite(sums)).any(axis=-1).sum())
+    bad = nonfinite_pixels(sums)
     if bad:
         return None, f"{what} has {bad} NaN/Inf pixels"
     return sums, ""

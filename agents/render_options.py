@@ -14,7 +14,10 @@ nothing but a probe file in the output folder (removed at once). The limits:
   (importance map, film, composition, EXR and PNG), which must fit in the available memory;
   `--spp` times the pixels of one render must stay below 2^32 (Mitsuba's wavefront limit);
 - `-o`: `.png` or `.exr` (both are written, side by side), in a folder this process may write;
-- `--require-tag` only with `--xmpp` (the agents a render starts advertise no tags).
+- `--require-tag` only with `--xmpp` (the agents a render starts advertise no tags);
+- `--band`, `--seed`, `--min-size` only with `--local` (`LOCAL_ONLY`): through the agents the
+  work's rules choose each task's band, the Master each task's seed and the Analyst the
+  partition, so a value given there would be ignored; it is refused instead, naming the flag.
 
 Memory is `MemAvailable` of /proc/meminfo (the kernel's estimate of what can be allocated
 without swapping), else the physical memory.
@@ -42,6 +45,18 @@ MAX_DEPTH = 1024
 MAX_TASKS = ONTOLOGY_MAX_TASKS
 WAVEFRONT_LIMIT = 2**32
 OUTPUT_SUFFIXES = (".png", ".exr")
+
+# (flag, default of --local, what it sets), and why the farm path cannot take it.
+LOCAL_ONLY = (
+    ("--band", 2, "interpolation band in pixels"),
+    ("--seed", 0, "seed of the tasks' samples"),
+    ("--min-size", 8, "smallest task side in pixels"),
+)
+_FARM_DECIDES = {
+    "--band": "each task's band is chosen by the work's rules (Ibs; none with --rules samples)",
+    "--seed": "the Master gives each task and attempt its own seed",
+    "--min-size": "the Analyst partitions the image with its own smallest side",
+}
 
 
 class OptionError(ValueError):
@@ -101,11 +116,26 @@ def _check_agents(c: _Checks, agents, threads, *, memory: int, cores: int, least
     c.whole("--threads", threads, 1, 4096)
 
 
+def local_only_problems(args) -> list[str]:
+    """One line for each `LOCAL_ONLY` flag given: through the agents it would be ignored."""
+    return [f"{flag} {value}: only with --local; through the agents {_FARM_DECIDES[flag]}"
+            for flag, _, _ in LOCAL_ONLY
+            if (value := getattr(args, flag[2:].replace("-", "_"), None)) is not None]
+
+
+def local_setting(args, flag: str) -> int:
+    """The value of a `LOCAL_ONLY` flag for `--local`: given, or its default."""
+    value = getattr(args, flag[2:].replace("-", "_"), None)
+    return value if value is not None else next(d for f, d, _ in LOCAL_ONLY if f == flag)
+
+
 def check_render(args, *, memory: int | None = None, cores: int | None = None) -> None:
     """Every numeric option, the image size against memory, and the output path."""
     memory = available_memory() if memory is None else memory
     cores = cores or os.cpu_count() or 1
     c = _Checks()
+    if not getattr(args, "local", False):
+        c.problems.extend(local_only_problems(args))
     # Without --xmpp the farm is this work's only one: it needs an agent to render.
     _check_agents(c, args.agents, args.threads, memory=memory, cores=cores,
                   least=0 if args.xmpp else 1)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,3 +46,24 @@ def reference_image(scene: LoadedScene, *, spp: int, max_depth: int | None = Non
     np.save(tmp, image, allow_pickle=False)
     os.replace(tmp, path)
     return image, path, False
+
+
+def read_reference(path: Path) -> np.ndarray:
+    """A reference image the user gives: EXR (linear) or a `.npy` array."""
+    from magarro.render.image_io import read_exr
+
+    path = Path(path)
+    return read_exr(path) if path.suffix.lower() == ".exr" else np.load(path, allow_pickle=False)
+
+
+def reference_for(scene: LoadedScene, *, path: Path | None = None, spp: int | None = None,
+                  cache_dir: Path | None = None) -> tuple[np.ndarray, str]:
+    """(reference image, what it is): the file at `path`, else the cached reference render at
+    `spp` (default 4x the scene's baseline), rendered now when the cache has none."""
+    if path is not None:
+        return read_reference(path), str(path)
+    spp = spp or 4 * scene.baseline.spp
+    started = time.perf_counter()
+    image, file, cached = reference_image(scene, spp=spp, cache_dir=cache_dir)
+    how = "cached" if cached else f"rendered in {time.perf_counter() - started:.1f}s"
+    return image, f"{file} ({spp} spp, {how})"

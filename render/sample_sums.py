@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from magarro.render.finite import nonfinite_pixels
 from magarro.render.metrics import RELMSE_EPSILON
 from magarro.render.rect import Rect
 
@@ -56,7 +57,7 @@ class SampleSums:
     @property
     def nonfinite(self) -> int:
         """Pixels with a NaN or Inf sum (a kernel that let one through: never composed)."""
-        return int((~np.isfinite(self.data)).any(axis=-1).sum())
+        return nonfinite_pixels(self.data)
 
     def image(self) -> np.ndarray:
         """The resolved linear RGB (h, w, 3) float32 of the region; 0 where no sample landed."""

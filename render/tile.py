@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from magarro.render.finite import nonfinite_pixels
 from magarro.render.rect import Rect
 from magarro.render.scene import MAX_SEED, LoadedScene
 
@@ -63,7 +64,7 @@ class TileResult:
     @property
     def nonfinite(self) -> int:
         """Pixels with a NaN or Inf channel."""
-        return int((~np.isfinite(self.pixels)).any(axis=-1).sum())
+        return nonfinite_pixels(self.pixels)
 
     def record(self) -> dict:
         """Everything but the pixels, as JSON-friendly values (to redo or to ship beside them)."""

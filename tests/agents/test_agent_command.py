@@ -4,7 +4,7 @@ import argparse
 
 import pytest
 
-from magarro.agents import agent_command
+from magarro.agents.commands import agent as agent_command
 
 
 def _parse(*argv):

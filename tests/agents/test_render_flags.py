@@ -4,13 +4,13 @@ import argparse
 
 import pytest
 
-from magarro.agents.commands import rule_choice
+from magarro.agents.work_settings import rule_choice
 from magarro.agents.render_options import OptionError, check_render
 
 
 def _args(tmp_path, **overrides) -> argparse.Namespace:
     values = dict(agents=None, threads=None, xmpp=None, width=None, height=None, spp=None,
-                  max_depth=None, tasks=16, min_size=8, band=2, reference_spp=None, timeout=60.0,
+                  max_depth=None, tasks=16, min_size=None, band=None, reference_spp=None, timeout=60.0,
                   rules="samples", reference=None, output=tmp_path / "o.png", state=None,
                   time_budget=None, target_error=None)
     values.update(overrides)

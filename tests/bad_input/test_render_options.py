@@ -36,6 +36,12 @@ def magarro(*args, cwd):
     (["--max-depth", "0"], "--max-depth 0: expected 1 to 1024, or -1"),
     (["-o", "x.jpg"], "-o x.jpg: MAgarRO writes PNG (sRGB) and EXR (linear) images"),
     (["--require-tag", "gpu"], "--require-tag gpu: needs --xmpp"),
+    (["--band", "3"], "--band 3: only with --local; through the agents each task's band is "
+                      "chosen by the work's rules"),
+    (["--seed", "5"], "--seed 5: only with --local; through the agents the Master gives each "
+                      "task"),
+    (["--min-size", "4"], "--min-size 4: only with --local; through the agents the Analyst"),
+    (["--xmpp", "localhost:1", "--detach", "--seed", "5"], "--seed 5: only with --local"),
 ])
 def test_render__bad_option__refused_in_seconds_naming_it_before_any_process(tmp_path, options,
                                                                              expected):
@@ -56,7 +62,7 @@ def test_serve__too_many_agents__refused_with_the_machine_figures(tmp_path):
 
 def _args(**overrides) -> argparse.Namespace:
     values = dict(agents=None, threads=None, xmpp=None, width=None, height=None, spp=None,
-                  max_depth=None, tasks=16, min_size=8, band=2, reference_spp=None, timeout=60.0,
+                  max_depth=None, tasks=16, min_size=None, band=None, reference_spp=None, timeout=60.0,
                   rules=None, reference=None, output="out.png", state=None)
     values.update(overrides)
     return argparse.Namespace(**values)
@@ -104,3 +110,13 @@ def test_check_serve__bad_state_folder__named(tmp_path):
     with pytest.raises(OptionError, match="--state .*: .*file is not a folder"):
         check_serve(argparse.Namespace(agents=0, threads=None, rules=None,
                                        state=tmp_path / "file" / "state"))
+
+
+def test_check_render__local_only_flags__refused_through_the_agents_taken_with_local(tmp_path):
+    # --band, --seed, --min-size would be ignored by the farm: refused there, all at once
+    given = dict(band=3, seed=5, min_size=4, output=tmp_path / "o.png")
+    with pytest.raises(OptionError) as error:
+        check_render(_args(**given))
+    assert [p.split(":")[0] for p in error.value.problems] == ["--band 3", "--seed 5",
+                                                               "--min-size 4"]
+    check_render(_args(local=True, **given))

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from magarro.agents.commands import progress_text
+from magarro.agents.progress_line import progress_text
 from magarro.agents.failure_record import FailureRecord
 from magarro.agents.farm import RenderFarm
 from magarro.agents.render_agent import RenderAgent

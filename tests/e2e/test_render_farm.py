@@ -14,7 +14,7 @@ from pathlib import Path
 import msgspec
 import pytest
 
-from magarro.agents.commands import work_id_of
+from magarro.agents.work_settings import work_id_of
 from magarro.ontology.blackboard import TaskState
 from magarro.ontology.rendering import Level, WorkRequest, WorkResult
 

@@ -13,7 +13,7 @@ import uuid
 
 import pytest
 
-from magarro.agents.agent_command import backoff_delays
+from magarro.agents.commands.agent import backoff_delays
 from magarro.platform.xmpp_server import EmbeddedServer, free_port
 
 from fault_helpers import wait_for_line

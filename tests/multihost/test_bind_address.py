@@ -90,7 +90,7 @@ def test_command__bind_all_addresses_without_advertise__refused_in_one_line(tmp_
 def test_render_blob_failure__repository_unreachable__one_line_naming_bind_and_advertise():
     # what `magarro render --xmpp` says when the farm's Repository URL does not answer here
     from magarro.agents.blob_store import BlobError, BlobFault
-    from magarro.agents.commands import blob_failure
+    from magarro.agents.commands.render_farm import blob_failure
 
     unreachable = blob_failure("cannot store the scene", BlobError(
         BlobFault.UNAVAILABLE, "http://127.0.0.1:4242/blobs/ab: Cannot connect"))

@@ -14,7 +14,7 @@ import time
 
 import msgspec
 
-from magarro.agents.queue_commands import _client, _connection_arguments
+from magarro.agents.commands.farm_connection import connection_arguments, farm_client
 
 
 def snake(value):
@@ -27,7 +27,7 @@ def snake(value):
 
 
 async def probe(args) -> dict:
-    async with _client(args) as client:
+    async with farm_client(args) as client:
         deadline = time.monotonic() + args.timeout
         while True:
             outcome = await client.queue_status()
@@ -49,7 +49,7 @@ async def probe(args) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    _connection_arguments(parser)
+    connection_arguments(parser)
     parser.add_argument("--until", default="True")
     parser.add_argument("--cancel")
     parser.add_argument("--timeout", type=float, default=60.0)

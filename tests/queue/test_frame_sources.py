@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from magarro.agents.queue_commands import frame_sources
+from magarro.agents.commands.submit import frame_sources
 from magarro.agents.scene_package import ScenePackageError, pack_scene, read_manifest
 from magarro.render.scene import SceneError, load_scene
 

@@ -1,11 +1,12 @@
-"""`magarro render --local` end to end at a tiny size (real Mitsuba, one process)."""
+"""`magarro render --local` end to end at a tiny size (real Mitsuba, one process), through the
+command the CLI loads (`magarro.agents.commands.render`)."""
 
 import argparse
 import json
 
 import numpy as np
 
-from magarro.render import commands
+from magarro.agents.commands import render as commands
 from magarro.render.image_io import read_exr
 
 
@@ -41,12 +42,25 @@ def test_render_local__scalar_variant_by_env__timed_map_and_image(tmp_path):
     import subprocess
     import sys
 
-    code = ("import argparse, sys; from magarro.render import commands; p = argparse.ArgumentParser(); "
-            "commands.register(p.add_subparsers()); a = p.parse_args(sys.argv[1:]); sys.exit(a.run(a))")
     out = tmp_path / "s.png"
     env = dict(os.environ, MAGARRO_VARIANT="scalar_rgb", MAGARRO_CACHE_DIR=str(tmp_path))
-    done = subprocess.run([sys.executable, "-c", code, "render", "--local", "cornell", "-o", str(out), "--width", "8",
+    done = subprocess.run([sys.executable, "-m", "magarro.agents.cli", "render", "--local", "cornell", "-o", str(out), "--width", "8",
                            "--height", "8", "--spp", "2", "--tasks", "2", "--no-reference"],
                           env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert json.loads(out.with_suffix(".json").read_text())["variant"] == "scalar_rgb"
+
+
+def test_render_local__band_seed_min_size__taken_by_every_task(tmp_path):
+    # the flags the farm path refuses are the local path's own: each task renders with them
+    from magarro.render.tile import task_seed
+
+    out = tmp_path / "b.png"
+    args = _parser().parse_args(["render", "--local", "cornell", "-o", str(out), "--width", "16",
+                                 "--height", "16", "--spp", "2", "--tasks", "4", "--band", "1",
+                                 "--seed", "7", "--min-size", "4", "--no-reference"])
+    assert args.run(args) == 0
+    tasks = json.loads(out.with_suffix(".json").read_text())["per_task"]
+    assert tasks and all(t["band"] == 1 for t in tasks)
+    assert [t["seed"] for t in tasks] == [task_seed(7, int(t["task_id"])) for t in tasks]
+    assert min(min(t["rect"][2:]) for t in tasks) >= 4

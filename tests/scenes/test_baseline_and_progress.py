@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 
 from magarro.agents.client import WorkStatus, phase_of
-from magarro.agents.commands import baseline_report, progress_text, scene_baseline, summary_text
+from magarro.agents.progress_line import progress_text
+from magarro.agents.render_summary import baseline_report, summary_text
+from magarro.agents.work_settings import scene_baseline
 from magarro.ontology.blackboard import BbRow, TaskState
 from magarro.render.scene import load_scene
 from tests.scenes.conftest import scene_path
@@ -95,7 +97,7 @@ def test_sample_note__half_the_samples__rendered_and_saved_shares():
 def test_progress_line__not_a_terminal__one_line_per_phase():
     import io
 
-    from magarro.agents.commands import ProgressLine
+    from magarro.agents.progress_line import ProgressLine
 
     stream = io.StringIO()
     line = ProgressLine(0.0, stream)

@@ -1,5 +1,7 @@
-"""`magarro upgrade OLD.xml -o NEW.xml` (a Mitsuba 0.x scene for Mitsuba 3) and
-`magarro cache clean [--max-age DAYS] [--max-size MB]` (the cache folder, `magarro.render.cache`).
+"""`magarro cache clean [--max-age DAYS] [--max-size MB] | show`: the cache folder.
+
+References, unpacked scenes, benchmark results and run folders (`magarro.render.cache`):
+`clean` removes the least recently used entries, `show` says how much the folder holds.
 """
 
 from __future__ import annotations
@@ -12,13 +14,6 @@ DEFAULT_MAX_AGE_DAYS = 14.0
 
 
 def register(subparsers) -> None:
-    upgrade = subparsers.add_parser(
-        "upgrade", help="rewrite a Mitsuba 0.x scene for Mitsuba 3 (<lookAt>, camelCase names)")
-    upgrade.add_argument("scene", type=Path, help="the old scene (XML)")
-    upgrade.add_argument("-o", "--output", type=Path, required=True, help="the upgraded scene")
-    upgrade.add_argument("--variant", help="Mitsuba variant to test-load it with")
-    upgrade.set_defaults(run=run_upgrade)
-
     cache = subparsers.add_parser("cache", help="the cache folder (references, unpacked scenes)")
     actions = cache.add_subparsers(dest="action", required=True)
     clean = actions.add_parser("clean", help="remove the least recently used entries")
@@ -33,24 +28,6 @@ def register(subparsers) -> None:
     show = actions.add_parser("show", help="the cache folder and its size")
     show.add_argument("--cache-dir", type=Path)
     show.set_defaults(run=run_cache_show)
-
-
-def run_upgrade(args: argparse.Namespace) -> int:
-    from magarro.scenes.upgrade import UpgradeError, upgrade_file
-
-    try:
-        result = upgrade_file(args.scene, args.output, variant=args.variant)
-    except (UpgradeError, OSError) as error:
-        print(f"magarro upgrade: {error}", file=sys.stderr)
-        return 1
-    for change in result.changes:
-        print(f"  {change}")
-    if result.problem:
-        print(f"magarro upgrade: wrote {args.output}, but Mitsuba 3 refuses it; change this by "
-              f"hand: {result.problem}", file=sys.stderr)
-        return 1
-    print(f"{args.output}: loads in Mitsuba 3 ({len(result.changes)} changes)")
-    return 0
 
 
 def run_cache_clean(args: argparse.Namespace) -> int:
