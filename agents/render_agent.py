@@ -165,7 +165,7 @@ class RenderAgent(FipaAgent):
             total=None, sock_connect=10, sock_read=60))
         self._blobs = BlobClient(self._http)
         self.scenes = SceneCache(self._blobs, mitsuba=self.mitsuba, keep=MAX_SCENES,
-                                 cache_dir=self.work_dir)
+                                 cache_dir=self.work_dir, log=self.log)
         self.serve_requests(RENDERING, self._on_request)
         self.serve_contract_net(RENDERING, self._on_cfp, self._on_accept, self._on_reject)
         run_once(self, self._join)

@@ -21,6 +21,7 @@ whose `detail` says why, so each agent turns it into its own failure message.
 from __future__ import annotations
 
 import asyncio
+import logging
 from collections import OrderedDict
 from pathlib import Path
 
@@ -48,7 +49,8 @@ class SceneCache:
     `await cache.scene(ref)` is the loaded scene of the package `ref` names."""
 
     def __init__(self, blobs: BlobClient, *, mitsuba: asyncio.Lock, keep: int = 2,
-                 cache_dir: Path | None = None, variant: str | None = None) -> None:
+                 cache_dir: Path | None = None, variant: str | None = None,
+                 log: logging.Logger | None = None) -> None:
         if keep < 1:
             raise ValueError(f"keep {keep}: a scene cache keeps at least one scene")
         self.blobs = blobs
@@ -56,6 +58,7 @@ class SceneCache:
         self.keep = keep
         self.cache_dir = cache_dir
         self.variant = variant
+        self.log = log or logging.getLogger("magarro.scene_cache")
         self._loaded: OrderedDict[tuple[str, str], object] = OrderedDict()
         self._loading: dict[tuple[str, str], asyncio.Future] = {}
 
@@ -94,6 +97,7 @@ class SceneCache:
             raise SceneUnavailable(FailureKind.SCENE_UNAVAILABLE, f"blob {ref.sha256[:12]} is "
                                    f"not a loadable scene: {error}") from None
         self.put(ref.sha256, scene, variant=key[1] or None)
+        self.log.info("scene %s loaded: %s", ref.sha256[:12], scene)
         return scene
 
     def put(self, sha256: str, scene, *, variant: str | None = None) -> None:
