@@ -27,8 +27,10 @@ def run_async(coroutine_factory) -> int:
     return _run_async(coroutine_factory)
 
 
-def farm_client(args):
-    from magarro.agents.client import RenderClient
+def farm_endpoint(args):
+    """(XmppEndpoint, join token) of the served farm that `--xmpp`, `--ca-file`, `--token`,
+    `--token-file` (or $MAGARRO_JOIN_TOKEN) name; PlatformError, SecretsError or ValueError
+    naming the option."""
     from magarro.platform.admission import TOKEN_ENV
     from magarro.platform.credentials import read_token
     from magarro.platform.launcher import parse_xmpp_address
@@ -38,7 +40,14 @@ def farm_client(args):
     if args.ca_file is not None and not args.ca_file.is_file():
         raise ValueError(f"--ca-file {args.ca_file}: no such file")
     endpoint = XmppEndpoint(domain=host, port=port, kind="external", certificate=args.ca_file)
-    token = read_token(token=args.token, token_file=args.token_file, env=TOKEN_ENV)
+    return endpoint, read_token(token=args.token, token_file=args.token_file, env=TOKEN_ENV)
+
+
+def farm_client(args):
+    """A `RenderClient` (async context manager) of the served farm the options name."""
+    from magarro.agents.client import RenderClient
+
+    endpoint, token = farm_endpoint(args)
     return RenderClient(endpoint, ams=args.ams, token=token)
 
 

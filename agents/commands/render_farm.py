@@ -70,28 +70,21 @@ async def render_through_agents(args) -> int:
     from magarro.agents.client import RenderClient
     from magarro.agents.farm import RenderFarm
     from magarro.ontology.rendering import Level, RuleSet, WorkFailed, WorkRequest, WorkResult
-    from magarro.platform.admission import TOKEN_ENV
-    from magarro.platform.credentials import SecretsError, read_token
-    from magarro.platform.launcher import new_run_dir, parse_xmpp_address
-    from magarro.platform.xmpp_server import XmppEndpoint
+    from magarro.agents.commands.farm_connection import farm_endpoint
+    from magarro.platform.credentials import SecretsError
+    from magarro.platform.launcher import PlatformError, new_run_dir
 
     async with contextlib.AsyncExitStack() as stack:
         if args.xmpp:
-            host, port = parse_xmpp_address(args.xmpp)
-            if args.ca_file is not None and not args.ca_file.is_file():
-                print(f"magarro render: --ca-file {args.ca_file}: no such file", file=sys.stderr)
+            try:
+                endpoint, token = farm_endpoint(args)
+            except (PlatformError, SecretsError, ValueError) as error:
+                print(f"magarro render: {error}", file=sys.stderr)
                 return 1
-            endpoint = XmppEndpoint(domain=host, port=port, kind="external",
-                                    certificate=args.ca_file)
             run_dir = new_run_dir("runs", prefix="render")
             # This process's messages; MAGARRO_TRACE set to the served platform's trace file
             # puts them beside everyone else's.
             trace_path = Path(os.environ.setdefault("MAGARRO_TRACE", str(run_dir / "trace.jsonl")))
-            try:
-                token = read_token(token=args.token, token_file=args.token_file, env=TOKEN_ENV)
-            except SecretsError as error:
-                print(f"magarro render: {error}", file=sys.stderr)
-                return 1
             client = await stack.enter_async_context(
                 RenderClient(endpoint, ams=args.ams, token=token))
             if args.agents:

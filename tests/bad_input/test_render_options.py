@@ -38,9 +38,6 @@ def magarro(*args, cwd):
     (["--require-tag", "gpu"], "--require-tag gpu: needs --xmpp"),
     (["--band", "3"], "--band 3: only with --local; through the agents each task's band is "
                       "chosen by the work's rules"),
-    (["--seed", "5"], "--seed 5: only with --local; through the agents the Master gives each "
-                      "task"),
-    (["--min-size", "4"], "--min-size 4: only with --local; through the agents the Analyst"),
     (["--xmpp", "localhost:1", "--detach", "--seed", "5"], "--seed 5: only with --local"),
 ])
 def test_render__bad_option__refused_in_seconds_naming_it_before_any_process(tmp_path, options,
@@ -117,6 +114,8 @@ def test_check_render__local_only_flags__refused_through_the_agents_taken_with_l
     given = dict(band=3, seed=5, min_size=4, output=tmp_path / "o.png")
     with pytest.raises(OptionError) as error:
         check_render(_args(**given))
-    assert [p.split(":")[0] for p in error.value.problems] == ["--band 3", "--seed 5",
-                                                               "--min-size 4"]
+    band, seed, min_size = error.value.problems
+    assert band.startswith("--band 3: only with --local") and "rules" in band
+    assert seed.startswith("--seed 5: only with --local") and "the Master gives each" in seed
+    assert min_size.startswith("--min-size 4: only with --local") and "the Analyst" in min_size
     check_render(_args(local=True, **given))
