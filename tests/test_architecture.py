@@ -26,7 +26,7 @@ ALLOWED = {
     "rules": ("magarro.rules",),
 }
 # Third-party cores and the layers that may import them.
-CONFINED = {"spade": {"platform", "agents"}, "skfuzzy": {"rules"},
+CONFINED = {"spade": {"platform"}, "skfuzzy": {"rules"},
             "mitsuba": {"render", "scenes", "agents"}, "drjit": {"render", "scenes", "agents"}}
 
 

@@ -69,15 +69,3 @@ def test_layers__no_import_runs_upward():
                 for name in names:
                     assert not name.startswith(banned), f"{path} imports {name}"
 
-
-def test_agents__no_module_imports_spade():
-    # the SPADE layer is platform/ (agent.py, its drivers, activities.py): an agent module reads
-    # like its role, with no SPADE behaviour of its own
-    import ast
-
-    for path in (ROOT / "agents").rglob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
-            assert not any(n == "spade" or n.startswith("spade.") for n in names), \
-                f"{path} imports {names}: SPADE belongs behind magarro.platform"
