@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Iterable
 
 from magarro.ontology.blackboard import (
-    BbAssign, BbCreateWork, BbErrorReason, BbQuery, BbRelease, BbRow, BbRows, BbTask,
+    BbAssign, BbCreateWork, BbErrorReason, BbProgress, BbQuery, BbRelease, BbRow, BbRows, BbTask,
     BbWriteEstimate, BbWriteReal, Order, TaskState,
 )
 from magarro.ontology.rendering import RENDERING, TileResult
@@ -135,6 +135,17 @@ class BlackboardStore:
             raise BlackboardError(BbErrorReason.UNKNOWN_TASK, f"work {id_work} has no task "
                                                               f"{id_task}")
         return _row(found, with_result=True)
+
+    def progress(self, id_work: str) -> BbProgress:
+        """The work's tasks counted by state (all zero for a work not created yet)."""
+        counts = {str(state): (0, 0) for state in TaskState}
+        for state, count, estimated in self._db.execute(
+                "SELECT state, COUNT(*), COUNT(t_est) FROM tasks WHERE id_work = ? "
+                "GROUP BY state", (id_work,)):
+            counts[state] = (count, estimated)
+        return BbProgress(id_work=id_work, total=sum(c for c, _ in counts.values()),
+                          estimated=sum(e for _, e in counts.values()),
+                          **{str(state): counts[str(state)][0] for state in TaskState})
 
     def result_blobs(self) -> set[str]:
         """The SHA-256 of every tile a row's result names (the Repository keeps these)."""
@@ -327,6 +338,9 @@ class AsyncBlackboardStore:
 
     async def rows(self, id_work: str) -> tuple[BbRow, ...]:
         return await self._call(self._store.rows, id_work)
+
+    async def progress(self, id_work: str) -> BbProgress:
+        return await self._call(self._store.progress, id_work)
 
     async def result_blobs(self) -> set[str]:
         return await self._call(self._store.result_blobs)

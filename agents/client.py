@@ -35,7 +35,10 @@ from magarro.agents.service_directory import ServiceDirectory, ServiceUnavailabl
 from magarro.ontology.agent_management import (
     DfAgentDescription, ServiceDescription,
 )
-from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbQuery, BbRows, TaskState
+from magarro.agents.render_directory import RenderDirectory
+from magarro.ontology.blackboard import (
+    MAX_WATCH_S, ONTOLOGY_NAME as BLACKBOARD, BbProgress, BbQuery, BbRows, BbWatch, TaskState,
+)
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, Capabilities, WorkRequest,
 )
@@ -48,6 +51,8 @@ SERVICES = ("master", "blackboard", "repository")
 DISCOVERY_TIMEOUT_S = 10.0
 CONNECT_TIMEOUT_S = 3.0
 PLATFORM_PATIENCE_S = 30.0   # the platform silent this long while a work runs: it is gone
+CLOCK_S = 1.0                # the progress line's clock between changes: a redraw, no message
+RESUBSCRIBE_S = 2.0          # after the Blackboard ended or refused the progress subscription
 
 
 class ConnectionLost(PlatformError):
@@ -67,14 +72,22 @@ class WorkStatus:
 
 
 def phase_of(rows) -> str:
-    """The work's phase from its Blackboard rows: no rows yet, the Analyst is still partitioning
-    the image; rows without an estimate or an agent, the agents are profiling; some awarded or
+    """The work's phase from its Blackboard rows (see `phase_of_progress`)."""
+    count = lambda state: sum(1 for r in rows if r.state is state)  # noqa: E731
+    return phase_of_progress(BbProgress(id_work="w", total=len(rows),
+                                        assigned=count(TaskState.ASSIGNED),
+                                        done=count(TaskState.DONE)))
+
+
+def phase_of_progress(progress: BbProgress) -> str:
+    """The work's phase from its Blackboard counts: no rows yet, the Analyst is still
+    partitioning the image; none awarded or done, the agents are profiling; some awarded or
     done, rendering; all done, the Master is composing the tiles."""
-    if not rows:
+    if not progress.total:
         return "analysis"
-    if all(r.state is TaskState.DONE for r in rows):
+    if progress.done == progress.total:
         return "composing"
-    if any(r.state in (TaskState.ASSIGNED, TaskState.DONE) for r in rows):
+    if progress.assigned or progress.done:
         return "rendering"
     return "profiling"
 
@@ -172,15 +185,16 @@ class RenderClient:
     async def render(self, work: WorkRequest, *, timeout: float = 24 * 3600.0,
                      on_progress=None):
         """Sends the work to the Master and waits for its answer (an `Outcome`)."""
-        watcher = asyncio.ensure_future(self._watch(work, on_progress)) \
+        watcher = asyncio.ensure_future(self._watch(work, on_progress, lease=timeout)) \
             if on_progress else None
         try:
             return await self.until_disconnected(self._while_platform_answers(
                 work.work_id, self.agent.request(self.jids["master"], work, ontology=RENDERING,
                                                  timeout=timeout)))
         finally:
-            if watcher:
+            if watcher:  # its subscriptions cancelled before the client may close
                 watcher.cancel()
+                await asyncio.gather(watcher, return_exceptions=True)
 
     async def _while_platform_answers(self, work_id: str, awaitable):
         """The result of `awaitable`, or ConnectionLost once the platform stays silent."""
@@ -288,24 +302,64 @@ class RenderClient:
             return ""
         return eligibility_waiting_for(await self.render_agents(), work.requires)
 
-    async def _watch(self, work: WorkRequest, on_progress) -> None:
-        """Calls `on_progress(WorkStatus)` about once a second. A poll, not a subscription:
-        the phase is read from the rows as they are, and the Blackboard has no notification
-        for a work that has no rows yet (analysis). Before any task is awarded, a work with a
-        requirement that no agent at the DF meets is in phase "waiting"."""
+    async def _watch(self, work: WorkRequest, on_progress, lease: float = 24 * 3600.0) -> None:
+        """Calls `on_progress(WorkStatus)` on every change of the work's Blackboard counts (a
+        fipa-subscribe, `bb-watch`: the Blackboard informs after each write) and, for a work
+        with a requirement, of the render agents at the DF (a DF subscription: phase "waiting"
+        while none meets it); between changes once every `CLOCK_S` for the progress line's
+        clock, which sends nothing."""
         started = time.monotonic()
         phase, since = "", started
-        while True:
-            rows = await self.tasks(work.work_id)
-            current, waiting = phase_of(rows), ""
-            if current in ("analysis", "profiling"):
-                waiting = await self.waiting_for(work)
-                current = "waiting" if waiting else current
-            now = time.monotonic()
-            if current != phase:
-                phase, since = current, now
-            done = sum(1 for r in rows if r.state is TaskState.DONE)
-            on_progress(WorkStatus(phase=phase, done=done, total=len(rows),
-                                   elapsed=now - started, phase_elapsed=now - since,
-                                   waiting_for=waiting))
-            await asyncio.sleep(1.0)
+        latest = BbProgress(id_work=work.work_id)
+        changed = asyncio.Event()
+        directory = None if is_empty(work.requires) else \
+            RenderDirectory(self.agent, self.membership.df)
+
+        def on_inform(incoming) -> None:
+            nonlocal latest
+            if isinstance(incoming.content, BbProgress):
+                latest = incoming.content
+                changed.set()
+
+        handle = None
+        try:
+            if directory is not None:
+                directory.start()
+            while True:
+                if handle is None or handle.ended.done():
+                    if handle is not None:
+                        await asyncio.sleep(RESUBSCRIBE_S)
+                    handle = await self._watch_blackboard(work.work_id, on_inform, lease)
+                current, waiting = phase_of_progress(latest), ""
+                if directory is not None and current in ("analysis", "profiling"):
+                    waiting = eligibility_waiting_for(directory.capabilities(), work.requires) \
+                        if directory.live else await self.waiting_for(work)
+                    current = "waiting" if waiting else current
+                now = time.monotonic()
+                if current != phase:
+                    phase, since = current, now
+                on_progress(WorkStatus(phase=phase, done=latest.done, total=latest.total,
+                                       elapsed=now - started, phase_elapsed=now - since,
+                                       waiting_for=waiting))
+                changed.clear()
+                informed = asyncio.ensure_future(changed.wait())
+                wakes = {informed, handle.ended}
+                if directory is not None:
+                    wakes.add(directory.changed())
+                await asyncio.wait(wakes, timeout=CLOCK_S, return_when=asyncio.FIRST_COMPLETED)
+                informed.cancel()
+        finally:
+            if directory is not None:
+                await directory.close()
+            if handle is not None and handle.active and self.agent.client.is_connected():
+                await asyncio.gather(asyncio.wait_for(handle.cancel(timeout=2.0), 3.0),
+                                     return_exceptions=True)
+
+    async def _watch_blackboard(self, work_id: str, on_inform, lease: float):
+        """Subscribes to the work's progress at the Blackboard, which ends the subscription
+        with this client's session (directed presence, as at the DF)."""
+        blackboard = self.jids["blackboard"]
+        self.agent.client.send_presence(pto=blackboard)
+        return await self.agent.subscribe(
+            blackboard, BbWatch(id_work=work_id, lease=min(max(lease, 1.0), MAX_WATCH_S)),
+            ontology=BLACKBOARD, on_inform=on_inform, timeout=DISCOVERY_TIMEOUT_S)

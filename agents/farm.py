@@ -50,6 +50,7 @@ from magarro.agents.agent_processes import AgentProcesses
 from magarro.agents.blob_store import DEFAULT_MAX_TOTAL_BYTES, BlobClient
 from magarro.agents.client import RenderClient
 from magarro.agents.master import MasterAgent, Services
+from magarro.agents.process_exits import ExitWatch
 from magarro.agents.repository import RepositoryAgent
 from magarro.agents.upload_credentials import UploadCredentials
 from magarro.agents.state_lock import StateLock, StateLocked
@@ -214,23 +215,29 @@ class RenderFarm:
 
     async def _wait_for_agents(self, master: MasterAgent, count: int) -> None:
         """Until the agents started here offer `render` at the DF, so that a work starts with all
-        of them; an agent process that exits first is an error naming its log."""
-        deadline = asyncio.get_running_loop().time() + AGENT_JOIN_TIMEOUT_S
+        of them; an agent process that exits first is an error naming its log. Woken by events
+        only: the Master's DF subscription (an agent registered) and each process's exit."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + AGENT_JOIN_TIMEOUT_S
         mine = {jid for jid, _ in self.render_agents.processes}
-        while count:
-            present = set(await master.render_agents()) & mine
-            if len(present) >= count:
-                return
-            for jid, process in self.render_agents.processes:
-                if process.poll() is not None:
+        with ExitWatch(self.render_agents.processes) as exits:
+            while count:
+                changed = master.directory.changed()
+                present = set(await master.render_agents()) & mine
+                if len(present) >= count:
+                    return
+                if exits.first.done():
+                    jid, process = exits.first.result()
                     log = self.info.run_dir / f"{jid.split('@')[0]}.log"
                     raise PlatformError(f"render agent {jid} exited with status "
                                         f"{process.returncode} before joining; see {log}")
-            if asyncio.get_running_loop().time() > deadline:
-                raise PlatformError(f"only {len(present)} of {count} render agents joined the "
-                                    f"DF within {AGENT_JOIN_TIMEOUT_S:.0f} s; see the logs in "
-                                    f"{self.info.run_dir}")
-            await asyncio.sleep(0.2)
+                left = deadline - loop.time()
+                if left <= 0:
+                    raise PlatformError(f"only {len(present)} of {count} render agents joined "
+                                        f"the DF within {AGENT_JOIN_TIMEOUT_S:.0f} s; see the "
+                                        f"logs in {self.info.run_dir}")
+                await asyncio.wait({changed, exits.first}, timeout=left,
+                                   return_when=asyncio.FIRST_COMPLETED)
 
     async def _stop(self) -> None:
         if self.render_agents is not None:

@@ -42,7 +42,6 @@ advertised at the last DF search, `failures` the farm's record (`isolated()`, `c
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import hashlib
 import json
 import logging
@@ -64,10 +63,9 @@ from magarro.agents.master_composition import (
 from magarro.agents.master_queue import FarmQueue, WorkCancelled
 from magarro.agents.work_queue import Demand, share_agents
 from magarro.agents.master_report import work_report
+from magarro.agents.master_wake import WakeGroup, run_wake
+from magarro.agents.render_directory import RenderDirectory
 from magarro.agents.work_progress import WorkProgress
-from magarro.ontology.agent_management import (
-    ONTOLOGY_NAME as AGENT_MANAGEMENT, DfAgentDescription, Result, Search, ServiceDescription,
-)
 from magarro.ontology.blackboard import (
     ONTOLOGY_NAME as BLACKBOARD, BbAssign, BbCreateWork, BbErrorReason, BbQuery, BbRelease,
     BbRows, BbTask,
@@ -97,7 +95,6 @@ ANNOUNCE_TIMEOUT_S = 600.0      # fetch the scene, load it, profile its tasks
 AGREE_TIMEOUT_S = 15.0          # an announced agent agrees at once (before fetching anything)
 ANALYSIS_TIMEOUT_S = 1800.0
 RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own deadlines act first
-LIVENESS_PERIOD_S = 2.0         # how often busy agents are looked up in the DF
 NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
 MIN_FREE_BYTES = 1 << 20        # less free space than this under the state folder: full
 REFUSED_REST_S = 1.0            # an agent that refused a run's cfp is not asked again sooner
@@ -131,7 +128,7 @@ class _Run:
     announced: set[str] = field(default_factory=set)
     pixels: dict = field(default_factory=dict)       # task id -> checked tile pixels
     bidding: set[str] = field(default_factory=set)
-    changed: asyncio.Event = field(default_factory=asyncio.Event)
+    changed: asyncio.Event = field(default_factory=asyncio.Event)   # a WakeGroup's member
     phases: dict[str, float] = field(default_factory=dict)
     vcp: dict[str, float] = field(default_factory=dict)
     rounds: int = 0
@@ -199,6 +196,8 @@ class MasterAgent(FipaAgent):
         self.queue = FarmQueue(self, self.state_dir)
         self.failures = FailureRecord(self.state_dir)    # cut-offs and isolation, persisted
         self.capabilities: dict[str, Capabilities | None] = {}   # as the last DF search said
+        self.wakes = WakeGroup()   # every run's `changed`: one run's event wakes all (shared agents)
+        self.directory = RenderDirectory(self, services.df, on_change=self._directory_changed)
 
     async def setup(self) -> None:
         # One fipa-request responder for both ontologies: the content's type picks the handler.
@@ -206,8 +205,10 @@ class MasterAgent(FipaAgent):
         self.serve_queries(FARM, self._on_query)
         self.serve_subscriptions(FARM, self._on_subscribe, self._on_unsubscribe)
         self.queue.start()
+        self.directory.start()
 
     async def stop(self) -> None:
+        await self.directory.close()
         await self.queue.stop()
         await super().stop()
 
@@ -292,7 +293,8 @@ class MasterAgent(FipaAgent):
         analysis = await self._analysis(work)
         phases = {"analysis": time.perf_counter() - t0}
         progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks})
-        run = _Run(work, analysis, progress, phases=phases, started=started)
+        run = _Run(work, analysis, progress, phases=phases, started=started,
+                   changed=self.wakes.event())
         self.runs[work.work_id] = run
         await self._create_on_blackboard(run)
         if not progress.finished:
@@ -414,20 +416,20 @@ class MasterAgent(FipaAgent):
     # -- agents --------------------------------------------------------------------------------
 
     async def render_agents(self) -> list[str]:
-        """The agents offering the `render` service at the DF now (at most `max_agents`); what
-        each advertises is kept in `capabilities`."""
-        template = DfAgentDescription(services=(ServiceDescription(type=RENDER_SERVICE),))
-        outcome = await self.request(self.services.df, Search(description=template),
-                                     ontology=AGENT_MANAGEMENT)
-        if not outcome.ok or not isinstance(outcome.content, Result):
-            log.warning("DF search failed: %s %s", outcome.kind, outcome.reason)
-            return []
-        found = eligibility.advertised((item for item in outcome.content.items
-                                        if self.admission.admitted(item.name)), RENDER_SERVICE)
+        """The agents offering the `render` service at the DF now (at most `max_agents`), as the
+        DF subscription shows them (`magarro.agents.render_directory`; a DF search while none
+        is open); what each advertises is kept in `capabilities`."""
+        found = {name: c for name, c in (await self.directory.render_agents()).items()
+                 if self.admission.admitted(name)}
         names = sorted(found)
         names = names[: self.max_agents] if self.max_agents else names
         self.capabilities = {name: found[name] for name in names}
         return names
+
+    def _directory_changed(self) -> None:
+        """An agent came, left or changed at the DF: every run and the queue look again."""
+        self.wakes.set_all()
+        self.queue.changed.set()
 
     def _offered(self, run: _Run, names) -> list[str]:
         """The agents among `names` this work's tasks may be offered to now (by what they
@@ -445,43 +447,28 @@ class MasterAgent(FipaAgent):
     async def _wait_for_offered(self, run: _Run) -> list[str]:
         """Until some agent may be offered the work's tasks. Without a requirement and with no
         render agent at all, for `NO_AGENT_PATIENCE_S` (then none); otherwise for as long as it
-        takes: a DF subscription for agents with the required tags wakes it as one registers,
-        and an isolation's end by its time."""
+        takes: the DF subscription (`self.directory`) wakes it as an agent registers, and an
+        isolation's end by its time."""
         deadline = time.monotonic() + NO_AGENT_PATIENCE_S
-        agents = await self.render_agents()
-        offered = self._offered(run, agents)
-        if offered:
-            return offered
-        changed = asyncio.Event()
-        template = DfAgentDescription(services=(ServiceDescription(
-            type=RENDER_SERVICE, properties=eligibility.template_properties(run.work.requires)),))
-        subscription = await self.subscribe(self.services.df, Search(description=template),
-                                            ontology=AGENT_MANAGEMENT, timeout=5.0,
-                                            on_inform=lambda _: changed.set())
-        log.info("work=%s waiting: %s", run.work.work_id, run.waiting_for)
-        try:
-            while not offered:
-                patient = bool(agents) or not eligibility.is_empty(run.work.requires)
-                if not patient and time.monotonic() > deadline:
-                    return []
-                ends = [until - time.time() for until in self.failures.isolated().values()]
-                if not patient:
-                    ends.append(deadline - time.monotonic())
-                if not subscription.active:  # the DF refused it: look again every few seconds
-                    ends.append(5.0)
-                timeout = min([*ends, 3600.0])
-                try:
-                    await asyncio.wait_for(changed.wait(), max(timeout, 0.05))
-                except TimeoutError:
-                    pass
-                changed.clear()
-                agents = await self.render_agents()
-                offered = self._offered(run, agents)
-        finally:
-            if subscription.active:  # bounded: a stopping farm waits for this, its DF may be gone
-                with contextlib.suppress(Exception):
-                    await asyncio.wait_for(subscription.cancel(timeout=1.0), 2.0)
-        log.info("work=%s no longer waiting: %s", run.work.work_id, ", ".join(offered))
+        said = False
+        while True:
+            change = self.directory.changed()
+            agents = await self.render_agents()
+            offered = self._offered(run, agents)
+            if offered:
+                break
+            if not said:
+                log.info("work=%s waiting: %s", run.work.work_id, run.waiting_for)
+                said = True
+            patient = bool(agents) or not eligibility.is_empty(run.work.requires)
+            if not patient and time.monotonic() > deadline:
+                return []
+            ends = [until - time.time() for until in self.failures.isolated().values()]
+            if not patient:
+                ends.append(deadline - time.monotonic())
+            await asyncio.wait({change}, timeout=max(min(ends), 0.05) if ends else None)
+        if said:
+            log.info("work=%s no longer waiting: %s", run.work.work_id, ", ".join(offered))
         return offered
 
     async def _announce(self, run: _Run) -> None:
@@ -519,9 +506,11 @@ class MasterAgent(FipaAgent):
         process died while profiling) is not waited for."""
         tasks = {agent: asyncio.ensure_future(r) for agent, r in requests.items()}
         pending, dropped = set(tasks.values()), []
-        while pending:
-            _, pending = await asyncio.wait(pending, timeout=LIVENESS_PERIOD_S)
-            if pending:
+        while pending:  # woken by an answer or by a change at the DF
+            change = self.directory.changed()
+            done, _ = await asyncio.wait(pending | {change}, return_when=asyncio.FIRST_COMPLETED)
+            pending -= done
+            if pending and change.done():
                 present = set(await self.render_agents())
                 for agent, task in tasks.items():
                     if task in pending and present and agent not in present:
@@ -607,7 +596,7 @@ class MasterAgent(FipaAgent):
     async def _auction_until_done(self, run: _Run) -> None:
         progress = run.progress
         rounds: set[asyncio.Task] = set()
-        last_liveness, alone_since = 0.0, None
+        seen_version, alone_since = -1, None
         while not progress.finished:
             if run.fatal:
                 for task in rounds:
@@ -627,8 +616,8 @@ class MasterAgent(FipaAgent):
                 agent = progress.assigned[task_id].agent
                 await self._give_back(run, task_id, agent, Outcome.TIMED_OUT,
                                       "no result before its deadline")
-            if time.monotonic() - last_liveness > LIVENESS_PERIOD_S:
-                last_liveness = time.monotonic()
+            if self.directory.version != seen_version:  # the DF changed (an event, no period)
+                seen_version = self.directory.version
                 await self._check_liveness(run)
             excluded = self._excluded(run)
             idle = [] if control.paused else self._idle_for(run)
@@ -649,8 +638,10 @@ class MasterAgent(FipaAgent):
                 alone_since, run.waiting_for = None, ""
             await self._refresh_preview(run)
             run.changed.clear()
-            try:
-                await asyncio.wait_for(run.changed.wait(), timeout=0.5)
+            try:  # until an event, or the next deadline (agents/master_wake.py): no tick
+                await asyncio.wait_for(run.changed.wait(), timeout=run_wake(
+                    run, isolated=self.failures.isolated(), previews=bool(self.queue.subscriptions),
+                    patience_until=alone_since and alone_since + NO_AGENT_PATIENCE_S))
             except TimeoutError:
                 pass
 

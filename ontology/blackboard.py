@@ -11,6 +11,10 @@ docs/ontology-blackboard.md.
 |---|---|
 | reads, fipa-query | query-ref: `bb-query`; inform: `bb-rows` |
 | writes, fipa-request | request: `bb-create-work`, `bb-write-estimate`, `bb-assign`, `bb-write-real`, `bb-release`; inform: `bb-rows` (the rows as written); failure: `bb-error` |
+| progress, fipa-subscribe | subscribe: `bb-watch`; agree, then inform: `bb-progress` now and after every write that changes it; refuse: `bb-error`; failure: `bb-error` `subscription-ended` (lease over, or replaced by a newer subscriber) |
+
+A subscription to a work's progress also ends with the subscriber's XMPP session (it sends the
+Blackboard directed presence; the server says when the session ends) and with cancel.
 
 The writer is the message's sender, never a field of the content: only the agent assigned to a
 task may write its T_real (`bb-write-real`), only the Master creates works, assigns and releases.
@@ -52,6 +56,8 @@ class BbErrorReason(StrEnum):
     WRONG_STATE = "wrong-state"      # e.g. assigning a task that is done
     CONFLICT = "conflict"            # a work created again with different tasks
     BAD_VALUE = "unrecognised-value" # e.g. a time that is not a positive finite number
+    SUBSCRIPTION_ENDED = "subscription-ended"  # a bb-watch's lease ran out, or it was replaced
+    TOO_MANY = "too-many-subscriptions"        # the Blackboard's bound on all bb-watches
     INTERNAL_ERROR = "internal-error"
 
 
@@ -147,14 +153,40 @@ class BbRelease(_Value, tag="bb-release", kw_only=True):
     give_up: bool = False
 
 
+MAX_WATCH_S = 7 * 24 * 3600.0
+
+
+class BbWatch(_Value, tag="bb-watch", kw_only=True):
+    """fipa-subscribe: the work's `bb-progress` now and after each change, for `lease` seconds
+    (a work that does not exist yet counts as 0 tasks: it is being analysed)."""
+
+    id_work: Id
+    lease: Annotated[float, Meta(gt=0, le=MAX_WATCH_S)] = 24 * 3600.0
+
+
+Count = Annotated[int, Meta(ge=0)]
+
+
+class BbProgress(_Value, tag="bb-progress", kw_only=True):
+    """How many of the work's tasks are in each state, and how many have a T_est."""
+
+    id_work: Id
+    total: Count = 0
+    open: Count = 0
+    assigned: Count = 0
+    done: Count = 0
+    failed: Count = 0
+    estimated: Count = 0
+
+
 class BbError(_Value, tag="bb-error", kw_only=True):
     reason: BbErrorReason
     detail: Text = ""
 
 
 Content = (BbQuery | BbRows | BbCreateWork | BbWriteEstimate | BbAssign | BbWriteReal | BbRelease
-           | BbError)
+           | BbError | BbWatch | BbProgress)
 
 BLACKBOARD = register_ontology(Ontology(
     ONTOLOGY_NAME, BbQuery, BbRows, BbCreateWork, BbWriteEstimate, BbAssign, BbWriteReal,
-    BbRelease, BbError, BbRow, BbTask))
+    BbRelease, BbError, BbWatch, BbProgress, BbRow, BbTask))

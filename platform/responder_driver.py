@@ -144,6 +144,14 @@ class Subscription:
         await self._responder.reply(self.opening, P.INFORM, content, ontology)
         return True
 
+    async def end(self, content: Any, *, ontology: str | None = None) -> bool:
+        """Ends the subscription from this side with a failure saying why (the table's
+        SUBSCRIBED -> FAILED); False (nothing sent) when it is not active."""
+        if not self.active:
+            return False
+        await self._responder.reply(self.opening, P.FAILURE, content, ontology)
+        return True
+
 
 class SubscriptionHandle:
     """The initiator's side of one subscription, following its `DialogueInitiator`."""
