@@ -6,8 +6,9 @@ plus state, attempts and results, in SQLite (`magarro.agents.blackboard_store`),
 - fipa-query, responder: `query-ref` with a `bb-query` -> `inform` `bb-rows` (one page that fits
   the ACL content limit; `next-offset` says where the next page starts);
 - fipa-request, responder: `bb-create-work`, `bb-assign`, `bb-release` (from the Master only),
-  `bb-write-estimate`, `bb-write-real` (the writer is the sender; only the assignee writes
-  T_real) -> `inform` `bb-rows`, or `failure` `bb-error` naming the reason;
+  `bb-write-estimate`, `bb-write-real` (the writer is the sender; T_real is the assignee's,
+  written by the Master naming it, the journal of the tile it accepted, or by the assignee)
+  -> `inform` `bb-rows`, or `failure` `bb-error` naming the reason;
 - fipa-subscribe, responder: `bb-watch` -> agree, then `inform` `bb-progress` at once and after
   every write that changes the work's counts (so a client shows progress without polling);
   bounded per work and in all (`magarro.agents.blackboard_watches`); ended by cancel, by the
@@ -111,6 +112,11 @@ class BlackboardAgent(FipaAgent):
                 if self.masters and sender not in self.masters:
                     return refuse(BbError(reason=BbErrorReason.UNAUTHORISED,
                                           detail=f"only the Master may {type(write).__name__}"))
+            case BbWriteReal(agent=str() as named) if bare(named) != sender and \
+                    self.masters and sender not in self.masters:
+                return refuse(BbError(reason=BbErrorReason.UNAUTHORISED,
+                                      detail="only the Master may write T_real for another "
+                                             "agent"))
             case BbWriteEstimate() | BbWriteReal():
                 pass
             case other:

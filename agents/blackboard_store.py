@@ -12,7 +12,7 @@ State table (anything absent is `wrong-state`; `unauthorised` where another agen
 | create-work | (none) | open | the Master (checked by the Blackboard agent) |
 | write-estimate | open; assigned | same | anyone while open; the assigned agent while assigned |
 | assign | open | assigned (attempts + 1) | the Master |
-| write-real | assigned | done | only the agent the task is assigned to |
+| write-real | assigned | done | for the agent the task is assigned to (by it, or by the Master naming it) |
 | write-real again | done | done (unchanged) | the same agent (an idempotent retry) |
 | release | assigned | open (agent cleared) | the Master |
 | release, give-up | open; assigned | failed | the Master |
@@ -243,8 +243,10 @@ class BlackboardStore:
                 rows = (self.write_estimate(work, task, agent=sender, t_est=t_est),)
             case BbAssign(id_work=work, id_task=task, agent=agent):
                 rows = (self.assign(work, task, agent),)
-            case BbWriteReal(id_work=work, id_task=task, t_real=t_real, result=result):
-                rows = (self.write_real(work, task, agent=sender, t_real=t_real, result=result),)
+            case BbWriteReal(id_work=work, id_task=task, t_real=t_real, result=result,
+                             agent=named):  # `agent`: the Master, for the assignee
+                rows = (self.write_real(work, task, agent=named or sender, t_real=t_real,
+                                        result=result),)
             case BbRelease(id_work=work, id_task=task, give_up=give_up):
                 rows = (self.release(work, task, give_up=give_up),)
             case _:

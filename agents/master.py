@@ -67,9 +67,7 @@ from magarro.agents.master_wake import WakeGroup, run_wake
 from magarro.agents.render_directory import RenderDirectory
 from magarro.agents.work_progress import WorkProgress
 from magarro.ontology.blackboard import (
-    ONTOLOGY_NAME as BLACKBOARD, BbAssign, BbCreateWork, BbErrorReason, BbQuery, BbRelease,
-    BbRows, BbTask,
-    TaskState,
+    ONTOLOGY_NAME as BLACKBOARD, BbCreateWork, BbErrorReason, BbQuery, BbRelease, BbRows, BbTask,
 )
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
 from magarro.ontology.rendering import (
@@ -198,6 +196,7 @@ class MasterAgent(FipaAgent):
         self.capabilities: dict[str, Capabilities | None] = {}   # as the last DF search said
         self.wakes = WakeGroup()   # every run's `changed`: one run's event wakes all (shared agents)
         self.directory = RenderDirectory(self, services.df, on_change=self._directory_changed)
+        self.wakes.listeners.append(self.queue.changed.set)   # its status shows the runs
 
     async def setup(self) -> None:
         # One fipa-request responder for both ontologies: the content's type picks the handler.
@@ -292,7 +291,8 @@ class MasterAgent(FipaAgent):
         preparing.add_done_callback(self._background.discard)
         analysis = await self._analysis(work)
         phases = {"analysis": time.perf_counter() - t0}
-        progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks})
+        progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks},
+                                work_id=work.work_id)
         run = _Run(work, analysis, progress, phases=phases, started=started,
                    changed=self.wakes.event())
         self.runs[work.work_id] = run
@@ -384,13 +384,8 @@ class MasterAgent(FipaAgent):
                                     ontology=BLACKBOARD)
             if not page.ok or not isinstance(page.content, BbRows):
                 raise WorkError(f"the Blackboard did not answer: {page.kind} {page.reason}")
-            for row in page.content.rows:
-                if row.state is TaskState.DONE and row.result is not None:
-                    run.progress.reuse(row.id_task, row.agent or "?", row.result,
-                                       row.t_est, row.t_real or row.result.t_real)
-                elif row.state is TaskState.ASSIGNED:   # left by a Master that stopped
-                    await self._bb(BbRelease(id_work=work_id, id_task=row.id_task,
-                                             reason="the Master restarted"))
+            for release in run.progress.restore(page.content.rows):  # the journal replayed
+                await self._bb(release)
             offset = page.content.next_offset
 
     async def _bb(self, content, run: _Run | None = None):
@@ -429,7 +424,6 @@ class MasterAgent(FipaAgent):
     def _directory_changed(self) -> None:
         """An agent came, left or changed at the DF: every run and the queue look again."""
         self.wakes.set_all()
-        self.queue.changed.set()
 
     def _offered(self, run: _Run, names) -> list[str]:
         """The agents among `names` this work's tasks may be offered to now (by what they
@@ -715,11 +709,9 @@ class MasterAgent(FipaAgent):
             bid = next(b for b in bids if b.agent == award.agent)
             if award.task_id not in progress.open:  # taken by a round that ran meanwhile
                 continue
-            # Awarded here before the Blackboard is asked, so that a concurrent round (another
-            # group of idle agents) does not award the same task while we wait.
-            progress.award(award.task_id, award.agent, bid.t_est.get(award.task_id))
-            assigned = await self._bb(BbAssign(id_work=run.work.work_id, id_task=award.task_id,
-                                               agent=award.agent), run)
+            # Awarded in the model, then journalled (WorkProgress: write-through).
+            assigned = await self._bb(progress.award(award.task_id, award.agent,
+                                                     bid.t_est.get(award.task_id)), run)
             if not assigned.ok:
                 progress.withdraw(award.task_id, award.agent)
                 progress.events.append(f"{award.task_id}: the Blackboard refused to assign it "
@@ -793,7 +785,9 @@ class MasterAgent(FipaAgent):
                 pixels, problem = await fetch_tile(self.blobs, tile)
                 if problem:
                     await self._give_back(run, tile.task_id, agent, Outcome.FAILED, problem)
-                elif progress.finish(tile.task_id, agent, tile, tile.t_real, tile.t_est):
+                elif (done := progress.finish(tile.task_id, agent, tile, tile.t_real,
+                                              tile.t_est)) is not None:
+                    await self._bb(done, run)   # the one path of T_real to the Blackboard
                     run.pixels[tile.task_id] = pixels
                     planned = run.in_flight.pop(tile.task_id, None)
                     if planned is not None and planned[0] > 0:
@@ -823,13 +817,14 @@ class MasterAgent(FipaAgent):
             png = await asyncio.to_thread(preview_png, run.analysis, dict(run.progress.done),
                                           dict(run.pixels))
             run.preview = await self.blobs.upload(self.services.repository_url, png)
+            self.queue.changed.set()
         except (BlobError, ValueError, OSError) as error:
             log.warning("work=%s preview not updated: %s", run.work.work_id, error)
 
     async def _give_back(self, run: _Run, task_id: str, agent: str, outcome: Outcome,
                          reason: str) -> None:
         run.in_flight.pop(task_id, None)
-        if run.progress.give_back(task_id, agent, outcome, reason):
+        if (release := run.progress.give_back(task_id, agent, outcome, reason)) is not None:
             log.warning("work=%s task=%s %s on %s: %s", run.work.work_id, task_id,
                         outcome.value, agent, reason)
             if outcome in (Outcome.FAILED, Outcome.TIMED_OUT):  # a vanished agent is not blamed
@@ -838,9 +833,7 @@ class MasterAgent(FipaAgent):
                 if decided:
                     log.warning("work=%s %s", run.work.work_id, decided)
                     run.progress.events.append(decided)
-            verdict = run.progress.failure()
-            await self._bb(BbRelease(id_work=run.work.work_id, id_task=task_id,
-                                     reason=reason[:4000], give_up=verdict is not None), run)
+            await self._bb(release, run)
             if outcome is Outcome.FAILED and not run.fatal:
                 run.fatal = self._storage_full()  # a tile the Repository could not store
         if outcome is Outcome.VANISHED:

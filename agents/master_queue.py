@@ -39,7 +39,6 @@ from magarro.ontology.rendering import WorkRequest, WorkResult
 log = logging.getLogger("magarro.master.queue")
 
 NOTIFY_PERIOD_S = 0.25      # at most four queue-status informs a second per subscriber
-AGENTS_PERIOD_S = 2.0       # how often the DF is asked which render agents there are
 MAX_TASK_VIEWS = 1024
 
 
@@ -300,21 +299,35 @@ class FarmQueue:
     # -- the scheduler ----------------------------------------------------------------------
 
     async def _schedule(self) -> None:
-        last_agents = 0.0
+        """One turn per event: a work submitted or controlled, a frame ended, a subscriber,
+        any run's change (the Master's `WakeGroup`) or the DF's (its subscription). Informs are
+        coalesced to one per `NOTIFY_PERIOD_S`; the only timers are that and the end of an
+        agent's isolation (shown in agent-view), which no message announces."""
+        seen, last_notify = -1, -float("inf")
         while True:
+            held = False   # an inform held back by the coalescing
             try:
-                if time.monotonic() - last_agents > AGENTS_PERIOD_S:
-                    last_agents = time.monotonic()
+                directory = self.master.directory
+                if directory.version != seen:   # no message: the subscription's view
+                    seen = directory.version
                     self.agents = await self.master.render_agents()
                 self._start_frames()
-                await self._notify()
+                now = time.monotonic()
+                held = now - last_notify < NOTIFY_PERIOD_S
+                if not held:
+                    last_notify = now
+                    await self._notify()
             except asyncio.CancelledError:
                 raise
             except Exception:  # noqa: BLE001 (the queue must outlive one bad turn)
                 log.exception("queue scheduler turn failed")
             self.changed.clear()
+            ends = [until - time.time() for until in self.master.failures.isolated().values()]
+            if held:
+                ends.append(last_notify + NOTIFY_PERIOD_S - time.monotonic())
             try:
-                await asyncio.wait_for(self.changed.wait(), timeout=NOTIFY_PERIOD_S)
+                await asyncio.wait_for(self.changed.wait(),
+                                       timeout=max(min(ends), 0.01) if ends else None)
             except TimeoutError:
                 pass
 

@@ -30,6 +30,7 @@ class WakeGroup:
 
     def __init__(self) -> None:
         self.members: weakref.WeakSet[_GroupEvent] = weakref.WeakSet()
+        self.listeners: list = []   # called on every set (the queue's scheduler)
 
     def event(self) -> asyncio.Event:
         member = _GroupEvent(self)
@@ -39,6 +40,8 @@ class WakeGroup:
     def set_all(self) -> None:
         for member in list(self.members):
             asyncio.Event.set(member)
+        for listener in self.listeners:
+            listener()
 
 
 class _GroupEvent(asyncio.Event):

@@ -21,10 +21,10 @@ Role (steps 1, 5 and 6 of the paper's workflow, its Figure 2; docs/architecture.
   `render-task`: render the samples it names (rules `samples`: `tile_plan.plan_samples`) or
   choose Rl, Ls, Ibs with the agent's fuzzy rules minus what the task does not need (rules
   `paper`: `magarro.agents.tile_plan`), render the task grown by its band in a worker thread,
-  store its sample sums (`.npy`) in the Repository, write T_real (with the result) to the
-  Blackboard, adapt V_cp, inform a `tile-result`; any error is a failure with a `task-failed`,
-  and a tile with NaN or Inf is never shipped (kind nonfinite-pixels). reject-proposal: nothing
-  to do.
+  store its sample sums (`.npy`) in the Repository, adapt V_cp, inform a `tile-result` (with
+  T_real: the Master journals it to the Blackboard once it accepted the tile); any error is a
+  failure with a `task-failed`, and a tile with NaN or Inf is never shipped (kind
+  nonfinite-pixels). reject-proposal: nothing to do.
 
 The T_est of a tile-result is this agent's estimate for what it rendered: the bid's estimate
 (at the baseline settings) scaled by the samples and pixels actually rendered; V_cp adapts on
@@ -59,7 +59,7 @@ from magarro.agents.tile_plan import TilePlan, baseline_spec, plan_samples, plan
 from magarro.ontology.agent_management import (
     Done, Modify, ServiceDescription,
 )
-from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate, BbWriteReal
+from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEstimate
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, Capabilities, FailureKind, PrepareScene,
@@ -454,7 +454,6 @@ class RenderAgent(FipaAgent):
                             ls=plan.ls, ibs=plan.ibs, nonfinite_pixels=0,
                             left_out=plan.left_out[:8],
                             kernels=kernels)
-        await self._write_real(result)
         if t_est is not None:
             before, self.vcp = self.vcp, update_vcp(self.vcp, t_est=t_est, t_real=t_real)
             self.log.info("work %s task %s: T_est %.4f s T_real %.4f s: V_cp %.4f -> %.4f",
@@ -490,19 +489,3 @@ class RenderAgent(FipaAgent):
             raise RenderFailure(FailureKind.STORE_FAILED, str(error)) from None
         self._blobs.remember_credential(access.base_url, access.credential)
         return access.base_url
-
-    async def _write_real(self, result: TileResult) -> None:
-        try:
-            blackboard = await self.address_of("blackboard")
-        except MembershipError as error:
-            self.log.warning("T_real of %s not written: %s", result.task_id, error)
-            return
-        if blackboard is None:
-            self.log.warning("T_real of %s not written: no blackboard", result.task_id)
-            return
-        outcome = await self.request(blackboard, BbWriteReal(
-            id_work=result.work_id, id_task=result.task_id, t_real=result.t_real,
-            result=result), ontology=BLACKBOARD)
-        if not outcome.ok:
-            self.log.warning("work %s task %s: bb-write-real %s: %s", result.work_id,
-                             result.task_id, outcome.kind, outcome.reason or outcome.content)

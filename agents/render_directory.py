@@ -136,13 +136,14 @@ class RenderDirectory:
             except Exception:  # noqa: BLE001 (the view must outlive one broken subscription)
                 log.exception("%s: DF subscription failed", self.agent.address)
             self._window = None
-            if self.live:
-                self.live = False
-                self._changed()
+            self.live = False
+            self._changed()   # a view that is no longer followed: readers search meanwhile
             await asyncio.sleep(RETRY_S)
 
     async def _subscribed_once(self) -> None:
         self._window = []
+        if self.agent.client is not None:  # the DF ends the subscription with our session
+            self.agent.client.send_presence(pto=self.df)
         handle = await self.agent.subscribe(self.df, Search(description=self.template),
                                             ontology=AGENT_MANAGEMENT, timeout=REQUEST_TIMEOUT_S,
                                             on_inform=self._on_inform)

@@ -16,8 +16,10 @@ docs/ontology-blackboard.md.
 A subscription to a work's progress also ends with the subscriber's XMPP session (it sends the
 Blackboard directed presence; the server says when the session ends) and with cancel.
 
-The writer is the message's sender, never a field of the content: only the agent assigned to a
-task may write its T_real (`bb-write-real`), only the Master creates works, assigns and releases.
+The writer is the message's sender: only the Master creates works, assigns and releases, and
+T_real (`bb-write-real`) is written for the agent assigned to the task, by that agent or by the
+Master naming it (`agent`: the Master journals the tile it accepted; see
+`magarro.agents.work_progress`); no one else may name an agent.
 """
 
 from __future__ import annotations
@@ -135,12 +137,15 @@ class BbAssign(_Value, tag="bb-assign", kw_only=True):
 
 
 class BbWriteReal(_Value, tag="bb-write-real", kw_only=True):
-    """The assigned agent: the task is finished in `t_real` seconds (assigned -> done)."""
+    """The task is finished in `t_real` seconds (assigned -> done): written by the Master, the
+    journal of the tile it accepted from `agent` (the assignee), or by the assigned agent
+    itself (`agent` left out: the writer is the sender)."""
 
     id_work: Id
     id_task: Id
     t_real: Seconds
     result: TileResult | None = None
+    agent: Agent | None = None
 
 
 class BbRelease(_Value, tag="bb-release", kw_only=True):

@@ -10,7 +10,9 @@ State: the `YellowPages` table (magarro.platform.directory: all policy lives the
 open subscriptions. A sweeper removes entries whose lease ran out and notifies subscribers.
 Entries also end with their owner's presence: an owner that sent the DF directed presence
 (membership does, after registering) and whose session ends (`unavailable`, sent by the server)
-loses its entries at once; leases are capped at `max_lease` for owners that never tell.
+loses its entries at once, and its subscriptions with them (a subscriber sends directed presence
+too: `magarro.agents.render_directory`); leases are capped at `max_lease` for owners that never
+tell.
 
 Answers follow SC00023: `inform` `done` (with the entry as held, its granted lease and
 `lease-expires`), `inform` `result` for a search; `refuse` for unauthorised, missing-parameter,
@@ -85,6 +87,9 @@ class DfAgent(FipaAgent):
 
     def _on_unavailable(self, presence) -> None:
         name = str(presence["from"].bare)
+        for key, (subscription, _) in list(self.subscriptions.items()):
+            if bare(subscription.subscriber) == name:   # its notifications would go nowhere
+                self.subscriptions.pop(key, None)
         if name in self.pages.entries:
             self.log.info("presence unavailable: %s; its entry ends", name)
             self.submit(self._remove((name,)))

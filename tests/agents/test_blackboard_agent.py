@@ -77,3 +77,24 @@ def test_fit_page__rows_too_big__cut_with_next_offset():
     page = fit_page(BbRows(rows=rows, total=100), 0, budget=2000)
     assert 0 < len(page.rows) < 100 and page.next_offset == len(page.rows)
     assert fit_page(BbRows(rows=rows[:3], total=3), 0).next_offset is None
+
+
+async def test_blackboard_agent__master_journals_t_real_for_the_assignee__others_may_not(trio):
+    # master: assign t1 to render, then write-real naming render (the tile it accepted) -> done
+    # by render; render naming another agent for t2 -> refused unauthorised
+    board, master, render = trio
+    await master.request(board.address, BbCreateWork(id_work="w4", tasks=TASKS), ontology=BB,
+                         timeout=10)
+    for task in ("t1", "t2"):
+        await master.request(board.address, BbAssign(id_work="w4", id_task=task,
+                                                     agent=render.address),
+                             ontology=BB, timeout=10)
+    done = await master.request(board.address, BbWriteReal(id_work="w4", id_task="t1",
+                                                           t_real=0.7, agent=render.address),
+                                ontology=BB, timeout=10)
+    assert done.ok and done.content.rows[0].state is TaskState.DONE
+    assert done.content.rows[0].agent == render.address and done.content.rows[0].t_real == 0.7
+    forged = await render.request(board.address, BbWriteReal(id_work="w4", id_task="t2",
+                                                             t_real=0.1, agent="x@localhost"),
+                                  ontology=BB, timeout=10)
+    assert forged.kind == "refused" and forged.content.reason is BbErrorReason.UNAUTHORISED

@@ -184,7 +184,9 @@ async def test_render_agent__announce_auction_render__tile_in_repository(platfor
     row = (await platform["master"].query(platform["bb"], BbQuery(id_work="w-flow",
                                                                   id_task="t1"),
                                           ontology=BB)).content.rows[0]
-    assert row.state == TaskState.DONE and row.t_real == pytest.approx(tile.t_real)
+    # T_real goes one way, in the tile result: the Master journals it once it accepts the tile
+    # (agents/work_progress.py), so the agent itself leaves the row assigned
+    assert row.state == TaskState.ASSIGNED and row.t_real is None
 
 
 async def test_render_agent__cfp_while_rendering__refused(platform):

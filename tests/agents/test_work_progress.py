@@ -67,3 +67,63 @@ def test_work_progress__award_withdrawn__task_open_again_without_penalty():
     p.award("t1", "a", t_est=1.0)
     p.withdraw("t1", "a")
     assert "t1" in p.open and p.attempts["t1"] == 0 and p.ledger.credit("a") == 0
+
+
+# -- the Blackboard as the journal of the model (write-through, rebuilt after a restart) ------
+
+def _tile(work: str, task: str, t_real: float):
+    from magarro.ontology.rendering import BlobRef, Rectangle, TileResult, TileSpec
+
+    return TileResult(work_id=work, task_id=task, t_real=t_real,
+                      spec=TileSpec(scene_sha256="1" * 64, image_width=4, image_height=4,
+                                    rect=Rectangle(x=0, y=0, width=4, height=4), spp=1,
+                                    max_depth=3, seed=1, variant="scalar_rgb"),
+                      tile=BlobRef(url="http://127.0.0.1:1/b", sha256="0" * 64, size=1),
+                      region=Rectangle(x=0, y=0, width=4, height=4))
+
+
+def test_work_progress__each_change__returns_the_journal_write_that_records_it():
+    from magarro.ontology.blackboard import BbAssign, BbRelease, BbWriteReal
+
+    p = WorkProgress(complexity={"t0": 0.2, "t1": 0.9}, work_id="w")
+    assert p.award("t1", "a", t_est=1.0, now=0.0) == BbAssign(id_work="w", id_task="t1",
+                                                              agent="a")
+    tile = _tile("w", "t1", 1.5)
+    assert p.finish("t1", "a", tile, t_real=1.5) == BbWriteReal(
+        id_work="w", id_task="t1", t_real=1.5, agent="a", result=tile)
+    assert p.finish("t1", "a", tile, t_real=1.5) is None        # not assigned: no entry
+    p.award("t0", "a", t_est=1.0, now=0.0)
+    assert p.give_back("t0", "a", Outcome.FAILED, "oops") == BbRelease(
+        id_work="w", id_task="t0", reason="oops", give_up=False)
+    for agent in ("b", "c"):                                    # the third agent gives it up
+        p.award("t0", agent, t_est=1.0, now=0.0)
+        release = p.give_back("t0", agent, Outcome.FAILED, "oops")
+    assert release.give_up and p.failure() is not None
+    assert p.give_back("t0", "z", Outcome.FAILED, "not its task") is None
+
+
+def test_work_progress__journal_replayed_on_sqlite__restart_rebuilds_the_same_model():
+    # one Master: awards t0 and t1, t1's tile accepted, then it stops with t0 assigned; every
+    # journal write applied to a real Blackboard store; a restarted Master restores from its
+    # rows: t1 reused with its tile and T_real, t0 released (open again)
+    from magarro.agents.blackboard_store import BlackboardStore
+    from magarro.ontology.blackboard import BbCreateWork, BbTask, TaskState
+
+    store = BlackboardStore(":memory:")
+    tasks = {"t0": 0.2, "t1": 0.9}
+    store.apply(BbCreateWork(id_work="w", tasks=tuple(
+        BbTask(id_task=t, size=16, complexity=c) for t, c in tasks.items())), "master")
+    first = WorkProgress(complexity=dict(tasks), work_id="w")
+    store.apply(first.award("t1", "a@h", t_est=1.0, now=0.0), "master")
+    store.apply(first.award("t0", "b@h", t_est=1.0, now=0.0), "master")
+    tile = _tile("w", "t1", 2.5)
+    store.apply(first.finish("t1", "a@h", tile, t_real=2.5), "master")
+
+    second = WorkProgress(complexity=dict(tasks), work_id="w")
+    releases = second.restore(store.rows("w"))
+    assert set(second.done) == {"t1"} and second.done["t1"].result == tile
+    assert second.done["t1"].t_real == 2.5 and second.done["t1"].reused
+    assert [r.id_task for r in releases] == ["t0"]
+    store.apply(releases[0], "master")
+    assert second.open == ["t0"] and store.row("w", "t0").state is TaskState.OPEN
+    assert store.row("w", "t1").agent == "a@h" and store.row("w", "t1").t_real == 2.5

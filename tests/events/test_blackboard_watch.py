@@ -7,7 +7,7 @@ import asyncio
 import time
 
 import pytest
-from conftest import Traffic, until
+from event_helpers import Traffic, until
 
 from magarro.agents.blackboard import BlackboardAgent
 from magarro.agents.blackboard_watches import TooMany, Watch, Watches
@@ -86,7 +86,7 @@ async def test_client_progress__writes__statuses_follow_without_polling(board, s
         quiet_from = time.monotonic()
         await asyncio.sleep(1.6)   # longer than the 1 s poll this replaced
         assert traffic.since(quiet_from) == []        # the clock ticks, nothing is asked
-        assert len([s for at, s in statuses if at >= quiet_from]) >= 2
+        assert len([s for at, s in statuses if at >= quiet_from]) >= 1   # the clock
         assert (await client.agent.request(bb.address, BbWriteReal(id_work="w2", id_task="t1",
                                                                    t_real=0.5),
                                            ontology=BB, timeout=10)).ok
@@ -117,31 +117,17 @@ async def test_bb_watch__subscriber_cancels__blackboard_forgets_it(board, starte
 
 
 @pytest.mark.prosody
-async def test_bb_watch__subscribers_session_ends__subscription_ends_with_it(prosody_xmpp,
-                                                                            tmp_path):
+@pytest.mark.parametrize("xmpp", ["prosody"], indirect=True)
+async def test_bb_watch__subscribers_session_ends__subscription_ends_with_it(board, started):
     # Prosody tells the Blackboard (directed presence) when the subscriber's session ends;
-    # pyjabber never does, there the lease and the per-work bound end it
-    agents = []
-
-    async def start(cls, prefix, **kwargs):
-        jid = prosody_xmpp.unique_jid(prefix)
-        agent = cls(jid, prosody_xmpp.password_for(jid), port=prosody_xmpp.port, **kwargs)
-        await agent.start(auto_register=True)
-        agent.container.unregister(agent.jid)
-        agents.append(agent)
-        return agent
-
-    try:
-        bb = await start(BlackboardAgent, "bb", db_path=tmp_path / "bb.sqlite")
-        watcher = await start(FipaAgent, "leaver")
-        watcher.client.send_presence(pto=bb.address)
-        await _subscribe(watcher, bb, "w5")
-        assert len(bb.watches.of("w5")) == 1
-        await watcher.stop()
-        await until(lambda: not bb.watches.of("w5"), 5, "the watch ended with the session")
-    finally:
-        for agent in agents:
-            await asyncio.gather(agent.stop(), return_exceptions=True)
+    # pyjabber never does: there the lease and the per-work bound end it
+    bb, _ = board
+    watcher = await started(FipaAgent, "leaver")
+    watcher.client.send_presence(pto=bb.address)
+    await _subscribe(watcher, bb, "w5")
+    assert len(bb.watches.of("w5")) == 1
+    await watcher.stop()
+    await until(lambda: not bb.watches.of("w5"), 5, "the watch ended with the session")
 
 
 async def test_bb_watch__more_than_the_bound__oldest_replaced_and_told(board, started):
