@@ -21,6 +21,7 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from magarro.agents.process_exits import wait_exit
 from magarro.platform.admission import TOKEN_ENV
 from magarro.platform.parent_death import die_with_parent
 from magarro.platform.xmpp_server import XmppEndpoint
@@ -70,10 +71,8 @@ class AgentProcesses:
         for _, process in self.processes:
             _signal_group(process, signal.SIGTERM)
         deadline = time.monotonic() + grace
-        for _, process in self.processes:
-            while process.poll() is None and time.monotonic() < deadline:
-                await asyncio.sleep(0.05)
-            if process.poll() is None:
+        for _, process in self.processes:  # woken by each exit (pidfd), not a 50 ms poll
+            if not await wait_exit(process, max(0.0, deadline - time.monotonic())):
                 _signal_group(process, signal.SIGKILL)
                 await asyncio.to_thread(process.wait, 5)
         self.processes.clear()
