@@ -28,7 +28,6 @@ import msgspec
 import numpy as np
 
 from magarro.agents.blob_store import BlobClient
-from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteReal
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BidChoice, CallForBids,
@@ -222,8 +221,6 @@ class ScriptedRenderAgent(FipaAgent):
         tile = await self.blobs.upload(self.repository_url, array_to_npy(data))
         result = TileResult(work_id=task.work_id, task_id=task.task_id, spec=spec, tile=tile,
                             t_real=self.script.seconds, t_est=self.script.seconds)
-        if step == TILE:
-            await self.request(self.blackboard, BbWriteReal(
-                id_work=task.work_id, id_task=task.task_id, t_real=result.t_real, result=result),
-                ontology=BLACKBOARD)
+        # T_real goes in the tile result only, as the real agent's: the Master journals it to
+        # the Blackboard once it accepted the tile (agents/work_progress.py)
         return inform(result)
