@@ -106,16 +106,19 @@ def test_three_works_at_once__priority_first__one_cancelled__frames_written__tra
         "frames": [str(DATA / "moving_sphere.xml"), "--frames", "1-3", "--tasks", "4",
                    "--priority", "0"],
     }
-    processes = {name: subprocess.Popen(
-        [sys.executable, "-m", "magarro.agents.cli", "submit", *args, *platform], cwd=folder,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        for name, args in submits.items()}
     ids = {}
-    for name, process in processes.items():
-        out, err = process.communicate(timeout=120)
-        assert process.returncode == 0, err
-        ids[name] = out.strip().splitlines()[-1]
-        assert ids[name].startswith("w-"), out
+    # high and mid at once; then the frames, paused at once: submitted with the others, the
+    # frame range could be finished (it is small) before a pause reached the Master
+    for batch in (("high", "mid"), ("frames",)):
+        processes = {name: subprocess.Popen(
+            [sys.executable, "-m", "magarro.agents.cli", "submit", *submits[name], *platform],
+            cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for name in batch}
+        for name, process in processes.items():
+            out, err = process.communicate(timeout=120)
+            assert process.returncode == 0, err
+            ids[name] = out.strip().splitlines()[-1]
+            assert ids[name].startswith("w-"), out
 
     # The frame range is held back (paused) while the others run.
     paused = magarro("pause", ids["frames"], *platform, cwd=folder)
