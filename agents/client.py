@@ -312,8 +312,8 @@ class RenderClient:
         phase, since = "", started
         latest = BbProgress(id_work=work.work_id)
         changed = asyncio.Event()
-        directory = None if is_empty(work.requires) else \
-            RenderDirectory(self.agent, self.membership.df)
+        at_df = None if is_empty(work.requires) else \
+            RenderDirectory(self.agent, self.membership.df)  # the DF's render agents
 
         def on_inform(incoming) -> None:
             nonlocal latest
@@ -323,17 +323,17 @@ class RenderClient:
 
         handle = None
         try:
-            if directory is not None:
-                directory.start()
+            if at_df is not None:
+                at_df.start()
             while True:
                 if handle is None or handle.ended.done():
                     if handle is not None:
                         await asyncio.sleep(RESUBSCRIBE_S)
                     handle = await self._watch_blackboard(work.work_id, on_inform, lease)
                 current, waiting = phase_of_progress(latest), ""
-                if directory is not None and current in ("analysis", "profiling"):
-                    waiting = eligibility_waiting_for(directory.capabilities(), work.requires) \
-                        if directory.live else await self.waiting_for(work)
+                if at_df is not None and current in ("analysis", "profiling"):
+                    waiting = eligibility_waiting_for(at_df.capabilities(), work.requires) \
+                        if at_df.live else await self.waiting_for(work)
                     current = "waiting" if waiting else current
                 now = time.monotonic()
                 if current != phase:
@@ -344,13 +344,13 @@ class RenderClient:
                 changed.clear()
                 informed = asyncio.ensure_future(changed.wait())
                 wakes = {informed, handle.ended}
-                if directory is not None:
-                    wakes.add(directory.changed())
+                if at_df is not None:
+                    wakes.add(at_df.changed())
                 await asyncio.wait(wakes, timeout=CLOCK_S, return_when=asyncio.FIRST_COMPLETED)
                 informed.cancel()
         finally:
-            if directory is not None:
-                await directory.close()
+            if at_df is not None:
+                await at_df.close()
             if handle is not None and handle.active and self.agent.client.is_connected():
                 await asyncio.gather(asyncio.wait_for(handle.cancel(timeout=2.0), 3.0),
                                      return_exceptions=True)
