@@ -312,7 +312,7 @@ class MasterAgent(FipaAgent):
         try:
             image_exr, image_png, composed = await compose_work(
                 self.blobs, self.services.repository_url, analysis, progress, run.pixels,
-                pilot=run.pilot if run.by_samples else None)
+                pilot=run.pilot if run.by_samples else None, pilot_spp=run.pilot_spp)
         except (BlobError, ValueError) as error:
             raise WorkError(f"composition failed: {error}") from None
         phases["composition"] = time.perf_counter() - t0
@@ -723,6 +723,8 @@ class MasterAgent(FipaAgent):
         return awarded
 
     def _render_task(self, run: _Run, outline) -> RenderTask:
+        from magarro.agents.sample_plan import sample_map_for
+
         a, work = run.analysis, run.work
         attempt = run.progress.attempts.get(outline.task_id, 1)
         # Stable across processes and restarts (unlike hash()); a new seed per attempt.
@@ -736,7 +738,8 @@ class MasterAgent(FipaAgent):
             baseline_spp=work.spp or a.baseline_spp,
             baseline_max_depth=work.max_depth or a.baseline_max_depth,
             optimisation=work.optimisation, seed=seed, variant=work.variant,
-            spp=spp, sample_weight=_sample_weight(run, spp))
+            spp=spp, sample_weight=_sample_weight(run, spp),
+            sample_map=sample_map_for(run.figures.get(outline.task_id), spp) if spp else None)
 
     @staticmethod
     def _samples_to_render(run: _Run, task_id: str) -> int | None:

@@ -95,10 +95,57 @@ def _band_tile(tile: TileResult, sums: np.ndarray):
                 width=spec.image_width, height=spec.image_height)
 
 
+@dataclass(frozen=True)
+class PassFigures:
+    """What the combination needs of one rendered pass: its task and the task's pixels, its
+    splat weight per unit area (`sample_weight` x `spp` of its spec: render/pixel_kernel) and
+    the samples it rendered."""
+
+    task_id: str
+    pixels: int
+    density: float
+    samples: float
+
+
+def pass_scales(passes: list[PassFigures], *, pilot_spp: float = 0.0,
+                pilot_tasks: frozenset | set = frozenset()) -> list[float]:
+    """One scalar per pass, so that the weight per unit area is the same everywhere. Pure.
+
+    The pilot (weight 1 a sample) has density `pilot_spp` over the tasks in `pilot_tasks`, 0
+    elsewhere (a pilot left out). The total is G = pilot_spp + S, S the tasks' samples per
+    pixel over all their pixels, so a task's sample weighs on average what a pilot's does.
+    A task's passes share G less the pilot's density over it in proportion to their samples:
+    with one sample map, every sample of a pixel then weighs the same in every pass.
+
+    One number per pass is enough: each pass has a uniform density over its task's pixels
+    whatever its sample map (each sample of a pixel of n weighs density / n), scaling passes
+    keeps every density uniform, and a constant total density is the film's own filter."""
+    samples: dict[str, float] = {}
+    pixels: dict[str, int] = {}
+    for p in passes:
+        if not (np.isfinite(p.density) and p.density > 0 and np.isfinite(p.samples)
+                and p.samples > 0 and p.pixels > 0):
+            raise ValueError(f"pass of task {p.task_id}: pixels {p.pixels}, density "
+                             f"{p.density} and samples {p.samples} must be finite and > 0")
+        if pixels.setdefault(p.task_id, p.pixels) != p.pixels:
+            raise ValueError(f"passes of task {p.task_id} cover {pixels[p.task_id]} and "
+                             f"{p.pixels} pixels")
+        samples[p.task_id] = samples.get(p.task_id, 0.0) + p.samples
+    if not passes:
+        return []
+    total = pilot_spp + sum(samples.values()) / sum(pixels.values())
+    return [(total - (pilot_spp if p.task_id in pilot_tasks else 0.0))
+            * p.samples / samples[p.task_id] / p.density for p in passes]
+
+
 def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height: int, *,
-                 pilot=None) -> Composed:
-    """Pure: the image of the tasks' sums (plus `pilot`, a SumsAccumulator, when given), and its
-    error estimated from its own two halves (rules samples; none across bands)."""
+                 pilot=None, pilot_spp: int = 0) -> Composed:
+    """Pure: the image of the tasks' sums (plus `pilot`, a SumsAccumulator of `pilot_spp`
+    samples a pixel, when given), and its error estimated from its own two halves (rules
+    samples; none across bands). `tiles` may hold any number of passes of a task: each pass
+    that says its density is scaled by one number (`pass_scales`) so that the weight per unit
+    area is the same everywhere; one that does not (a splatting integrator's share of the
+    whole image, an old agent's) is added as it is."""
     from magarro.render.interpolation_band import compose
     from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
 
@@ -111,11 +158,39 @@ def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height:
     total = SumsAccumulator(width, height)
     if pilot is not None:
         total.data += pilot.data
-    for tile, sums in tiles:
-        total.add(_rect(tile.sums_region), sums)
+    scales = _scales(tiles, pilot, pilot_spp)
+    for (tile, sums), scale in zip(tiles, scales):
+        total.add(_rect(tile.sums_region), sums if scale == 1.0 else sums * np.float32(scale))
     error = estimated_relmse(total.data)
     return Composed(image=total.image(), mode="sums", uncovered_pixels=int(total.uncovered.sum()),
                     estimated_error=error if np.isfinite(error) else None)
+
+
+def _scales(tiles, pilot, pilot_spp: int) -> list[float]:
+    """Each tile's scale: `pass_scales` over the tiles that say their density, 1 for others.
+    The pilot counts over a task whose rectangle it covers (its weight over most of it: a
+    pilot an agent failed to deliver is not there)."""
+    from magarro.render.sample_sums import W
+
+    weighed = [i for i, (t, _) in enumerate(tiles) if t.density is not None and t.samples > 0]
+    if not weighed:
+        return [1.0] * len(tiles)
+    covered = set()
+    if pilot is not None and pilot_spp > 0:
+        for i in weighed:
+            t = tiles[i][0]
+            r = t.spec.rect
+            inside = pilot.data[r.y:r.y + r.height, r.x:r.x + r.width, W]
+            if (inside > 0).mean() > 0.5:
+                covered.add(t.task_id)
+    found = pass_scales([PassFigures(task_id=tiles[i][0].task_id, pixels=tiles[i][0].spec.rect.size,
+                                     density=tiles[i][0].density,
+                                     samples=float(tiles[i][0].samples)) for i in weighed],
+                        pilot_spp=pilot_spp if covered else 0.0, pilot_tasks=covered)
+    scales = [1.0] * len(tiles)
+    for i, k in zip(weighed, found):
+        scales[i] = k
+    return scales
 
 
 def _write(composed: Composed):
@@ -136,7 +211,8 @@ def rebased(ref: BlobRef, repository_url: str) -> BlobRef:
 
 
 async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysis, progress,
-                       sums: dict, *, pilot=None) -> tuple[BlobRef, BlobRef, Composed]:
+                       sums: dict, *, pilot=None, pilot_spp: int = 0,
+                       passes: list[tuple[TileResult, np.ndarray]] = ()) -> tuple[BlobRef, BlobRef, Composed]:
     """Add (or blend) every done task's sums; upload EXR and PNG. Sums reused from an earlier
     run are fetched (and checked) here."""
     import msgspec
@@ -151,8 +227,10 @@ async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysi
             if problem:
                 raise ValueError(f"reused {problem}")
         tiles.append((tile, data))
+    tiles.extend(passes)     # further passes of tasks (top-up passes), already fetched
     composed = await asyncio.to_thread(
-        compose_sums, tiles, analysis.image_width, analysis.image_height, pilot=pilot)
+        compose_sums, tiles, analysis.image_width, analysis.image_height, pilot=pilot,
+        pilot_spp=pilot_spp)
     exr, png = await asyncio.to_thread(_write, composed)
     exr_ref = await blobs.upload(repository_url, exr)
     png_ref = await blobs.upload(repository_url, png)

@@ -102,6 +102,17 @@ def expected_seconds(t_est: float, *, baseline_spp: int, spp: int, rect_px: int,
     return t_est * (spp / baseline_spp) * (tile_px / max(rect_px, 1))
 
 
+def _pixel_counts(sample_map, rect):
+    """The task's sample map as samples of each pixel of `rect`, in the pixel kernel's order."""
+    import numpy as np
+
+    from magarro.render.sample_map import expand
+
+    counts = np.asarray(sample_map.counts, dtype=np.int64).reshape(sample_map.rows,
+                                                                    sample_map.columns)
+    return expand(counts, rect, sample_map.block)
+
+
 class RenderAgent(FipaAgent):
     """`RenderAgent(jid, password, ams="ams@host", vcp=..., expert=Expert.from_file(),
     work_dir=folder)`; `await agent.joined` after `start()` (the platform description, or the
@@ -418,11 +429,13 @@ class RenderAgent(FipaAgent):
             grown = rect.grown(plan.settings.band, scene.width, scene.height)
             s = plan.settings
 
+            counts = _pixel_counts(task.sample_map, grown) if plan.spec.sample_map else None
+
             def render():
                 with kernels_built() as built:
                     sums = scene.render_sums([grown], spp=s.spp, seed=s.seed,
                                              max_depth=s.max_depth, rr_depth=s.rr_depth,
-                                             weight=plan.spec.sample_weight)
+                                             weight=plan.spec.sample_weight, counts=counts)
                 return sums, built.compiled
 
             try:
@@ -440,6 +453,10 @@ class RenderAgent(FipaAgent):
             return self._failed(task, plan, error.kind, error.detail)
         except ValueError as error:  # rules refusing the task's inputs
             return self._failed(task, plan, FailureKind.INTERNAL_ERROR, str(error))
+        if tile.uniform_for:
+            plan = dataclasses.replace(plan, left_out=(
+                f"sample map rendered as its mean, {tile.spp} spp for every pixel: the "
+                f"{tile.uniform_for} cannot vary samples by pixel",) + tuple(plan.left_out))
         if tile.split_by_samples:
             left_out = (f"split by samples: the integrator splats to the whole film, so this task "
                         f"is {tile.split_by_samples} spp of the whole image (mi.render), not "
@@ -453,7 +470,9 @@ class RenderAgent(FipaAgent):
                             tile=ref, region=region, t_real=t_real, t_est=t_est, rl=plan.rl,
                             ls=plan.ls, ibs=plan.ibs, nonfinite_pixels=0,
                             left_out=plan.left_out[:8],
-                            kernels=kernels)
+                            kernels=kernels, pass_index=task.pass_index,
+                            density=None if tile.split_by_samples else tile.density,
+                            samples=tile.samples)
         if t_est is not None:
             before, self.vcp = self.vcp, update_vcp(self.vcp, t_est=t_est, t_real=t_real)
             self.log.info("work %s task %s: T_est %.4f s T_real %.4f s: V_cp %.4f -> %.4f",

@@ -10,10 +10,16 @@ small task is mostly fixed cost and load); its variance of one sample is the pil
 its pixels (from the pilot's two halves, render/sample_sums.pixel_error) times the pilot's
 samples (the error of n samples is v / n). A task no pilot measured (its agent failed) takes the
 median of the others: a plan for every task, always.
+
+Per block (`per_block`, the default): within each task the pilot's per-pixel variance, pooled
+per block of pixels and blurred, gives the task a shape (rules/pixel_allocation: samples per
+block ~ sqrt(v_b / c_b), c uniform within the task) and the figures of that shape; at each
+award `sample_map_for` turns the shape and the task's samples into the render-task's map.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 from typing import Mapping, Sequence
@@ -21,6 +27,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from magarro.ontology.rendering import TaskCost, TaskOutline
+from magarro.rules.pixel_allocation import BlockShape
 from magarro.rules.sample_allocation import MAX_FACTOR, TaskFigures
 
 # Of a `--time` budget, what is kept back for composing and writing the image (0.5-0.9 s at
@@ -36,7 +43,8 @@ COST_SPREAD = 4.0        # a task's cost per sample within 4x of all pilots' poo
 
 
 def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
-                 pilot_data: np.ndarray | None, *, pilot_spp: int) -> list[TaskFigures]:
+                 pilot_data: np.ndarray | None, *, pilot_spp: int,
+                 per_block: bool = True) -> list[TaskFigures]:
     from magarro.render.sample_sums import W1, pixel_error
 
     rel = pixel_error(pilot_data) if pilot_data is not None else None
@@ -65,12 +73,71 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
             cost = {k: min(pooled * COST_SPREAD, max(pooled / COST_SPREAD, v))
                     for k, v in cost.items()}
     fallback_cost = statistics.median(cost.values()) if cost else 1e-7
+    shapes = {}
+    if per_block and pilot_data is not None and pilot_spp >= 2 and variance:
+        # Per block: where the pilot measured a task, its samples spread over its blocks by
+        # sqrt(v_b / c_b) and the task's figures become that shape's V' and C'
+        # (rules/pixel_allocation), so the allocation between tasks is the per-block optimum.
+        pixel_var = pixel_variance(pilot_data, pilot_spp)
+        for t in tasks:
+            if t.task_id in variance:
+                shapes[t.task_id] = task_shape(pixel_var, _rect(t.rect),
+                                               cost.get(t.task_id, fallback_cost))
+                variance[t.task_id] = shapes[t.task_id].variance
     fallback_var = statistics.median(variance.values()) if variance else 0.0
     return [TaskFigures(task_id=t.task_id, pixels=t.rect.size,
                         variance=variance.get(t.task_id, fallback_var),
-                        cost=cost.get(t.task_id, fallback_cost),
-                        done_spp=pilot_spp if t.task_id in variance else 0)
+                        cost=shapes[t.task_id].cost if t.task_id in shapes
+                        else cost.get(t.task_id, fallback_cost),
+                        done_spp=pilot_spp if t.task_id in variance else 0,
+                        shape=shapes.get(t.task_id))
             for t in tasks]
+
+
+def _rect(r):
+    from magarro.render.rect import Rect
+
+    return Rect(r.x, r.y, r.width, r.height)
+
+
+def task_shape(pixel_var: np.ndarray, rect, cost: float | np.ndarray) -> BlockShape:
+    """The block shape of the task over `rect` (a render Rect): the pilot's per-pixel
+    variance pooled per block (render/sample_map), blurred over the 3x3 blocks around (a
+    block's few pilot samples are noisy), `cost` per block (a grid) or the task's (uniform
+    within it: the Master has no finer cost than the task's)."""
+    from magarro.render.sample_map import block_size, pooled
+    from magarro.rules.pixel_allocation import block_shape
+
+    block = block_size(rect)
+    v, pixels = pooled(pixel_var, rect, block)
+    c = np.broadcast_to(np.asarray(cost, dtype=np.float64), v.shape)
+    return dataclasses.replace(block_shape(_blur_blocks(v, pixels), c, pixels), block=block)
+
+
+def _blur_blocks(values: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """3x3 box blur of a block grid, each block weighted by its pixels (the cut edge blocks
+    have fewer), edges repeated."""
+    h, w = values.shape
+    vp = np.pad(values * pixels, 1, mode="edge")
+    pp = np.pad(pixels, 1, mode="edge")
+    num = sum(vp[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3))
+    den = sum(pp[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3))
+    return num / np.maximum(den, 1e-12)
+
+
+def sample_map_for(figure: TaskFigures | None, spp: int):
+    """The task's SampleMap for `spp` samples a pixel on average (None: uniform, when the
+    task has no shape or too few samples for a map's two per pixel)."""
+    from magarro.ontology.rendering import SampleMap
+    from magarro.rules.pixel_allocation import MIN_SAMPLES, block_counts
+
+    if figure is None or figure.shape is None or spp < MIN_SAMPLES:
+        return None
+    shape = figure.shape
+    counts = block_counts(shape.shape, spp)
+    rows, columns = counts.shape
+    return SampleMap(block=shape.block, rows=rows, columns=columns,
+                     counts=tuple(int(c) for c in counts.ravel()))
 
 
 def _map_costs(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost]) -> dict | None:
@@ -141,3 +208,26 @@ def samples_now(figures: Mapping[str, TaskFigures], planned: Mapping[str, int], 
     # error more than a second over the budget).
     floor = MIN_SCALE * (planned[task_id] - own.done_spp)
     return own.done_spp + max(1, int(max(floor, min(extra, most, top))))
+
+
+def pixel_variance(data: np.ndarray, spp: int) -> np.ndarray:
+    """Per pixel (h, w), the relative variance of one sample from sums of `spp` samples: the
+    squared difference of the two halves over 4 (the variance of their mean) times the
+    samples, over the square of the image blurred 3x3 (+ eps, as relMSE): a pixel that the
+    few pilot samples left dark by chance must not read as a huge relative error. 0 where a
+    half has no samples. One difference per pixel is noisy: pool it (render/sample_map)."""
+    from magarro.render.metrics import RELMSE_EPSILON
+    from magarro.render.sample_sums import W, W1, halves
+
+    image, even, odd = halves(data)
+    both = (data[..., W] - data[..., W1] > 0) & (data[..., W1] > 0)
+    spread = ((even.astype(np.float64) - odd) ** 2 / 4.0 * spp)
+    level = _box3(image.astype(np.float64))
+    return np.where(both, (spread / (level ** 2 + RELMSE_EPSILON)).mean(axis=-1), 0.0)
+
+
+def _box3(image: np.ndarray) -> np.ndarray:
+    """A 3x3 box blur of (h, w, c), edges repeated."""
+    padded = np.pad(image, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    h, w = image.shape[:2]
+    return sum(padded[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)) / 9.0

@@ -125,6 +125,6 @@ def plan_samples(task: RenderTask, outline: TaskOutline | None, *, scene_sha256:
     spec = TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
                     image_height=task.image_height, rect=task.rect, band=0, spp=task.spp,
                     max_depth=depth, seed=task.seed, variant=variant or DEFAULT_VARIANT,
-                    rr_depth=rr, sample_weight=task.sample_weight)
+                    rr_depth=rr, sample_weight=task.sample_weight, sample_map=task.sample_map)
     return TilePlan(settings=settings, spec=spec, rl=None, ls=None, ibs=None, fired_rules=(),
                     left_out=tuple(left_out))

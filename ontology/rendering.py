@@ -117,6 +117,38 @@ def _check_fits(rect: Rectangle, width: int, height: int, what: str) -> None:
                          f"{width}x{height} image")
 
 
+class SampleMap(_Value, tag="sample-map", kw_only=True):
+    """Samples per pixel of each block of `block` x `block` pixels of a task's rectangle, row by
+    row, anchored at its corner (the last row and column cut by its edge): render/sample_map.
+    Decided by the Master before the pass (from the pilot), so no sample chooses its weight."""
+
+    block: Annotated[int, Meta(ge=1, le=65_536)]
+    rows: Extent
+    columns: Extent
+    counts: Annotated[tuple[Annotated[int, Meta(ge=2, le=1 << 20)], ...], Meta(max_length=4096)]
+
+    def __post_init__(self) -> None:
+        if len(self.counts) != self.rows * self.columns:
+            raise ValueError(f"a sample map of {self.rows}x{self.columns} blocks has "
+                             f"{len(self.counts)} counts")
+
+    def fits(self, rect: "Rectangle") -> bool:
+        return (self.rows == -(-rect.height // self.block)
+                and self.columns == -(-rect.width // self.block))
+
+    @property
+    def samples_per_block(self) -> tuple[tuple[int, ...], ...]:
+        c = self.columns
+        return tuple(self.counts[i * c:(i + 1) * c] for i in range(self.rows))
+
+
+def _check_map(sample_map: SampleMap | None, rect: "Rectangle", what: str) -> None:
+    if sample_map is not None and not sample_map.fits(rect):
+        raise ValueError(f"{what}: a sample map of {sample_map.rows}x{sample_map.columns} "
+                         f"blocks of {sample_map.block} px does not fit its "
+                         f"{rect.width}x{rect.height} rectangle")
+
+
 class TileSpec(_Value, tag="tile-spec", kw_only=True):
     """Everything needed to render one tile again, bit for bit on the same variant."""
 
@@ -131,9 +163,11 @@ class TileSpec(_Value, tag="tile-spec", kw_only=True):
     variant: Variant
     rr_depth: Annotated[int, Meta(ge=0, le=1024)] = 0   # where Russian roulette starts (0: the scene's)
     sample_weight: Annotated[float, Meta(gt=0, le=1e6)] = 1.0   # each sample's splat is scaled by it
+    sample_map: SampleMap | None = None   # samples per block (None: `spp` for every pixel)
 
     def __post_init__(self) -> None:
         _check_fits(self.rect, self.image_width, self.image_height, "rectangle")
+        _check_map(self.sample_map, self.rect, "tile spec")
 
     @property
     def tile(self) -> Rectangle:
@@ -343,9 +377,14 @@ class RenderTask(_Value, tag="render-task", kw_only=True):
                                          # `samples`): at the baseline's depth, no band; None:
                                          # the agent's fuzzy rules choose (rules `paper`)
     sample_weight: Annotated[float, Meta(gt=0, le=1e6)] = 1.0   # K / spp: see render/pixel_kernel
+    sample_map: SampleMap | None = None  # rules `samples`: samples per block, their mean `spp`
+                                         # (None: `spp` for every pixel; old clients)
+    pass_index: Annotated[int, Meta(ge=0, le=1 << 16)] = 0   # 0: the task's first pass; k > 0:
+                                         # another pass over the same rect and map, own seed
 
     def __post_init__(self) -> None:
         _check_fits(self.rect, self.image_width, self.image_height, f"task {self.task_id}")
+        _check_map(self.sample_map, self.rect, f"task {self.task_id}")
 
 
 class BidRejected(_Value, tag="bid-rejected", kw_only=True):
@@ -373,6 +412,12 @@ class TileResult(_Value, tag="tile-result", kw_only=True):
     nonfinite_pixels: Annotated[int, Meta(ge=0)] = 0
     left_out: Annotated[tuple[Text, ...], Meta(max_length=8)] = ()  # e.g. "band 3 -> 0: ..."
     kernels: Kernels = 0                 # kernels compiled for this task (0: all reused)
+    pass_index: Annotated[int, Meta(ge=0, le=1 << 16)] = 0   # the render-task's pass
+    # The pass's splat weight per unit area over its rectangle and the samples it rendered
+    # (render/pixel_kernel): the Master scales passes by them (agents/master_composition).
+    # None: sums added as they are (a splatting integrator's whole-image share; old agents).
+    density: Annotated[float, Meta(gt=0, le=1e12)] | None = None
+    samples: Annotated[int, Meta(ge=0, le=1 << 52)] = 0
 
     @property
     def sums_region(self) -> Rectangle:

@@ -21,6 +21,7 @@ samples over the whole image with the scene's own `mi.render` (`split_by_samples
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import threading
 import time
@@ -113,15 +114,24 @@ def count_kernels() -> KernelCount | None:
 
 
 def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth: int,
-                rr_depth: int, lanes: int = MAX_LANES, weight: float = 1.0) -> SampleSums:
+                rr_depth: int, lanes: int = MAX_LANES, weight: float = 1.0,
+                counts: np.ndarray | None = None) -> SampleSums:
     """Sums of `spp` samples per pixel of `rects` through the scene's own integrator, over the
     rectangles' bounding box grown by the filter's reach. `scene` is a `LoadedScene`.
 
-    `weight` multiplies every sample's splat (radiance and filter weight alike). A pixel near
-    the edge between two tasks gathers samples from both; if their sample densities differ, the
-    filter would be weighted by the density (a pixel estimate leaning to the denser side, which
-    no sample count removes). Rendering each task with weight K / spp, K the same for the whole
-    image, makes the weight per unit area K everywhere: the film's own filter, exactly."""
+    `counts` (optional): samples of each pixel of `pixel_table(rects)`, in its order (a sample
+    map expanded, agents/sample_map): pixel p gets counts[p] samples, `spp` is then the task's
+    nominal samples (its mean) and only sets the weight. Counts below 2 are refused (the two
+    halves need a sample each). A scene whose sampler is not `independent` stratifies by lane
+    (lane // spp is its pixel): it renders the map's mean uniformly (`SampleSums.uniform_for`).
+
+    `weight` times `spp` is the splat weight per unit area of the result: every sample of a
+    pixel with n samples weighs weight * spp / n (uniform: `weight`), the even and odd halves
+    a half each (an odd n gives their samples slightly different weights). A pixel near the
+    edge between two tasks gathers samples of both; if their weight per unit area differed,
+    its filter would lean to the denser side (a bias no sample count removes). So every task,
+    and every pixel of a sample map, carries the same weight per unit area, and the Master
+    scales whole passes by one number each (agents/master_composition)."""
     if not (np.isfinite(weight) and weight > 0):
         raise ValueError(f"weight must be finite and > 0, got {weight}")
     if spp < 1:
@@ -132,34 +142,120 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
     for r in rects:
         if not r.inside(width, height):
             raise ValueError(f"rectangle {r} lies outside the {width}x{height} image")
+    table = pixel_table(rects, width)
+    uniform_for = ""
+    if counts is not None:
+        counts = np.asarray(counts)
+        if counts.shape != table.shape:
+            raise ValueError(f"a sample map of {counts.size} pixels for {table.size} pixels")
+        if counts.size and (counts.min() < 2 or counts.max() > 1 << 20):
+            raise ValueError(f"samples per pixel must lie in [2, {1 << 20}], got "
+                             f"{int(counts.min())}..{int(counts.max())}")
+        if scene.variant.startswith("scalar") or not _independent(scene):
+            uniform_for = ("scalar variant" if scene.variant.startswith("scalar")
+                           else f"sampler {type(scene.sensor.sampler()).__name__}")
+            mean = max(1, int(round(float(counts.mean()))))
+            weight, spp, counts = weight * spp / mean, mean, None   # the same density
     if scene.variant.startswith("scalar"):
-        return _render_sums_scalar(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
+        sums = _render_sums_scalar(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
                                    rr_depth=rr_depth, weight=weight)
+        return dataclasses.replace(sums, uniform_for=uniform_for, density=weight * spp,
+                                   samples=spp * len(table))
     integrator = scene.integrator(max_depth, rr_depth)
     if splits_by_samples(integrator):
         return split_by_samples(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
                                 rr_depth=rr_depth)
-    table = pixel_table(rects, width)
     started = time.perf_counter()
-    per_pass = max(1, min(spp, lanes // max(1, len(table))))
     x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
     x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
     region = Rect(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), width, height)
-    total = None
-    dropped, done, index = 0, 0, 0
+    total, dropped, index = None, 0, 0
+    density = weight * spp
     with scene.whole_film():
-        while done < spp:
-            n = min(per_pass, spp - done)
-            rows = max(1, lanes // n)
-            for start in range(0, len(table), rows):
-                block, bad = _pass(scene, integrator, table[start:start + rows], n,
-                                   pass_seed(seed, index), spp, done, region, weight)
-                total = block if total is None else total + block
-                dropped += bad
-                index += 1
-            done += n
+        for launch in _launches(scene, table, counts, spp, lanes):
+            n = launch.totals
+            even = density / (2 * np.ceil(n / 2))
+            odd = np.where(n >= 2, density / (2 * np.maximum(n // 2, 1)), 0.0)
+            even = np.where(n >= 2, even, density)          # one sample: all in the even half
+            block, bad = _pass(scene, integrator, launch, even.astype(np.float32),
+                               odd.astype(np.float32), pass_seed(seed, index), spp, region)
+            total = block if total is None else total + block
+            dropped += bad
+            index += 1
+    samples = int(counts.sum()) if counts is not None else spp * len(table)
     return SampleSums(region=region, data=total.astype(np.float32), width=width, height=height,
-                      spp=spp, seconds=time.perf_counter() - started, dropped=dropped)
+                      spp=spp, seconds=time.perf_counter() - started, dropped=dropped,
+                      uniform_for=uniform_for, density=density, samples=samples)
+
+
+def _independent(scene) -> bool:
+    return type(scene.sensor.sampler()).__name__ == "IndependentSampler"
+
+
+@dataclass(frozen=True, eq=False)
+class _Launch:
+    """One kernel launch: `pixels` (linear indices), each with `per_lane` consecutive lanes
+    this launch, its samples numbered from `first`; `totals` its samples over all launches;
+    `sampler_count` what the scene's sampler is told (the lanes per pixel, when uniform)."""
+
+    pixels: np.ndarray
+    per_lane: np.ndarray
+    first: np.ndarray
+    totals: np.ndarray
+    sampler_count: int
+
+
+def _launches(scene, table: np.ndarray, counts: np.ndarray | None, spp: int, lanes: int):
+    """The launches of a render: pixels in chunks of at most `lanes`, each pixel's samples
+    split over the chunk's launches nearly equally, so that a launch has about `lanes` lanes.
+    Uniform (no `counts`): every pixel the same count per launch, as the scene's sampler rounds
+    it (a stratified sampler may), so its strata are a pixel's lanes."""
+    rows = max(1, lanes // 2)
+    for start in range(0, len(table), rows):
+        pixels = table[start:start + rows]
+        if counts is None:
+            per = max(1, min(spp, lanes // max(1, len(pixels))))
+            sizes, done = [], 0
+            while done < spp:
+                n = _sampler_count(scene, min(per, spp - done))
+                sizes.append(n)
+                done += n
+            total = np.full(len(pixels), sum(sizes), dtype=np.int64)
+            first = 0
+            for n in sizes:
+                yield _Launch(pixels=pixels, per_lane=np.full(len(pixels), n, dtype=np.int64),
+                              first=np.full(len(pixels), first, dtype=np.int64), totals=total,
+                              sampler_count=n)
+                first += n
+            continue
+        n = counts[start:start + rows].astype(np.int64)
+        m = max(1, -(-int(n.sum()) // lanes))
+        first = np.zeros_like(n)
+        for j in range(m):
+            part = n // m + (j < n % m)
+            keep = part > 0
+            if keep.any():
+                yield _Launch(pixels=pixels[keep], per_lane=part[keep], first=first[keep],
+                              totals=n[keep], sampler_count=max(1, int(part.max())))
+            first = first + part
+
+
+def _aligned(array: np.ndarray, dtype=None) -> np.ndarray:
+    """`array` in 64-byte aligned memory. drjit reads a numpy array in place, and a per-lane
+    input's load is compiled with the buffer's alignment: numpy's own (16 bytes, sometimes 64)
+    made the same launch compile one of two kernels at random."""
+    array = np.ascontiguousarray(array, dtype=dtype or array.dtype)
+    buffer = np.empty(array.nbytes + 64, dtype=np.uint8)
+    offset = -buffer.ctypes.data % 64
+    out = buffer[offset:offset + array.nbytes].view(array.dtype)
+    out[:] = array.ravel()
+    return out
+
+
+def _sampler_count(scene, n: int) -> int:
+    sampler = scene.sensor.sampler().fork()
+    sampler.set_sample_count(n)
+    return int(sampler.sample_count())
 
 
 def sample_share(rects: Sequence[Rect], spp: int, width: int, height: int) -> int:
@@ -209,23 +305,27 @@ def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth, weight=
                       seconds=time.perf_counter() - started)
 
 
-def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: int, first: int,
-          region: Rect, sample_weight: float):
-    """One kernel launch: `spp` samples of each pixel in `table`; (sums over `region`, dropped)."""
+def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray, seed: int,
+          total_spp: int, region: Rect):
+    """One kernel launch of `launch`: lane i renders a sample of pixel `slot[i]`, weighted
+    `even` or `odd` (per pixel) by the parity of its index among its pixel's samples. Pixels,
+    slots and weights are data, so any layout of samples reuses the one kernel.
+    (sums over `region`, dropped)."""
     import drjit as dr
     import mitsuba as mi
 
     mi_scene, sensor = scene.mi_scene, scene.sensor
     film = sensor.film()
     width, height = scene.width, scene.height
+    per_lane = launch.per_lane
+    lanes = int(per_lane.sum())
+    starts = np.concatenate(([0], np.cumsum(per_lane)[:-1]))
+    slots = np.repeat(np.arange(len(per_lane), dtype=np.uint32), per_lane)
     sampler = sensor.sampler().fork()
-    sampler.set_sample_count(spp)
-    count = int(sampler.sample_count())   # a stratified sampler may round it
-    lanes = len(table) * count
+    sampler.set_sample_count(launch.sampler_count)
     sampler.seed(dr.opaque(mi.UInt32, seed), lanes)
-    pixels = mi.UInt32(table)
-    lane = dr.arange(mi.UInt32, lanes)
-    pixel = dr.gather(mi.UInt32, pixels, lane // dr.opaque(mi.UInt32, count))
+    slot = mi.UInt32(_aligned(slots))
+    pixel = dr.gather(mi.UInt32, mi.UInt32(_aligned(launch.pixels)), slot)
     row = pixel // dr.opaque(mi.UInt32, width)
     column = pixel - row * dr.opaque(mi.UInt32, width)
     position = mi.Vector2f(mi.Float(column), mi.Float(row)) + sampler.next_2d()
@@ -244,15 +344,20 @@ def _pass(scene, integrator, table: np.ndarray, spp: int, seed: int, total_spp: 
         rgb = mi.xyz_to_srgb(mi.spectrum_to_srgb(weight * radiance, ray.wavelengths))
     good = dr.isfinite(rgb.x) & dr.isfinite(rgb.y) & dr.isfinite(rgb.z)
     rgb = dr.select(good, rgb, 0.0)
-    # The sample's half: its index among all samples of its pixel (this pass's first is `first`)
-    # is odd. Any fixed split gives independent halves; this one makes them equal in size.
-    index = lane - (lane // dr.opaque(mi.UInt32, count)) * dr.opaque(mi.UInt32, count)
-    odd = mi.Float(((index + dr.opaque(mi.UInt32, first)) & 1) == 1)
+    # The sample's half: its index among all samples of its pixel is odd. Any fixed split gives
+    # independent halves; this one makes them equal in size.
+    lane = dr.arange(mi.UInt32, lanes)
+    index = lane - dr.gather(mi.UInt32, mi.UInt32(_aligned(starts, np.uint32)), slot) \
+        + dr.gather(mi.UInt32, mi.UInt32(_aligned(launch.first, np.uint32)), slot)
+    is_odd = (index & 1) == 1
+    k = dr.select(is_odd, dr.gather(mi.Float, mi.Float(_aligned(odd)), slot),
+                  dr.gather(mi.Float, mi.Float(_aligned(even)), slot))
+    half = dr.select(is_odd, k, 0.0)
     block = mi.ImageBlock(size=mi.ScalarVector2u(width, height), offset=mi.ScalarPoint2i(0, 0),
                           channel_count=CHANNELS, rfilter=film.rfilter(), border=False)
-    k = dr.opaque(mi.Float, sample_weight)
     rgb = rgb * k
-    block.put(position, [rgb.x, rgb.y, rgb.z, k, odd * rgb.x, odd * rgb.y, odd * rgb.z, odd * k])
+    block.put(position, [rgb.x, rgb.y, rgb.z, k, dr.select(is_odd, rgb.x, 0.0),
+                         dr.select(is_odd, rgb.y, 0.0), dr.select(is_odd, rgb.z, 0.0), half])
     tensor = block.tensor()
     bad = dr.count(~good)
     dr.eval(tensor, bad)

@@ -46,6 +46,9 @@ class SampleSums:
     kernels: int = 0
     dropped: int = 0        # samples whose radiance was NaN or Inf (zeroed, counted)
     split_by_samples: int = 0   # > 0: a splatting integrator's task, this many spp of the whole image
+    uniform_for: str = ""       # a sample map rendered as its mean, uniformly: why (its sampler)
+    density: float = 0.0        # splat weight per unit area over the task's pixels (pixel_kernel)
+    samples: int = 0            # samples rendered over the task's pixels
 
     def __post_init__(self) -> None:
         if self.data.shape != (self.region.h, self.region.w, CHANNELS):

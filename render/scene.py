@@ -125,13 +125,13 @@ class LoadedScene:
         return np.ascontiguousarray(pixels[top:top + rect.h, left:left + rect.w])
 
     def render_sums(self, rects, *, spp: int, seed: int, max_depth: int, rr_depth: int,
-                    weight: float = 1.0):
+                    weight: float = 1.0, counts=None):
         """Exact sample sums of `rects` through the one kernel of (max_depth, rr_depth)
-        (render/pixel_kernel.py): a `SampleSums`."""
+        (render/pixel_kernel.py): a `SampleSums`; `counts`, samples per pixel (a sample map)."""
         from magarro.render.pixel_kernel import render_sums
 
         return render_sums(self, rects, spp=spp, seed=seed, max_depth=max_depth, rr_depth=rr_depth,
-                           weight=weight)
+                           weight=weight, counts=counts)
 
     def surface_masks(self, width: int, height: int) -> SurfaceMasks:
         """One camera ray through each pixel centre of a `width` x `height` grid over the image."""

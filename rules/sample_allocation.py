@@ -42,6 +42,8 @@ class TaskFigures:
     variance: float        # relative variance of one sample, filter factor included
     cost: float            # seconds of one sample of one pixel
     done_spp: int = 0      # samples per pixel already in the image (the pilot)
+    shape: object = None   # rules.pixel_allocation.BlockShape: how the task's samples spread
+                           # over its blocks (variance and cost are then its V' and C')
 
     def __post_init__(self) -> None:
         for name in ("variance", "cost"):

@@ -25,6 +25,7 @@ from magarro.ontology.blackboard import (
 )
 from magarro.ontology.errors import ERROR_ONTOLOGY
 from magarro.ontology.rendering import (
+    SampleMap,
     ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, FailureKind, Level, OpenTask,
     ProfileReport, Rectangle, RenderTask, TaskFailed, TaskOutline, TileResult,
     WorkAnnouncement,
@@ -100,11 +101,11 @@ def _announcement(work_id, scene, *, spp=2, profile=("t1", "t2")):
                                 neighbour_difference=0.5) for t, r in RECTS.items()))
 
 
-def _render_task(work_id, task_id, scene, *, spp=2):
+def _render_task(work_id, task_id, scene, *, spp=2, extra=None):
     return RenderTask(work_id=work_id, task_id=task_id, scene=scene, image_width=W,
                       image_height=H, rect=RECTS[task_id], complexity=0.7,
                       neighbour_difference=0.5, baseline_spp=spp, baseline_max_depth=8,
-                      optimisation=Level.VS, seed=11)
+                      optimisation=Level.VS, seed=11, **(extra or {}))
 
 
 async def _create_work(p, work_id):
@@ -120,14 +121,14 @@ async def _announce(p, work_id, **kwargs):
         work_id, p["scene"], **kwargs), ontology=RENDERING, timeout=30)
 
 
-async def _auction(p, work_id, task_id, *, spp=2):
+async def _auction(p, work_id, task_id, *, spp=2, extra=None):
     """cfp -> propose -> accept(render-task) -> inform; the task assigned on the Blackboard."""
     master, render = p["master"], p["render"]
 
     async def evaluate(proposals):
         await master.request(p["bb"], BbAssign(id_work=work_id, id_task=task_id,
                                                agent=render.address), ontology=BB)
-        return {q.sender: _render_task(work_id, task_id, p["scene"], spp=spp)
+        return {q.sender: _render_task(work_id, task_id, p["scene"], spp=spp, extra=extra)
                 for q in proposals}
 
     cfp = CallForBids(work_id=work_id, tasks=tuple(
@@ -187,6 +188,24 @@ async def test_render_agent__announce_auction_render__tile_in_repository(platfor
     # T_real goes one way, in the tile result: the Master journals it once it accepts the tile
     # (agents/work_progress.py), so the agent itself leaves the row assigned
     assert row.state == TaskState.ASSIGNED and row.t_real is None
+
+
+async def test_render_agent__task_with_sample_map_and_pass__rendered_as_asked(platform):
+    # rules samples: accept(render-task spp 6, a map of 2 blocks: 4 and 8 samples a pixel,
+    # pass 2) -> inform(tile-result): the map's samples, the density spp x weight, the pass
+    outcome = await _announce(platform, "w-map")
+    assert outcome.ok, outcome
+    sample_map = SampleMap(block=8, rows=2, columns=1, counts=(4, 8))
+    result = await _auction(platform, "w-map", "t1", extra=dict(
+        spp=6, sample_map=sample_map, pass_index=2, sample_weight=0.5))
+    tile = result.results[platform["render"].address].content
+    assert isinstance(tile, TileResult), tile
+    assert tile.spec.sample_map == sample_map and tile.pass_index == 2
+    assert tile.samples == 8 * 8 * (4 + 8) and tile.density == pytest.approx(3.0)
+    region = tile.sums_region
+    sums = sums_from_npy(await platform["blobs"].fetch(tile.tile),
+                         shape=(region.height, region.width))
+    assert np.isfinite(sums).all() and resolve(sums).mean() > 0
 
 
 async def test_render_agent__cfp_while_rendering__refused(platform):

@@ -207,3 +207,42 @@ def test_task_figures__map_costs__relative_from_the_map_seconds_from_all_pilots(
     assert figures["b"].cost == pytest.approx(3 * figures["a"].cost)
     predicted = sum(figures[t].cost * 4 * 16 for t in "ab")
     assert predicted == pytest.approx(0.040)
+
+
+def _noisy_blocks(spp=8, seed=4):
+    """Sums of a 32x16 image, halves differing by 0.05 left of x = 16 and 0.4 right of it."""
+    rng = np.random.default_rng(seed)
+    h, w = 16, 32
+    data = np.zeros((h, w, CHANNELS))
+    noise = np.where(np.arange(w) < 16, 0.05, 0.4)[None, :, None]
+    even = 1 + noise * rng.standard_normal((h, w, 3))
+    odd = 1 + noise * rng.standard_normal((h, w, 3))
+    data[..., 0:3] = (even + odd) * spp / 2
+    data[..., 3] = spp
+    data[..., 4:7] = odd * spp / 2
+    data[..., 7] = spp / 2
+    return data
+
+
+def test_task_figures__per_block__noisy_half_of_a_task_gets_more_samples_figures_improve():
+    # one task over both halves: its shape gives the noisy blocks more samples (sqrt of the
+    # variance ratio 64: 8x, bounded and blurred), and its effective variance V' is
+    # below the task's mean variance (what the same cost buys with the shape)
+    from magarro.agents.sample_plan import sample_map_for
+
+    data = _noisy_blocks()
+    outline = TaskOutline(task_id="t", rect=Rectangle(x=0, y=0, width=32, height=16),
+                          complexity=0.5)
+    costs = {"t": TaskCost(task_id="t", cost=1.0, profile_seconds=0.05, profile_spp=8)}
+    flat, = task_figures([outline], costs, data, pilot_spp=8, per_block=False)
+    shaped, = task_figures([outline], costs, data, pilot_spp=8)
+    assert flat.shape is None and shaped.shape is not None
+    assert shaped.variance * shaped.cost < 0.8 * flat.variance * flat.cost
+    sample_map = sample_map_for(shaped, 100)
+    counts = np.array(sample_map.counts).reshape(sample_map.rows, sample_map.columns)
+    assert (sample_map.block, counts.shape) == (8, (2, 4))
+    # the blur over 3x3 blocks brings the blocks next to the edge closer; the far ones keep it
+    assert counts[:, 3].min() > 3 * counts[:, 0].max()
+    assert (np.diff(counts, axis=1) > 0).all()
+    assert counts.mean() == pytest.approx(100, rel=0.02)
+    assert sample_map_for(shaped, 1) is None and sample_map_for(flat, 100) is None

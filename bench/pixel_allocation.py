@@ -1,0 +1,186 @@
+"""Where samples pay, per pixel: uniform against per-task and per-block sqrt(V/C) at equal cost.
+
+    .venv/bin/python bench/pixel_allocation.py [--scenes hetero cornell] [--spp 256]
+        [--reference-dir DIR]     # reuses ref8-SCENE-WxH-SPP-dD.npy sums (bench/equal_time's)
+
+At 640x480, against a reference of 4x the samples (its own error, from its halves, taken off
+every figure), each scene is rendered with the same predicted cost as uniform `--spp`:
+
+- uniform: `--spp` samples per pixel;
+- task: the pilot (2%) then per task spp_i ~ sqrt(V_i / C_i) (rules/sample_allocation: today);
+- block-pilot: the pilot, then per block of 8x8 pixels n_b ~ sqrt(v_b / c_b) (rules/
+  pixel_allocation), c uniform within a task (the task's map cost) or from the map per block;
+- block-round: a first uniform round of `--first` (16%) instead of the pilot, then the blocks.
+
+Every pass is combined with one scalar per pass (agents/master_composition.pass_scales). It
+prints relMSE, samples and the process CPU seconds of each against uniform's, and
+relMSE x CPU seconds against uniform's (the load-independent figure: lower is better).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _cpu() -> float:
+    return time.process_time()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", nargs="+", default=["hetero", "cornell"])
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--spp", type=int, default=256)
+    parser.add_argument("--pilot", type=float, default=0.02)
+    parser.add_argument("--first", type=float, default=0.16)
+    parser.add_argument("--max-depth", type=int, default=8)
+    parser.add_argument("--reference-dir", type=Path, default=Path("/tmp/magarro-pixel-allocation"))
+    args = parser.parse_args()
+    from magarro.render.variant import select_variant
+
+    select_variant(None)
+    for name in args.scenes:
+        _scene(name, args)
+
+
+def _reference(scene, name, args):
+    from magarro.render.rect import Rect
+    from magarro.render.sample_sums import estimated_relmse, resolve
+
+    spp = 4 * args.spp
+    path = args.reference_dir / f"ref8-{name}-{args.width}x{args.height}-{spp}-d{args.max_depth}.npy"
+    if path.is_file():
+        data = np.load(path)
+    else:
+        data = scene.render_sums([Rect(0, 0, args.width, args.height)], spp=spp, seed=12345,
+                                 max_depth=args.max_depth, rr_depth=scene.baseline.rr_depth).data
+        args.reference_dir.mkdir(parents=True, exist_ok=True)
+        np.save(path, data)
+    return resolve(data), estimated_relmse(data)
+
+
+def _scene(name, args) -> None:
+    from magarro.agents.master_composition import PassFigures, pass_scales
+    from magarro.agents.sample_plan import pixel_variance
+    from magarro.render.importance import analysis_map
+    from magarro.render.metrics import relmse
+    from magarro.render.partition import partition
+    from magarro.render.rect import Rect
+    from magarro.render.sample_map import block_size, expand, pooled
+    from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
+    from magarro.render.scene import load_scene
+    from magarro.rules.pixel_allocation import block_counts, block_shape
+    from magarro.rules.sample_allocation import TaskFigures, allocate
+    from magarro.scenes import Baseline
+
+    w, h, spp, depth = args.width, args.height, args.spp, args.max_depth
+    scene = load_scene(name, width=w, height=h, baseline=Baseline(spp=spp, max_depth=depth))
+    rr = scene.baseline.rr_depth
+    whole = Rect(0, 0, w, h)
+    t0 = time.perf_counter()
+    reference, ref_error = _reference(scene, name, args)
+    print(f"{name}: reference {4 * spp} spp, own relMSE {ref_error:.6f} "
+          f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    imap = analysis_map(scene)
+    tasks = [t.rect for t in partition(imap, level=3, tasks=16).tasks]
+    cost_px = np.maximum(imap.cost, 1e-12)           # relative: only ratios matter here
+    scene.render_sums([Rect(0, 0, 1, 1)], spp=1, seed=0, max_depth=depth, rr_depth=rr)
+
+    def render(rects, n, seed, counts=None, mean=None):
+        c0 = _cpu()
+        sums = scene.render_sums(rects, spp=mean or n, seed=seed, max_depth=depth, rr_depth=rr,
+                                 weight=1.0 / (mean or n) if counts is not None else 1.0,
+                                 counts=counts)
+        return sums, _cpu() - c0
+
+    def error(data):
+        return relmse(reference, SumsAccumulator_image(data)) - ref_error
+
+    rows = []
+    uniform, cpu_u = render([whole], spp, 1)
+    rows.append(("uniform", error(uniform.data), spp * w * h, cpu_u))
+    print(f"  uniform: relMSE {rows[-1][1]:.6f}, brightness / reference's "
+          f"{uniform.image().mean() / reference.mean():.4f}", flush=True)
+
+    def planned(first_spp, first_seed, per_block, map_cost):
+        """The first pass (pilot or round) and the allocation after it: (label data)."""
+        first, cpu_first = render([whole], first_spp, first_seed)
+        var = pixel_variance(first.data, first_spp)
+        figures, shapes = [], {}
+        for i, r in enumerate(tasks):
+            block = block_size(r)
+            v, pixels = pooled(var, r, block)
+            c_map, _ = pooled(cost_px, r, block)
+            c = c_map if map_cost else np.full_like(c_map, (c_map * pixels).sum() / pixels.sum())
+            if per_block:
+                shape = block_shape(_blur(v), c, pixels)
+            else:
+                shape = block_shape(np.full_like(v, (v * pixels).sum() / pixels.sum()), c, pixels)
+            shapes[i] = (block, shape)
+            figures.append(TaskFigures(task_id=str(i), pixels=r.area, variance=shape.variance,
+                                       cost=shape.cost, done_spp=first_spp))
+        budget = sum(f.pixels * (cost_px[r.slices].mean()) * (spp - first_spp)
+                     for f, r in zip(figures, tasks))
+        plan = allocate(figures, baseline_spp=spp, budget_seconds=budget)
+        total = SumsAccumulator(w, h)
+        total.data += first.data
+        passes, samples, cpu = [], first_spp * w * h, cpu_first
+        for i, r in enumerate(tasks):
+            block, shape = shapes[i]
+            n = max(2, plan.spp[str(i)] - first_spp)
+            counts = expand(block_counts(shape.shape, n), r, block)
+            sums, seconds = render([r], n, 100 + i, counts=counts, mean=n)
+            cpu += seconds
+            samples += int(counts.sum())
+            passes.append((sums, PassFigures(task_id=str(i), pixels=r.area, density=1.0,
+                                             samples=float(counts.sum()))))
+        scales = pass_scales([p for _, p in passes], pilot_spp=first_spp,
+                             pilot_tasks={str(i) for i in range(len(tasks))})
+        for (sums, _), k in zip(passes, scales):
+            total.add(sums.region, sums.data * k)
+        return total.data, samples, cpu
+
+    pilot = max(2, round(args.pilot * spp))
+    first = max(2, round(args.first * spp))
+    for label, n0, per_block, map_cost in (("task (pilot 2%)", pilot, False, False),
+                                           ("block, pilot 2%", pilot, True, False),
+                                           ("block, pilot 2%, map cost", pilot, True, True),
+                                           (f"block, round {args.first:.0%}", first, True, False),
+                                           (f"block, round {args.first:.0%}, map cost", first,
+                                            True, True)):
+        data, samples, cpu = planned(n0, 2, per_block, map_cost)
+        rows.append((label, error(data), samples, cpu))
+        print(f"  {label}: relMSE {rows[-1][1]:.6f}, estimated {estimated_relmse(data):.6f}",
+              flush=True)
+    base = rows[0]
+    print(f"\n{name} {w}x{h}, {spp} spp (reference's own error {ref_error:.6f} taken off)")
+    print("| allocation | relMSE | / uniform | samples / uniform | CPU s | CPU / uniform "
+          "| relMSE x CPU / uniform |")
+    print("|---|---|---|---|---|---|---|")
+    for label, err, samples, cpu in rows:
+        print(f"| {label} | {err:.6f} | {err / base[1]:.3f} | {samples / base[2]:.3f} | "
+              f"{cpu:.1f} | {cpu / base[3]:.3f} | {err * cpu / (base[1] * base[3]):.3f} |",
+              flush=True)
+    print()
+
+
+def SumsAccumulator_image(data):
+    from magarro.render.sample_sums import resolve
+
+    return resolve(data)
+
+
+def _blur(values: np.ndarray) -> np.ndarray:
+    """3x3 box blur of a block grid (edges repeated): one block's few pilot samples are noisy."""
+    padded = np.pad(values, 1, mode="edge")
+    h, w = values.shape
+    return sum(padded[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)) / 9.0
+
+
+if __name__ == "__main__":
+    main()

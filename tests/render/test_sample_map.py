@@ -1,0 +1,39 @@
+"""A task's sample map: blocks over its rectangle, expanded to the pixel kernel's order. Pure."""
+
+import numpy as np
+import pytest
+
+from magarro.render.pixel_kernel import pixel_table
+from magarro.render.rect import Rect
+from magarro.render.sample_map import MAX_BLOCKS, block_size, expand, grid, pooled, samples_of
+
+
+def test_expand__blocks_cut_by_the_edge__each_pixel_its_blocks_count_in_table_order():
+    rect = Rect(3, 2, 5, 3)                     # blocks of 2: 2 rows x 3 columns, edges cut
+    counts = np.array([[2, 3, 4], [5, 6, 7]])
+    per_pixel = expand(counts, rect, 2)
+    table = pixel_table([rect], width=10)
+    assert per_pixel.shape == table.shape
+    for index, n in zip(table, per_pixel):
+        y, x = divmod(int(index), 10)
+        assert n == counts[(y - rect.y) // 2, (x - rect.x) // 2]
+    assert samples_of(counts, rect, 2) == per_pixel.sum()
+
+
+def test_expand__map_of_another_grid__clear_error():
+    with pytest.raises(ValueError, match="needs"):
+        expand(np.ones((1, 1)), Rect(0, 0, 5, 5), 2)
+
+
+def test_pooled__means_and_pixels_per_block():
+    values = np.arange(30, dtype=float).reshape(5, 6)
+    means, pixels = pooled(values, Rect(1, 1, 5, 4), 3)
+    assert pixels.tolist() == [[9, 6], [3, 2]]
+    assert means[0, 0] == pytest.approx(values[1:4, 1:4].mean())
+    assert means[1, 1] == pytest.approx(values[4:5, 4:6].mean())
+
+
+@pytest.mark.parametrize("w, h", [(8, 8), (160, 120), (640, 480), (4096, 2160)])
+def test_block_size__any_task__at_most_max_blocks_numbers(w, h):
+    rows, cols = grid(Rect(0, 0, w, h), block_size(Rect(0, 0, w, h)))
+    assert rows * cols <= MAX_BLOCKS

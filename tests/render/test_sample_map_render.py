@@ -1,0 +1,120 @@
+"""A sample map through the pixel kernel: samples per pixel as data, weights that keep the film's
+filter, both halves exact, the one kernel."""
+
+import numpy as np
+import pytest
+
+from magarro.render.metrics import relmse
+from magarro.render.pixel_kernel import count_kernels, kernel_history_on, pixel_table, render_sums
+from magarro.render.rect import Rect
+from magarro.render.sample_sums import W, W1, SumsAccumulator, estimated_relmse, resolve
+from magarro.render.scene import load_scene
+from magarro.scenes import Baseline
+
+WIDTH, HEIGHT = 32, 24
+
+
+@pytest.fixture(scope="module")
+def cornell():
+    return load_scene("cornell", width=WIDTH, height=HEIGHT, baseline=Baseline(spp=16, max_depth=6))
+
+
+@pytest.fixture(scope="module")
+def reference(cornell):
+    return resolve(cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=1024, seed=999,
+                                       max_depth=6, rr_depth=5).data)
+
+
+def _step(low, high):
+    """Per pixel of the whole image: `low` samples left of x = 16, `high` from it on."""
+    xs = pixel_table([Rect(0, 0, WIDTH, HEIGHT)], WIDTH) % WIDTH
+    return np.where(xs < WIDTH // 2, low, high)
+
+
+def _columns(data, channel):
+    return data[4:-4, :, channel].mean(axis=0)[4:-4]     # per column, off the border
+
+
+def test_render_sums__map_with_a_10_to_1_step__weight_flat_across_the_step(cornell):
+    # 4 samples left, 40 right, in one pass: each sample weighs spp / n, so the splat weight
+    # per unit area (all samples, and each half) is the same on both sides and across the step
+    counts = _step(4, 40)
+    sums = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=8, seed=3, max_depth=6,
+                               rr_depth=5, counts=counts)
+    assert sums.samples == counts.sum() and sums.density == 8
+    for channel in (W, W1):
+        flat = _columns(sums.data, channel)
+        assert np.abs(flat / flat.mean() - 1).max() < 0.08, (channel, flat)
+    assert _columns(sums.data, W1).mean() == pytest.approx(_columns(sums.data, W).mean() / 2,
+                                                           rel=0.02)
+
+
+def test_render_sums__step_unweighted__leans_to_the_dense_side(cornell):
+    # the same samples as two uniform renders of weight 1 (what a map without its weights
+    # would be): the weight steps 10x within the filter's reach (the bias the weights remove)
+    total = SumsAccumulator(WIDTH, HEIGHT)
+    for i, (r, n) in enumerate(((Rect(0, 0, 16, HEIGHT), 4), (Rect(16, 0, 16, HEIGHT), 40))):
+        sums = cornell.render_sums([r], spp=n, seed=70 + i, max_depth=6, rr_depth=5)
+        total.add(sums.region, sums.data)
+    steep = _columns(total.data, W)
+    assert steep[-4:].mean() > 6 * steep[:4].mean()
+
+
+def test_render_sums__map__same_image_as_uniform_within_noise(cornell, reference):
+    # over 8 seeds, a 10:1 map is unbiased (each side's mean brightness within 3 standard
+    # errors of the reference's, as uniform sampling's is) and its error is what its samples
+    # predict (its halves' estimate within 1.5x of the measured, medians)
+    counts = _step(4, 40)
+    ratios, uniform, errors = [], [], []
+    for seed in range(8):
+        sums = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=200 + seed,
+                                   max_depth=6, rr_depth=5, counts=counts)
+        image = sums.image()
+        ratios.append([image[:, :16].mean() / reference[:, :16].mean(),
+                       image[:, 16:].mean() / reference[:, 16:].mean()])
+        errors.append((estimated_relmse(sums.data), relmse(reference, image)))
+        plain = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=400 + seed,
+                                    max_depth=6, rr_depth=5).image()
+        uniform.append([plain[:, :16].mean() / reference[:, :16].mean(),
+                        plain[:, 16:].mean() / reference[:, 16:].mean()])
+    for side in (0, 1):
+        for runs in (ratios, uniform):
+            values = np.array(runs)[:, side]
+            error = values.std(ddof=1) / np.sqrt(len(values))
+            assert abs(values.mean() - 1) < 3 * error + 0.005, (side, values)
+    estimate, measured = np.median([e[0] for e in errors]), np.median([e[1] for e in errors])
+    assert measured / 1.5 < estimate < measured * 1.5, errors
+
+
+def test_render_sums__maps_of_any_counts__no_new_kernel(cornell):
+    # the first render of a depth compiles; maps of other counts, sizes and seeds reuse it
+    kernel_history_on()
+    count_kernels()
+    cornell.render_sums([Rect(0, 0, 2, 2)], spp=1, seed=0, max_depth=4, rr_depth=3)
+    count_kernels()
+    rng = np.random.default_rng(1)
+    for i, r in enumerate([Rect(3, 4, 7, 5), Rect(0, 0, WIDTH, HEIGHT), Rect(20, 1, 12, 23)]):
+        counts = rng.integers(2, 30, r.area)
+        cornell.render_sums([r], spp=8, seed=10 + i, max_depth=4, rr_depth=3, counts=counts)
+        again = count_kernels()
+        assert again.compiled == 0 and again.launched >= 1, (r, again)
+
+
+def test_render_sums__map_split_over_launches__same_weights_and_samples(cornell):
+    # a lane budget forcing several launches: each pixel's samples numbered on across them
+    counts = _step(4, 40)
+    split = render_sums(cornell, [Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=5, max_depth=6,
+                        rr_depth=5, counts=counts, lanes=4000)
+    whole = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=6, max_depth=6,
+                                rr_depth=5, counts=counts)
+    for channel in (W, W1):
+        assert split.data[..., channel].sum() == pytest.approx(whole.data[..., channel].sum(),
+                                                               rel=0.01)
+
+
+def test_render_sums__bad_map__clear_error(cornell):
+    rect = Rect(0, 0, 4, 4)
+    with pytest.raises(ValueError, match="16 pixels"):
+        cornell.render_sums([rect], spp=4, seed=0, max_depth=6, rr_depth=5, counts=np.full(3, 4))
+    with pytest.raises(ValueError, match=r"\[2, "):
+        cornell.render_sums([rect], spp=4, seed=0, max_depth=6, rr_depth=5, counts=np.ones(16))
