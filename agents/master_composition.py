@@ -4,8 +4,10 @@ Every task ships the exact sample sums of its pixels (render/sample_sums.py), fe
 as soon as its result arrives (`fetch_sums`): sums that cannot be fetched, have the wrong shape or
 hold NaN/Inf are a failed task and are rendered again, so composition only adds good sums.
 
-- Rules `samples` (every task unbiased, no band): the pilots' sums and every task's sums are
+- Rules `samples` (every task unbiased, no band): the pilots' sums and every pass's sums are
   added into one full-image accumulator and divided once: exact, seamless, no band, no margin.
+  Each pass is scaled by one number first (`pass_scales`), so that the weight per unit area is
+  the same everywhere, whatever the tasks' samples, sample maps and number of passes.
 - Rules `paper` (tasks rendered with different depths and samples: biased, and unequal): each
   task's sums are resolved over its rectangle grown by its band and blended across the bands
   (`magarro.render.interpolation_band`), as in the paper; the pilots are left out (the tasks are

@@ -429,13 +429,14 @@ class RenderAgent(FipaAgent):
             grown = rect.grown(plan.settings.band, scene.width, scene.height)
             s = plan.settings
 
-            counts = _pixel_counts(task.sample_map, grown) if plan.spec.sample_map else None
+            by_pixel = ({"counts": _pixel_counts(task.sample_map, grown)}
+                        if plan.spec.sample_map else {})
 
             def render():
                 with kernels_built() as built:
                     sums = scene.render_sums([grown], spp=s.spp, seed=s.seed,
                                              max_depth=s.max_depth, rr_depth=s.rr_depth,
-                                             weight=plan.spec.sample_weight, counts=counts)
+                                             weight=plan.spec.sample_weight, **by_pixel)
                 return sums, built.compiled
 
             try:

@@ -10,7 +10,11 @@ every figure), each scene is rendered with the same predicted cost as uniform `-
 - task: the pilot (2%) then per task spp_i ~ sqrt(V_i / C_i) (rules/sample_allocation: today);
 - block-pilot: the pilot, then per block of 8x8 pixels n_b ~ sqrt(v_b / c_b) (rules/
   pixel_allocation), c uniform within a task (the task's map cost) or from the map per block;
-- block-round: a first uniform round of `--first` (16%) instead of the pilot, then the blocks.
+- block-round: a first uniform round of `--first` (16%) instead of the pilot, then the blocks;
+- block, the reference's variance: the blocks' variances from the reference's own halves (4x
+  the samples): what the allocation could gain with good variances (a bound, not a method).
+
+The block variants use the Master's code (agents/sample_plan.task_shape: pooled, blurred).
 
 Every pass is combined with one scalar per pass (agents/master_composition.pass_scales). It
 prints relMSE, samples and the process CPU seconds of each against uniform's, and
@@ -20,6 +24,7 @@ relMSE x CPU seconds against uniform's (the load-independent figure: lower is be
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -39,6 +44,8 @@ def main() -> None:
     parser.add_argument("--pilot", type=float, default=0.02)
     parser.add_argument("--first", type=float, default=0.16)
     parser.add_argument("--max-depth", type=int, default=8)
+    parser.add_argument("--variants", nargs="+", default=["task", "block", "block-map", "round",
+                                                            "round-map", "oracle"])
     parser.add_argument("--reference-dir", type=Path, default=Path("/tmp/magarro-pixel-allocation"))
     args = parser.parse_args()
     from magarro.render.variant import select_variant
@@ -61,12 +68,12 @@ def _reference(scene, name, args):
                                  max_depth=args.max_depth, rr_depth=scene.baseline.rr_depth).data
         args.reference_dir.mkdir(parents=True, exist_ok=True)
         np.save(path, data)
-    return resolve(data), estimated_relmse(data)
+    return resolve(data), estimated_relmse(data), data
 
 
 def _scene(name, args) -> None:
     from magarro.agents.master_composition import PassFigures, pass_scales
-    from magarro.agents.sample_plan import pixel_variance
+    from magarro.agents.sample_plan import pixel_variance, task_shape
     from magarro.render.importance import analysis_map
     from magarro.render.metrics import relmse
     from magarro.render.partition import partition
@@ -83,7 +90,7 @@ def _scene(name, args) -> None:
     rr = scene.baseline.rr_depth
     whole = Rect(0, 0, w, h)
     t0 = time.perf_counter()
-    reference, ref_error = _reference(scene, name, args)
+    reference, ref_error, ref_data = _reference(scene, name, args)
     print(f"{name}: reference {4 * spp} spp, own relMSE {ref_error:.6f} "
           f"({time.perf_counter() - t0:.0f} s)", flush=True)
     imap = analysis_map(scene)
@@ -107,21 +114,23 @@ def _scene(name, args) -> None:
     print(f"  uniform: relMSE {rows[-1][1]:.6f}, brightness / reference's "
           f"{uniform.image().mean() / reference.mean():.4f}", flush=True)
 
-    def planned(first_spp, first_seed, per_block, map_cost):
-        """The first pass (pilot or round) and the allocation after it: (label data)."""
+    def planned(first_spp, first_seed, per_block, map_cost, oracle=False):
+        """The first pass (pilot or round), the allocation after it, and the passes."""
         first, cpu_first = render([whole], first_spp, first_seed)
-        var = pixel_variance(first.data, first_spp)
+        var = (pixel_variance(ref_data, 4 * spp) if oracle
+               else pixel_variance(first.data, first_spp))
         figures, shapes = [], {}
         for i, r in enumerate(tasks):
-            block = block_size(r)
-            v, pixels = pooled(var, r, block)
-            c_map, _ = pooled(cost_px, r, block)
-            c = c_map if map_cost else np.full_like(c_map, (c_map * pixels).sum() / pixels.sum())
+            c_map, pixels = pooled(cost_px, r, block_size(r))
+            c = c_map if map_cost else float((c_map * pixels).sum() / pixels.sum())
             if per_block:
-                shape = block_shape(_blur(v), c, pixels)
+                shape = task_shape(var, r, c)
             else:
-                shape = block_shape(np.full_like(v, (v * pixels).sum() / pixels.sum()), c, pixels)
-            shapes[i] = (block, shape)
+                v, _ = pooled(var, r, block_size(r))
+                shape = block_shape(np.full_like(v, (v * pixels).sum() / pixels.sum()),
+                                    np.broadcast_to(c, v.shape), pixels)
+                shape = dataclasses.replace(shape, block=block_size(r))
+            shapes[i] = shape
             figures.append(TaskFigures(task_id=str(i), pixels=r.area, variance=shape.variance,
                                        cost=shape.cost, done_spp=first_spp))
         budget = sum(f.pixels * (cost_px[r.slices].mean()) * (spp - first_spp)
@@ -131,9 +140,9 @@ def _scene(name, args) -> None:
         total.data += first.data
         passes, samples, cpu = [], first_spp * w * h, cpu_first
         for i, r in enumerate(tasks):
-            block, shape = shapes[i]
+            shape = shapes[i]
             n = max(2, plan.spp[str(i)] - first_spp)
-            counts = expand(block_counts(shape.shape, n), r, block)
+            counts = expand(block_counts(shape.shape, n), r, shape.block)
             sums, seconds = render([r], n, 100 + i, counts=counts, mean=n)
             cpu += seconds
             samples += int(counts.sum())
@@ -143,20 +152,24 @@ def _scene(name, args) -> None:
                              pilot_tasks={str(i) for i in range(len(tasks))})
         for (sums, _), k in zip(passes, scales):
             total.add(sums.region, sums.data * k)
-        return total.data, samples, cpu
+        return total.data, samples, cpu, plan.estimated_error / plan.uniform_error
 
     pilot = max(2, round(args.pilot * spp))
     first = max(2, round(args.first * spp))
-    for label, n0, per_block, map_cost in (("task (pilot 2%)", pilot, False, False),
-                                           ("block, pilot 2%", pilot, True, False),
-                                           ("block, pilot 2%, map cost", pilot, True, True),
-                                           (f"block, round {args.first:.0%}", first, True, False),
-                                           (f"block, round {args.first:.0%}, map cost", first,
-                                            True, True)):
-        data, samples, cpu = planned(n0, 2, per_block, map_cost)
+    variants = {
+        "task": ("task (pilot 2%)", pilot, False, False, False),
+        "block": ("block, pilot 2%", pilot, True, False, False),
+        "block-map": ("block, pilot 2%, map cost", pilot, True, True, False),
+        "round": (f"block, round {args.first:.0%}", first, True, False, False),
+        "round-map": (f"block, round {args.first:.0%}, map cost", first, True, True, False),
+        "oracle": ("block, reference's variance (bound)", pilot, True, False, True),
+    }
+    for key in args.variants:
+        label, n0, per_block, map_cost, oracle = variants[key]
+        data, samples, cpu, predicted = planned(n0, 2, per_block, map_cost, oracle)
         rows.append((label, error(data), samples, cpu))
-        print(f"  {label}: relMSE {rows[-1][1]:.6f}, estimated {estimated_relmse(data):.6f}",
-              flush=True)
+        print(f"  {label}: relMSE {rows[-1][1]:.6f}, estimated {estimated_relmse(data):.6f}, "
+              f"the plan predicted {predicted:.3f} of uniform's", flush=True)
     base = rows[0]
     print(f"\n{name} {w}x{h}, {spp} spp (reference's own error {ref_error:.6f} taken off)")
     print("| allocation | relMSE | / uniform | samples / uniform | CPU s | CPU / uniform "
@@ -173,13 +186,6 @@ def SumsAccumulator_image(data):
     from magarro.render.sample_sums import resolve
 
     return resolve(data)
-
-
-def _blur(values: np.ndarray) -> np.ndarray:
-    """3x3 box blur of a block grid (edges repeated): one block's few pilot samples are noisy."""
-    padded = np.pad(values, 1, mode="edge")
-    h, w = values.shape
-    return sum(padded[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)) / 9.0
 
 
 if __name__ == "__main__":
