@@ -44,8 +44,8 @@ def main() -> None:
     parser.add_argument("--pilot", type=float, default=0.02)
     parser.add_argument("--first", type=float, default=0.16)
     parser.add_argument("--max-depth", type=int, default=8)
-    parser.add_argument("--variants", nargs="+", default=["task", "block", "block-map", "round",
-                                                            "round-map", "oracle"])
+    parser.add_argument("--variants", nargs="+", default=[
+        "task", "block", "block-map", "round", "round-map", "oracle", "block4", "oracle4"])
     parser.add_argument("--reference-dir", type=Path, default=Path("/tmp/magarro-pixel-allocation"))
     args = parser.parse_args()
     from magarro.render.variant import select_variant
@@ -78,6 +78,7 @@ def _scene(name, args) -> None:
     from magarro.render.metrics import relmse
     from magarro.render.partition import partition
     from magarro.render.rect import Rect
+    from magarro.render import sample_map
     from magarro.render.sample_map import block_size, expand, pooled
     from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
     from magarro.render.scene import load_scene
@@ -163,9 +164,12 @@ def _scene(name, args) -> None:
         "round": (f"block, round {args.first:.0%}", first, True, False, False),
         "round-map": (f"block, round {args.first:.0%}, map cost", first, True, True, False),
         "oracle": ("block, reference's variance (bound)", pilot, True, False, True),
+        "block4": ("block of 4 px, pilot 2%", pilot, True, False, False),
+        "oracle4": ("block of 4 px, reference's variance (bound)", pilot, True, False, True),
     }
     for key in args.variants:
         label, n0, per_block, map_cost, oracle = variants[key]
+        sample_map.MIN_BLOCK, sample_map.MAX_BLOCKS = (4, 4096) if key.endswith("4") else (8, 1024)
         data, samples, cpu, predicted = planned(n0, 2, per_block, map_cost, oracle)
         rows.append((label, error(data), samples, cpu))
         print(f"  {label}: relMSE {rows[-1][1]:.6f}, estimated {estimated_relmse(data):.6f}, "

@@ -153,7 +153,7 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
                              f"{int(counts.min())}..{int(counts.max())}")
         if scene.variant.startswith("scalar") or not _independent(scene):
             uniform_for = ("scalar variant" if scene.variant.startswith("scalar")
-                           else f"sampler {type(scene.sensor.sampler()).__name__}")
+                           else f"sampler {_sampler_name(scene)}")
             mean = max(1, int(round(float(counts.mean()))))
             weight, spp, counts = weight * spp / mean, mean, None   # the same density
     if scene.variant.startswith("scalar"):
@@ -189,7 +189,11 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
 
 
 def _independent(scene) -> bool:
-    return type(scene.sensor.sampler()).__name__ == "IndependentSampler"
+    return _sampler_name(scene) == "IndependentSampler"
+
+
+def _sampler_name(scene) -> str:
+    return scene.sensor.sampler().class_name()   # Python sees every sampler as `Sampler`
 
 
 @dataclass(frozen=True, eq=False)

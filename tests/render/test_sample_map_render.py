@@ -7,7 +7,9 @@ import pytest
 from magarro.render.metrics import relmse
 from magarro.render.pixel_kernel import count_kernels, kernel_history_on, pixel_table, render_sums
 from magarro.render.rect import Rect
-from magarro.render.sample_sums import W, W1, SumsAccumulator, estimated_relmse, resolve
+from magarro.render.sample_sums import (
+    W, W1, SumsAccumulator, estimated_relmse, pixel_error, resolve,
+)
 from magarro.render.scene import load_scene
 from magarro.scenes import Baseline
 
@@ -38,15 +40,21 @@ def _columns(data, channel):
 def test_render_sums__map_with_a_10_to_1_step__weight_flat_across_the_step(cornell):
     # 4 samples left, 40 right, in one pass: each sample weighs spp / n, so the splat weight
     # per unit area (all samples, and each half) is the same on both sides and across the step
+    # (bands of 4 columns, 3 seeds: a 4-sample half is 2 samples a pixel, noisy per column);
+    # and the samples are where the map put them: the left's error is about 10x the right's
     counts = _step(4, 40)
-    sums = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=8, seed=3, max_depth=6,
-                               rr_depth=5, counts=counts)
-    assert sums.samples == counts.sum() and sums.density == 8
+    total = None
+    for seed in (3, 4, 5):
+        sums = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=8, seed=seed, max_depth=6,
+                                   rr_depth=5, counts=counts)
+        assert sums.uniform_for == "" and sums.samples == counts.sum() and sums.density == 8
+        total = sums.data if total is None else total + sums.data
+        error = pixel_error(sums.data)[4:-4]
+        assert error[:, 4:12].mean() > 4 * error[:, 20:28].mean()
     for channel in (W, W1):
-        flat = _columns(sums.data, channel)
-        assert np.abs(flat / flat.mean() - 1).max() < 0.08, (channel, flat)
-    assert _columns(sums.data, W1).mean() == pytest.approx(_columns(sums.data, W).mean() / 2,
-                                                           rel=0.02)
+        bands = _columns(total, channel).reshape(-1, 4).mean(axis=1)
+        assert np.abs(bands / bands.mean() - 1).max() < 0.06, (channel, bands)
+    assert _columns(total, W1).mean() == pytest.approx(_columns(total, W).mean() / 2, rel=0.02)
 
 
 def test_render_sums__step_unweighted__leans_to_the_dense_side(cornell):
@@ -118,3 +126,32 @@ def test_render_sums__bad_map__clear_error(cornell):
         cornell.render_sums([rect], spp=4, seed=0, max_depth=6, rr_depth=5, counts=np.full(3, 4))
     with pytest.raises(ValueError, match=r"\[2, "):
         cornell.render_sums([rect], spp=4, seed=0, max_depth=6, rr_depth=5, counts=np.ones(16))
+
+
+STRATIFIED = """<scene version="3.0.0">
+  <integrator type="path"><integer name="max_depth" value="4"/></integrator>
+  <sensor type="perspective">
+    <transform name="to_world"><lookat origin="0,0,4" target="0,0,0" up="0,1,0"/></transform>
+    <sampler type="stratified"><integer name="sample_count" value="16"/></sampler>
+    <film type="hdrfilm"><integer name="width" value="16"/><integer name="height" value="12"/></film>
+  </sensor>
+  <emitter type="constant"/>
+  <shape type="sphere"/>
+</scene>
+"""
+
+
+def test_render_sums__map_on_a_stratified_sampler__its_mean_uniformly_same_density(tmp_path):
+    # a stratified sampler's strata are a pixel's lanes (lane // spp): a map would break them,
+    # so it renders the map's mean for every pixel, says why, and keeps the weight per unit area
+    path = tmp_path / "stratified.xml"
+    path.write_text(STRATIFIED)
+    scene = load_scene(path)
+    rect = Rect(0, 0, 16, 12)
+    counts = np.where(np.arange(rect.area) % 16 < 8, 4, 12)
+    sums = scene.render_sums([rect], spp=4, seed=1, max_depth=4, rr_depth=5, weight=2.0,
+                             counts=counts)
+    plain = scene.render_sums([rect], spp=8, seed=1, max_depth=4, rr_depth=5, weight=1.0)
+    assert "StratifiedSampler" in sums.uniform_for and sums.spp == 8
+    assert sums.density == pytest.approx(8.0) and plain.density == pytest.approx(8.0)
+    assert sums.data[..., W].sum() == pytest.approx(plain.data[..., W].sum(), rel=1e-5)
