@@ -139,6 +139,9 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
     if not rects:
         raise ValueError("no rectangle to render")
     width, height = scene.width, scene.height
+    if width * height >= 1 << 31:
+        raise ValueError(f"a {width}x{height} image has 2^31 pixels or more (the kernel's "
+                         "pixel index keeps its top bit for the sample's half)")
     for r in rects:
         if not r.inside(width, height):
             raise ValueError(f"rectangle {r} lies outside the {width}x{height} image")
@@ -325,11 +328,18 @@ def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray,
     lanes = int(per_lane.sum())
     starts = np.concatenate(([0], np.cumsum(per_lane)[:-1]))
     slots = np.repeat(np.arange(len(per_lane), dtype=np.uint32), per_lane)
+    # A lane's sample index in its pixel is lane - start + first: only its parity is used, so
+    # one gather brings the pixel and, in the top bit, the parity of start - first; a second
+    # brings the pixel's (even, odd) weights. (Five gathers a lane cost about 3% of a pass.)
+    flip = ((starts - launch.first) & 1).astype(np.uint32)
+    packed = launch.pixels.astype(np.uint32) | (flip << np.uint32(31))
+    weights = np.stack([even, odd], axis=1).astype(np.float32).ravel()
     sampler = sensor.sampler().fork()
     sampler.set_sample_count(launch.sampler_count)
     sampler.seed(dr.opaque(mi.UInt32, seed), lanes)
     slot = mi.UInt32(_aligned(slots))
-    pixel = dr.gather(mi.UInt32, mi.UInt32(_aligned(launch.pixels)), slot)
+    entry = dr.gather(mi.UInt32, mi.UInt32(_aligned(packed)), slot)
+    pixel = entry & 0x7FFFFFFF
     row = pixel // dr.opaque(mi.UInt32, width)
     column = pixel - row * dr.opaque(mi.UInt32, width)
     position = mi.Vector2f(mi.Float(column), mi.Float(row)) + sampler.next_2d()
@@ -351,11 +361,9 @@ def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray,
     # The sample's half: its index among all samples of its pixel is odd. Any fixed split gives
     # independent halves; this one makes them equal in size.
     lane = dr.arange(mi.UInt32, lanes)
-    index = lane - dr.gather(mi.UInt32, mi.UInt32(_aligned(starts, np.uint32)), slot) \
-        + dr.gather(mi.UInt32, mi.UInt32(_aligned(launch.first, np.uint32)), slot)
-    is_odd = (index & 1) == 1
-    k = dr.select(is_odd, dr.gather(mi.Float, mi.Float(_aligned(odd)), slot),
-                  dr.gather(mi.Float, mi.Float(_aligned(even)), slot))
+    is_odd = ((lane ^ (entry >> 31)) & 1) == 1
+    pair = dr.gather(mi.Point2f, mi.Float(_aligned(weights)), slot)
+    k = dr.select(is_odd, pair.y, pair.x)
     half = dr.select(is_odd, k, 0.0)
     block = mi.ImageBlock(size=mi.ScalarVector2u(width, height), offset=mi.ScalarPoint2i(0, 0),
                           channel_count=CHANNELS, rfilter=film.rfilter(), border=False)
