@@ -2,8 +2,9 @@
 
 Mitsuba's `mi.render` compiles the film crop's size and offset into its kernel, so every new
 tile compiled a new kernel (about 0.9 s cold; a cold 16-task work compiled 32). Here each lane
-carries its pixel as data: lane i renders pixel `table[i // spp]` of a table gathered from the
-task's rectangles, the seed, sample count and image width are opaque (never literals), and
+carries its pixel as data: lane i renders a sample of the pixel in slot `slot[i]` of a table
+gathered from the task's rectangles (any number of samples per pixel: a sample map is data
+too), the seed, sample count and image width are opaque (never literals), and
 every sample is splatted with the film's own reconstruction filter into one full-size
 `mi.ImageBlock` whose size and offset are those of the whole image, the same for every task.
 So the traced program, hence the kernel, depends only on the scene and the integrator: the

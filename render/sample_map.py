@@ -54,9 +54,3 @@ def expand(counts: np.ndarray, rect: Rect, block: int) -> np.ndarray:
     ys = np.arange(rect.h) // block
     xs = np.arange(rect.w) // block
     return counts[ys[:, None], xs[None, :]].ravel()
-
-
-def samples_of(counts: np.ndarray, rect: Rect, block: int) -> int:
-    """Samples the map asks for over the whole rectangle."""
-    _, pixels = pooled(np.zeros((rect.y1, rect.x1)), rect, block)
-    return int((np.asarray(counts, dtype=np.int64) * pixels.astype(np.int64)).sum())

@@ -5,7 +5,7 @@ import pytest
 
 from magarro.render.pixel_kernel import pixel_table
 from magarro.render.rect import Rect
-from magarro.render.sample_map import MAX_BLOCKS, block_size, expand, grid, pooled, samples_of
+from magarro.render.sample_map import MAX_BLOCKS, block_size, expand, grid, pooled
 
 
 def test_expand__blocks_cut_by_the_edge__each_pixel_its_blocks_count_in_table_order():
@@ -17,7 +17,7 @@ def test_expand__blocks_cut_by_the_edge__each_pixel_its_blocks_count_in_table_or
     for index, n in zip(table, per_pixel):
         y, x = divmod(int(index), 10)
         assert n == counts[(y - rect.y) // 2, (x - rect.x) // 2]
-    assert samples_of(counts, rect, 2) == per_pixel.sum()
+    assert per_pixel.sum() == 4 * (2 + 3) + 2 * 4 + 2 * (5 + 6) + 7   # blocks' pixels x counts
 
 
 def test_expand__map_of_another_grid__clear_error():

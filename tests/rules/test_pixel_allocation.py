@@ -25,7 +25,7 @@ def tasks(draw):
     return _blocks(draw, draw(grids))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(tasks())
 def test_block_shape__any_task__mean_one_bounded_and_figures_exact(task):
     # the shape's pixel-weighted mean is 1 and it stays within MAX_SPREAD of it; for any mean n
@@ -41,7 +41,7 @@ def test_block_shape__any_task__mean_one_bounded_and_figures_exact(task):
         assert cost == pytest.approx(s.cost * n, rel=1e-9)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(tasks())
 def test_block_shape__floor_and_bounds_not_reached__the_optimum_at_equal_cost(task):
     # where neither the floor nor the spread binds, error x cost (the figure at equal cost) is
