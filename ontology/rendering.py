@@ -136,11 +136,6 @@ class SampleMap(_Value, tag="sample-map", kw_only=True):
         return (self.rows == -(-rect.height // self.block)
                 and self.columns == -(-rect.width // self.block))
 
-    @property
-    def samples_per_block(self) -> tuple[tuple[int, ...], ...]:
-        c = self.columns
-        return tuple(self.counts[i * c:(i + 1) * c] for i in range(self.rows))
-
 
 def _check_map(sample_map: SampleMap | None, rect: "Rectangle", what: str) -> None:
     if sample_map is not None and not sample_map.fits(rect):

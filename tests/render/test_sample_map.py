@@ -37,3 +37,32 @@ def test_pooled__means_and_pixels_per_block():
 def test_block_size__any_task__at_most_max_blocks_numbers(w, h):
     rows, cols = grid(Rect(0, 0, w, h), block_size(Rect(0, 0, w, h)))
     assert rows * cols <= MAX_BLOCKS
+
+
+def test_sample_map_term__wrong_count_or_grid__refused_on_decode():
+    # a map whose counts do not fill its grid, or whose grid does not fit the task's
+    # rectangle, is a content error naming it; below 2 samples a block is out of range
+    import msgspec
+
+    from magarro.ontology.rendering import RenderTask, SampleMap
+
+    good = SampleMap(block=8, rows=2, columns=1, counts=(4, 8))
+    task = dict(work_id="w", task_id="t", scene={"@type": "blob-ref", "url": "http://h/blobs/" + "a" * 64,
+                                                  "sha256": "a" * 64, "size": 1},
+                image_width=16, image_height=16,
+                rect={"@type": "rectangle", "x": 0, "y": 0, "width": 8, "height": 16},
+                complexity=0.5, baseline_spp=4, baseline_max_depth=8, optimisation="VS", seed=1)
+    encoded = msgspec.json.encode({"@type": "render-task", **_kebab(task),
+                                   "sample-map": msgspec.to_builtins(good)})
+    assert msgspec.json.decode(encoded, type=RenderTask).sample_map == good
+    for bad, message in ((dict(rows=3, columns=1, counts=[4, 8, 8]), "does not fit"),
+                         (dict(rows=2, columns=1, counts=[4]), "has 1 counts"),
+                         (dict(rows=2, columns=1, counts=[1, 8]), ">= 2")):
+        term = {"@type": "sample-map", "block": 8, **bad}
+        encoded = msgspec.json.encode({"@type": "render-task", **_kebab(task), "sample-map": term})
+        with pytest.raises(msgspec.ValidationError, match=message):
+            msgspec.json.decode(encoded, type=RenderTask)
+
+
+def _kebab(fields):
+    return {k.replace("_", "-"): v for k, v in fields.items()}
