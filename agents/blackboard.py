@@ -28,8 +28,8 @@ import time
 
 from magarro.agents.blackboard_store import AsyncBlackboardStore, BlackboardError
 from magarro.ontology.blackboard import (
-    BLACKBOARD, ONTOLOGY_NAME, BbAssign, BbCreateWork, BbError, BbErrorReason, BbQuery,
-    BbRelease, BbRows, BbWatch, BbWriteEstimate, BbWriteReal,
+    BLACKBOARD, ONTOLOGY_NAME, BbAddPass, BbAssign, BbCreateWork, BbError, BbErrorReason,
+    BbQuery, BbRelease, BbRows, BbWatch, BbWriteEstimate, BbWriteReal,
 )
 from magarro.agents.blackboard_watches import TooMany, Watch, Watches
 from magarro.platform.acl import MAX_CONTENT_BYTES
@@ -39,7 +39,7 @@ from magarro.platform.interaction import Incoming, Reply, agree, failure, inform
 
 # Room left in an ACL content for the envelope of a page of rows.
 PAGE_BYTES = MAX_CONTENT_BYTES - 2048
-_MASTER_ONLY = (BbCreateWork, BbAssign, BbRelease)
+_MASTER_ONLY = (BbCreateWork, BbAddPass, BbAssign, BbRelease)
 
 
 def bare(jid: str) -> str:
@@ -108,7 +108,7 @@ class BlackboardAgent(FipaAgent):
             return refusal
         sender = bare(incoming.sender)
         match incoming.content:
-            case BbCreateWork() | BbAssign() | BbRelease() as write:
+            case BbCreateWork() | BbAddPass() | BbAssign() | BbRelease() as write:
                 if self.masters and sender not in self.masters:
                     return refuse(BbError(reason=BbErrorReason.UNAUTHORISED,
                                           detail=f"only the Master may {type(write).__name__}"))

@@ -38,10 +38,11 @@ from pathlib import Path
 from typing import Iterable
 
 from magarro.ontology.blackboard import (
-    BbAssign, BbCreateWork, BbErrorReason, BbProgress, BbQuery, BbRelease, BbRow, BbRows, BbTask,
+    BbAddPass, BbAssign, BbCreateWork, BbErrorReason, BbProgress, BbQuery, BbRelease, BbRow,
+    BbRows, BbTask,
     BbWriteEstimate, BbWriteReal, Order, TaskState,
 )
-from magarro.ontology.rendering import RENDERING, TileResult
+from magarro.ontology.rendering import RENDERING, TileResult, pass_row_id, split_row_id
 
 SCHEMA_VERSION = 1
 _SCHEMA = """
@@ -167,7 +168,8 @@ class BlackboardStore:
         wanted = {(t.id_task, t.size, float(t.complexity)) for t in tasks}
         with self._transaction():
             have = {(r[0], r[1], r[2]) for r in self._db.execute(
-                "SELECT id_task, size, complexity FROM tasks WHERE id_work = ?", (id_work,))}
+                "SELECT id_task, size, complexity FROM tasks WHERE id_work = ?", (id_work,))
+                if split_row_id(r[0])[1] == 0}   # top-up passes are not the work's tasks
             if have and have != wanted:
                 raise BlackboardError(BbErrorReason.CONFLICT,
                                       f"work {id_work} exists with other tasks")
@@ -176,6 +178,22 @@ class BlackboardStore:
                     "INSERT INTO tasks (id_work, id_task, size, complexity) VALUES (?, ?, ?, ?)",
                     [(id_work, t.id_task, t.size, float(t.complexity)) for t in tasks])
         return self.rows(id_work)
+
+    def add_pass(self, id_work: str, id_task: str, pass_index: int) -> BbRow:
+        """A top-up pass of a task: a new open row with the task's size and complexity."""
+        if pass_index < 1:
+            raise BlackboardError(BbErrorReason.BAD_VALUE, f"pass {pass_index}: top-up passes "
+                                                          "count from 1")
+        row_id = pass_row_id(id_task, pass_index)
+        with self._transaction():
+            task = self.row(id_work, id_task)
+            exists = self._db.execute("SELECT 1 FROM tasks WHERE id_work = ? AND id_task = ?",
+                                      (id_work, row_id)).fetchone()
+            if not exists:
+                self._db.execute(
+                    "INSERT INTO tasks (id_work, id_task, size, complexity) VALUES (?, ?, ?, ?)",
+                    (id_work, row_id, task.size, float(task.complexity)))
+        return self.row(id_work, row_id)
 
     def write_estimate(self, id_work: str, id_task: str, *, agent: str, t_est: float) -> BbRow:
         t_est = _seconds("T_est", t_est)
@@ -205,9 +223,9 @@ class BlackboardStore:
     def write_real(self, id_work: str, id_task: str, *, agent: str, t_real: float,
                    result: TileResult | None = None) -> BbRow:
         t_real = _seconds("T_real", t_real)
-        if result is not None and (result.work_id, result.task_id) != (id_work, id_task):
+        if result is not None and (result.work_id, result.row_id) != (id_work, id_task):
             raise BlackboardError(BbErrorReason.BAD_VALUE,
-                                  f"the result is for {result.work_id}/{result.task_id}, "
+                                  f"the result is for {result.work_id}/{result.row_id}, "
                                   f"not {id_work}/{id_task}")
         with self._transaction():
             row = self.row(id_work, id_task)
@@ -239,6 +257,8 @@ class BlackboardStore:
         match request:
             case BbCreateWork(id_work=work, tasks=tasks):
                 rows = self.create_work(work, tasks)
+            case BbAddPass(id_work=work, id_task=task, pass_index=k):
+                rows = (self.add_pass(work, task, k),)
             case BbWriteEstimate(id_work=work, id_task=task, t_est=t_est):
                 rows = (self.write_estimate(work, task, agent=sender, t_est=t_est),)
             case BbAssign(id_work=work, id_task=task, agent=agent):

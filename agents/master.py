@@ -55,7 +55,6 @@ from pathlib import Path
 from magarro.agents import auction, eligibility
 from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.credits import Outcome
-from magarro.agents.bidding import profile_spp
 from magarro.agents.failure_record import FailureRecord
 from magarro.agents.master_composition import (
     PreviewClock, compose_work, fetch_sums, fetch_tile, preview_png,
@@ -66,10 +65,13 @@ from magarro.agents.master_report import work_report
 from magarro.agents.master_wake import WakeGroup, run_wake
 from magarro.agents.render_directory import RenderDirectory
 from magarro.agents.work_progress import WorkProgress
+from magarro.agents.top_up import ENDGAME_S
+from magarro.agents.work_timeline import WorkTimeline
 from magarro.ontology.blackboard import (
-    ONTOLOGY_NAME as BLACKBOARD, BbCreateWork, BbErrorReason, BbQuery, BbRelease, BbRows, BbTask,
+    ONTOLOGY_NAME as BLACKBOARD, BbAddPass, BbCreateWork, BbErrorReason, BbQuery, BbRelease,
+    BbRows, BbTask, TaskState,
 )
-from magarro.ontology.rendering import RENDERING as RENDERING_TERMS
+from magarro.ontology.rendering import RENDERING as RENDERING_TERMS, pass_row_id, split_row_id
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BlobRef, CallForBids, Capabilities,
     OpenTask, PrepareScene, ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult,
@@ -96,6 +98,10 @@ RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own dea
 NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
 MIN_FREE_BYTES = 1 << 20        # less free space than this under the state folder: full
 REFUSED_REST_S = 1.0            # an agent that refused a run's cfp is not asked again sooner
+# The end of a work (last result -> image shipped), until this Master measured its own: 0.1 s
+# plus EXR + PNG encoding and uploads, about 1.5 us a pixel (0.56 s at 640x480, measured here).
+END_FIXED_S = 0.1
+END_PER_PIXEL_S = 1.5e-6
 
 
 class WorkError(Exception):
@@ -142,6 +148,9 @@ class _Run:
     in_flight: dict = field(default_factory=dict)     # task id -> (predicted s, monotonic award)
     measured: list = field(default_factory=list)      # (T_real, predicted s) of finished tasks
     kernels: dict[str, int] = field(default_factory=dict)   # agent -> kernels compiled
+    row_spp: dict[str, int] = field(default_factory=dict)   # pass row -> samples awarded
+    timeline: WorkTimeline = field(default_factory=WorkTimeline)
+    top_ups: dict[str, int] = field(default_factory=dict)   # top-up pass row -> its samples
     preview: BlobRef | None = None                   # the tiles so far, for the dashboard
     preview_clock: PreviewClock = field(default_factory=PreviewClock)
     resting: dict[str, float] = field(default_factory=dict)  # agent -> monotonic end of rest
@@ -197,6 +206,7 @@ class MasterAgent(FipaAgent):
         self.wakes = WakeGroup()   # every run's `changed`: one run's event wakes all (shared agents)
         self.directory = RenderDirectory(self, services.df, on_change=self._directory_changed)
         self.wakes.listeners.append(self.queue.changed.set)   # its status shows the runs
+        self.end_rate: float | None = None   # seconds per pixel of the end of the last works
 
     async def setup(self) -> None:
         # One fipa-request responder for both ontologies: the content's type picks the handler.
@@ -285,22 +295,25 @@ class MasterAgent(FipaAgent):
 
     async def _run_work(self, work: WorkRequest, started: float) -> WorkResult:
         t0 = time.perf_counter()
+        timeline = WorkTimeline(started=started)
         # Not awaited: it runs beside the analysis; the announcement waits for the load anyway.
-        preparing = asyncio.ensure_future(self._prepare_agents(work))
+        preparing = asyncio.ensure_future(self._prepare_agents(work, timeline))
         self._background.add(preparing)
         preparing.add_done_callback(self._background.discard)
         analysis = await self._analysis(work)
         phases = {"analysis": time.perf_counter() - t0}
+        timeline.phase("analysis", t0)
         progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks},
                                 work_id=work.work_id)
         run = _Run(work, analysis, progress, phases=phases, started=started,
-                   changed=self.wakes.event())
+                   changed=self.wakes.event(), timeline=timeline)
         self.runs[work.work_id] = run
         await self._create_on_blackboard(run)
         if not progress.finished:
             t0 = time.perf_counter()
-            await self._announce(run)
+            await self._announce(run, preparing)
             phases["profiling"] = time.perf_counter() - t0
+            timeline.phase("profiling", t0)
             if run.by_samples:
                 self._allocate(run)
             if self.queue.control_of(work.work_id).cancelled:
@@ -308,6 +321,8 @@ class MasterAgent(FipaAgent):
             t0 = time.perf_counter()
             await self._auction_until_done(run)
             phases["rendering"] = time.perf_counter() - t0
+            timeline.phase("rendering", t0)
+        timeline.rendering_end = timeline.now()
         t0 = time.perf_counter()
         try:
             image_exr, image_png, composed = await compose_work(
@@ -316,29 +331,58 @@ class MasterAgent(FipaAgent):
         except (BlobError, ValueError) as error:
             raise WorkError(f"composition failed: {error}") from None
         phases["composition"] = time.perf_counter() - t0
+        timeline.phase("composition", t0)
         report = work_report(run, composed, seconds=time.perf_counter() - started)
         report_ref = await self.blobs.upload(self.services.repository_url,
                                              json.dumps(report, indent=1).encode())
+        self._learn_end(run, time.perf_counter() - started - timeline.rendering_end)
         return WorkResult(work_id=work.work_id, image_exr=image_exr, image_png=image_png,
                           report=report_ref, seconds=max(1e-6, time.perf_counter() - started))
 
-    async def _prepare_agents(self, work: WorkRequest) -> None:
+    async def _prepare_agents(self, work: WorkRequest,
+                              timeline: WorkTimeline) -> dict[str, asyncio.Future]:
         """While the Analyst works, the render agents load the scene and build its kernel
-        (about 1-3 s cold that would otherwise follow the analysis). Best effort: silence or a
-        failure here changes nothing, the work-announcement loads what is missing."""
+        (about 1-3 s cold that would otherwise follow the analysis) and, rules samples, each
+        renders its band of rows of the whole-image pilot (agents/pilot_plan): by agent, the
+        future of its pilot's report (None without one). Best effort: silence or a failure here
+        changes nothing, the work-announcement loads what is missing, and profiles per task
+        when no pilot came."""
+        from magarro.agents.pilot_plan import pilot_samples
+
         try:
             agents = eligibility.offered(  # only those its tasks may go to
                 {a: self.capabilities.get(a) for a in await self.render_agents()}, work.requires,
                 cut_off=self.failures.cut_off(work.work_id), isolated=self.failures.isolated())
-            prepare = PrepareScene(work_id=work.work_id, scene=work.scene,
-                                   max_depth=work.max_depth, variant=work.variant)
-            await asyncio.gather(*(self.request(a, prepare, ontology=RENDERING,
-                                                timeout=ANNOUNCE_TIMEOUT_S) for a in agents),
-                                 return_exceptions=True)
+            parts = len(agents) if work.rules is RuleSet.SAMPLES else 0
+
+            async def one(index: int, agent: str) -> ProfileReport | None:
+                timeline.begin(agent, "prepare")
+                report = None
+                try:
+                    outcome = await self.request(agent, PrepareScene(
+                        work_id=work.work_id, scene=work.scene, max_depth=work.max_depth,
+                        variant=work.variant, pilot_index=index if parts else 0,
+                        pilot_parts=parts, pilot_spp=pilot_samples(work.spp) if parts and
+                        work.spp else None), ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S)
+                    if outcome.ok and isinstance(outcome.content, ProfileReport):
+                        report = outcome.content
+                except Exception as error:  # noqa: BLE001 (best effort, see above)
+                    log.info("work=%s prepare-scene on %s: %s", work.work_id, agent, error)
+                finally:
+                    timeline.end(agent, "prepare",
+                                 busy=(report.pilot_seconds or 0.0) if report else 0.0)
+                return report
+
+            futures = {a: asyncio.ensure_future(one(i, a)) for i, a in enumerate(agents)}
+            for future in futures.values():
+                self._background.add(future)
+                future.add_done_callback(self._background.discard)
+            return futures
         except asyncio.CancelledError:
             raise
         except Exception as error:  # noqa: BLE001 (best effort, see above)
             log.info("work=%s prepare-scene: %s", work.work_id, error)
+            return {}
 
     async def _analysis(self, work: WorkRequest) -> Analysis:
         """The work's tasks: from an earlier run of this work (same id), else from the Analyst."""
@@ -384,7 +428,18 @@ class MasterAgent(FipaAgent):
                                     ontology=BLACKBOARD)
             if not page.ok or not isinstance(page.content, BbRows):
                 raise WorkError(f"the Blackboard did not answer: {page.kind} {page.reason}")
-            for release in run.progress.restore(page.content.rows):  # the journal replayed
+            rows = []
+            for row in page.content.rows:
+                base, pass_index = split_row_id(row.id_task)
+                if pass_index and row.state is TaskState.DONE:
+                    if base not in run.progress.complexity:
+                        continue
+                    # a top-up pass an earlier run finished: its samples are in the image
+                    run.progress.complexity[row.id_task] = run.progress.complexity[base]
+                elif pass_index and row.state is not TaskState.ASSIGNED:
+                    continue   # added by an earlier run and never finished: this run plans anew
+                rows.append(row)
+            for release in run.progress.restore(rows):  # the journal replayed
                 await self._bb(release)
             offset = page.content.next_offset
 
@@ -465,18 +520,24 @@ class MasterAgent(FipaAgent):
             log.info("work=%s no longer waiting: %s", run.work.work_id, ", ".join(offered))
         return offered
 
-    async def _announce(self, run: _Run) -> None:
-        """Workflow step 4: every render agent fetches the scene and profiles some tasks."""
+    async def _announce(self, run: _Run, preparing: asyncio.Future | None = None) -> None:
+        """Workflow step 4: every render agent fetches the scene and profiles some tasks; rules
+        samples, the whole-image pilot the agents rendered beside the analysis stands for the
+        per-task profiling (`_prepare_agents`), which is done only when no pilot came."""
         agents = await self._wait_for_offered(run)
         if not agents:
             raise WorkError("no render agent offers the render service at the DF")
         run.announced.update(agents)
         pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
         shares = {a: tuple(t.task_id for t in pending[i::len(agents)]) for i, a in enumerate(agents)}
+        if preparing is not None and run.by_samples and await self._whole_pilot(run, preparing):
+            shares = {a: () for a in agents}
+        for agent in agents:
+            run.timeline.begin(agent, "pilot")
         outcomes = await self._announced(run, {
-            agent: self.request(agent, self._announcement(run, shares[agent]),
-                                ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S,
-                                agree_timeout=self.agree_timeout)
+            agent: self._timed(run, agent, self.request(
+                agent, self._announcement(run, shares[agent]), ontology=RENDERING,
+                timeout=ANNOUNCE_TIMEOUT_S, agree_timeout=self.agree_timeout))
             for agent in agents})
         for agent, outcome in zip(agents, outcomes):
             if outcome.ok and isinstance(outcome.content, ProfileReport):
@@ -494,6 +555,21 @@ class MasterAgent(FipaAgent):
         if not run.agents:
             raise WorkError("no render agent could load the scene: " + "; ".join(
                 f"{a}: {o.kind} {o.reason}" for a, o in zip(agents, outcomes))[:3000])
+
+    @staticmethod
+    async def _timed(run: _Run, agent: str, request):
+        """The announcement's outcome; its pilot interval closed as it comes (with the pilot's
+        own render seconds), not when the slowest agent's has come too."""
+        try:
+            outcome = await request
+        except BaseException:
+            run.timeline.end(agent, "pilot", outcome="failed")
+            raise
+        report = outcome.content if outcome.ok else None
+        busy = sum(c.profile_seconds for c in report.costs) \
+            if isinstance(report, ProfileReport) else 0.0
+        run.timeline.end(agent, "pilot", busy=busy)
+        return outcome
 
     async def _announced(self, run: _Run, requests: dict) -> list:
         """The announcements' outcomes, in order; an agent that leaves the DF meanwhile (its
@@ -524,14 +600,39 @@ class MasterAgent(FipaAgent):
 
         return [outcome(t) for t in tasks.values()]
 
-    async def _add_pilot(self, run: _Run, agent: str, report: ProfileReport) -> None:
+    async def _whole_pilot(self, run: _Run, preparing: asyncio.Future) -> bool:
+        """The prepare-scene pilots into the image and the tasks' costs (agents/pilot_plan);
+        False when none came (the tasks are then profiled one by one)."""
+        from magarro.agents.pilot_plan import pilot_costs, pilot_samples
+
+        futures = await preparing
+        # Waited for as the announcements are: an agent that leaves the DF meanwhile (its
+        # process died while rendering its band) is not waited for; its band stays unrendered.
+        results = await self._announced(run, futures) if futures else []
+        reports = {a: r for a, r in zip(futures, results) if isinstance(r, ProfileReport)}
+        baseline = run.work.spp or run.analysis.baseline_spp
+        run.pilot_spp = run.pilot_spp or pilot_samples(baseline)
+        bands = []
+        for agent, report in reports.items():
+            run.kernels[agent] = run.kernels.get(agent, 0) + report.kernels
+            run.vcp[agent] = report.vcp
+            if await self._add_pilot(run, agent, report) and report.pilot_seconds:
+                bands.append((report.pilot_region, report.pilot_seconds))
+        pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
+        costs = pilot_costs(pending, bands, spp=run.pilot_spp, baseline_spp=baseline)
+        for task_id, cost in costs.items():
+            run.profiles[task_id] = cost
+            run.progress.costs[task_id] = cost.cost
+        return bool(costs)
+
+    async def _add_pilot(self, run: _Run, agent: str, report: ProfileReport) -> bool:
         """The agent's pilot sums into the work's image (rules samples); a pilot that cannot
         be used is left out and said (its tasks then take the median figures)."""
         from magarro.render.rect import Rect
         from magarro.render.sample_sums import SumsAccumulator
 
         if report.pilot is None or report.pilot_region is None:
-            return
+            return False
         sums, problem = await fetch_sums(self.blobs, report.pilot, report.pilot_region,
                                          f"pilot of {agent}")
         if problem or report.pilot_spp != run.pilot_spp:
@@ -539,12 +640,13 @@ class MasterAgent(FipaAgent):
                                         f"not {run.pilot_spp}") + ": left out"[:300])
             for cost in report.costs:
                 run.profiles.pop(cost.task_id, None)
-            return
+            return False
         a = run.analysis
         if run.pilot is None:
             run.pilot = SumsAccumulator(a.image_width, a.image_height)
         r = report.pilot_region
         run.pilot.add(Rect(r.x, r.y, r.width, r.height), sums)
+        return True
 
     def _allocate(self, run: _Run) -> None:
         """Rules samples: the samples per task for the budget (rules/sample_allocation)."""
@@ -562,6 +664,7 @@ class MasterAgent(FipaAgent):
         budget = None
         if work.time_budget is not None:
             budget = render_budget(time_budget=work.time_budget,
+                                   end_seconds=self._end_seconds(run),
                                    elapsed=time.perf_counter() - run.started,
                                    agents=max(1, len(run.agents)))
         elif work.target_error is None:
@@ -574,10 +677,11 @@ class MasterAgent(FipaAgent):
                  run.allocation.estimated_error, run.allocation.uniform_error)
 
     def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
+        from magarro.agents.pilot_plan import pilot_samples
+
         a = run.analysis
         baseline = run.work.spp or a.baseline_spp
-        # At least 2: the pilot's error is read from its two halves (render/sample_sums).
-        run.pilot_spp = run.pilot_spp or min(baseline, max(2, profile_spp(baseline)))
+        run.pilot_spp = run.pilot_spp or pilot_samples(baseline)
         return WorkAnnouncement(
             work_id=run.work.work_id, scene=run.work.scene, image_width=a.image_width,
             image_height=a.image_height, baseline_spp=run.work.spp or a.baseline_spp,
@@ -591,7 +695,11 @@ class MasterAgent(FipaAgent):
         progress = run.progress
         rounds: set[asyncio.Task] = set()
         seen_version, alone_since = -1, None
-        while not progress.finished:
+        while True:
+            if not progress.open:
+                await self._top_up(run)
+            if progress.finished:
+                break
             if run.fatal:
                 for task in rounds:
                     task.cancel()
@@ -638,6 +746,94 @@ class MasterAgent(FipaAgent):
                     patience_until=alone_since and alone_since + NO_AGENT_PATIENCE_S))
             except TimeoutError:
                 pass
+
+    async def _top_up(self, run: _Run) -> int:
+        """Rules samples with `--time`: a top-up pass (agents/top_up) for each agent that is
+        free with no task open, while the deadline leaves time for one; the passes added."""
+        from magarro.agents.sample_plan import AGENT_EFFICIENCY, wall_left
+        from magarro.agents.top_up import choose_top_up
+
+        work, progress = run.work, run.progress
+        if not (run.by_samples and run.figures and work.time_budget is not None
+                and work.target_error is None) or progress.open:
+            return 0
+        control = self.queue.control_of(work.work_id)
+        if control.paused or control.cancelled or run.fatal:
+            return 0
+        idle = self._free_for_top_up(run)
+        if not idle:
+            return 0
+        left = AGENT_EFFICIENCY * wall_left(time_budget=work.time_budget,
+                                            end_seconds=self._end_seconds(run),
+                                            elapsed=time.perf_counter() - run.started)
+        so_far = self._spp_so_far(run)
+        passes = {}
+        for row in progress.complexity:
+            task_id, k = split_row_id(row)
+            passes[task_id] = max(passes.get(task_id, 0), k)
+        added = 0
+        for _ in idle:
+            choice = choose_top_up(run.figures, so_far, seconds_left=left, speed=_speed(run),
+                                   baseline_spp=work.spp or run.analysis.baseline_spp)
+            if choice is None:
+                break
+            k = passes.get(choice.task_id, 0) + 1
+            created = await self._bb(BbAddPass(id_work=work.work_id, id_task=choice.task_id,
+                                               pass_index=k), run)
+            if not created.ok:
+                progress.events.append(f"top-up pass {k} of {choice.task_id} not added: "
+                                       f"{created.kind} {created.reason}"[:300])
+                break
+            row = pass_row_id(choice.task_id, k)
+            passes[choice.task_id] = k
+            progress.complexity[row] = progress.complexity[choice.task_id]
+            run.top_ups[row] = choice.spp
+            progress.costs[row] = choice.seconds   # its cfp's t_est: bids and the deadline
+            so_far[choice.task_id] = so_far.get(choice.task_id, 0) + choice.spp
+            added += 1
+            log.info("work=%s top-up %s: %d spp, %.2f s predicted, %.2f s left",
+                     work.work_id, row, choice.spp, choice.seconds, left)
+        return added
+
+    def _end_seconds(self, run: _Run) -> float:
+        """The wall seconds this Master expects from the last result to the image shipped, for
+        an image of this size: what its last works took per pixel (the end is EXR and PNG
+        encoding and uploads: it scales with the pixels), else END_PER_PIXEL_S, times the
+        slowdown the agents' tasks measured (the machine's load slows the end as much: 2.4 s
+        against 0.9 s at a load average of 10 on 2 cores)."""
+        pixels = run.analysis.image_width * run.analysis.image_height
+        rate = self.end_rate if self.end_rate is not None else END_PER_PIXEL_S
+        return (END_FIXED_S + rate * pixels) * max(1.0, _speed(run))
+
+    def _learn_end(self, run: _Run, seconds: float) -> None:
+        pixels = max(1, run.analysis.image_width * run.analysis.image_height)
+        rate = max(0.0, seconds / max(1.0, _speed(run)) - END_FIXED_S) / pixels
+        self.end_rate = rate if self.end_rate is None else (self.end_rate + rate) / 2
+
+    def _free_for_top_up(self, run: _Run) -> list[str]:
+        """The run's free agents when no other run has tasks open for them (works of the
+        queue come before another pass of this one)."""
+        runs = list(self.runs.values())
+        for r in runs:
+            control = self.queue.control_of(r.work.work_id)
+            if r is not run and r.progress.open and not (control.paused or control.cancelled):
+                return []
+        busy = set().union(*(r.progress.busy_agents() | r.bidding for r in runs))
+        now = time.monotonic()
+        return sorted(a for a in run.agents - busy - self._excluded(run)
+                      if run.progress.ledger.may_bid(a) and run.resting.get(a, 0.0) <= now)
+
+    @staticmethod
+    def _spp_so_far(run: _Run) -> dict[str, int]:
+        """Samples per pixel of each task in the image or on its way: the pilot's and every pass
+        done or assigned."""
+        so_far = {t: (run.pilot_spp if t in run.profiles else 0) for t in run.figures}
+        live = set(run.progress.done) | set(run.progress.assigned)
+        for row, spp in run.row_spp.items():
+            task_id = split_row_id(row)[0]
+            if row in live and task_id in so_far:
+                so_far[task_id] += spp
+        return so_far
 
     def _idle_for(self, run: _Run) -> list[str]:
         """The free agents this run may call now: free in every run of the Master, shared
@@ -705,32 +901,41 @@ class MasterAgent(FipaAgent):
         result = auction.resolve(progress.auction_inputs(), bids, progress.ledger, progress.history)
         awarded: dict[str, RenderTask] = {}
         outlines = {t.task_id: t for t in run.analysis.tasks}
+        chosen = []
         for award in result.awards:
             bid = next(b for b in bids if b.agent == award.agent)
             if award.task_id not in progress.open:  # taken by a round that ran meanwhile
                 continue
-            # Awarded in the model, then journalled (WorkProgress: write-through).
-            assigned = await self._bb(progress.award(award.task_id, award.agent,
-                                                     bid.t_est.get(award.task_id)), run)
+            # Awarded in the model (so that a concurrent round does not award the same task),
+            # then journalled, the round's writes side by side: each is a round trip through
+            # the XMPP server.
+            chosen.append((award, progress.award(award.task_id, award.agent,
+                                                 bid.t_est.get(award.task_id))))
+        outcomes = await asyncio.gather(*(self._bb(write, run) for _, write in chosen))
+        for (award, _), assigned in zip(chosen, outcomes):
             if not assigned.ok:
                 progress.withdraw(award.task_id, award.agent)
                 progress.events.append(f"{award.task_id}: the Blackboard refused to assign it "
                                        f"to {award.agent}: {assigned.kind} {assigned.content}"[:300])
                 continue
-            awarded[award.agent] = self._render_task(run, outlines[award.task_id])
+            task_id, pass_index = split_row_id(award.task_id)
+            awarded[award.agent] = self._render_task(run, outlines[task_id], pass_index)
+            run.timeline.begin(award.agent, "task", label=award.task_id)
         run.bidding.difference_update(idle)
         run.changed.set()
         return awarded
 
-    def _render_task(self, run: _Run, outline) -> RenderTask:
+    def _render_task(self, run: _Run, outline, pass_index: int = 0) -> RenderTask:
         from magarro.agents.sample_plan import sample_map_for
 
         a, work = run.analysis, run.work
-        attempt = run.progress.attempts.get(outline.task_id, 1)
-        # Stable across processes and restarts (unlike hash()); a new seed per attempt.
-        digest = hashlib.sha256(f"{work.work_id}/{outline.task_id}/{attempt}".encode()).digest()
-        seed = int.from_bytes(digest[:4], "little")
-        spp = self._samples_to_render(run, outline.task_id)
+        row = pass_row_id(outline.task_id, pass_index)
+        attempt = run.progress.attempts.get(row, 1)
+        # Stable across processes and restarts (unlike hash()); a new seed per attempt and pass.
+        key = f"{work.work_id}/{outline.task_id}/{attempt}" if pass_index == 0 else \
+            f"{work.work_id}/{outline.task_id}/p{pass_index}/{attempt}"
+        seed = int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "little")
+        spp = self._samples_to_render(run, row)
         return RenderTask(
             work_id=work.work_id, task_id=outline.task_id, scene=work.scene,
             image_width=a.image_width, image_height=a.image_height, rect=outline.rect,
@@ -739,16 +944,25 @@ class MasterAgent(FipaAgent):
             baseline_max_depth=work.max_depth or a.baseline_max_depth,
             optimisation=work.optimisation, seed=seed, variant=work.variant,
             spp=spp, sample_weight=_sample_weight(run, spp),
-            sample_map=sample_map_for(run.figures.get(outline.task_id), spp) if spp else None)
+            sample_map=sample_map_for(run.figures.get(outline.task_id), spp) if spp else None,
+            pass_index=pass_index)
 
-    @staticmethod
-    def _samples_to_render(run: _Run, task_id: str) -> int | None:
+    def _samples_to_render(self, run: _Run, row: str) -> int | None:
         """Rules samples: the allocation less the pilot's samples already in the image; with
-        `--time`, planned again at each award from the time left (agents/sample_plan)."""
+        `--time`, planned again at each award from the time left (agents/sample_plan); a
+        top-up pass, its own samples (`_top_up`)."""
         from magarro.agents.sample_plan import samples_now, wall_left
 
         if not run.by_samples or run.allocation is None:
             return None
+        task_id = split_row_id(row)[0]
+        if row in run.top_ups:
+            spp = run.top_ups[row]
+            figure = run.figures.get(task_id)
+            if figure is not None:
+                run.in_flight[row] = (figure.cost * figure.pixels * spp, time.monotonic())
+            run.row_spp[row] = spp
+            return spp
         total = run.allocation.spp.get(task_id)
         if total is None:
             return None
@@ -756,12 +970,14 @@ class MasterAgent(FipaAgent):
         if run.work.time_budget is not None and figure is not None:
             now = time.monotonic()
             busy = sum(max(0.0, predicted * _speed(run) - (now - since))
-                       for t, (predicted, since) in run.in_flight.items() if t != task_id)
+                       for t, (predicted, since) in run.in_flight.items() if t != row)
             total = samples_now(
                 run.figures, run.allocation.spp, task_id, open_ids=list(run.progress.open),
                 busy_seconds=busy,
-                wall_left=wall_left(time_budget=run.work.time_budget,
-                                    elapsed=time.perf_counter() - run.started),
+                wall_left=max(0.0, wall_left(time_budget=run.work.time_budget,
+                                             end_seconds=self._end_seconds(run),
+                                             elapsed=time.perf_counter() - run.started)
+                              - (ENDGAME_S if run.work.target_error is None else 0.0)),
                 agents=max(1, len(run.agents)), speed=_speed(run),
                 baseline_spp=run.work.spp or run.analysis.baseline_spp)
             if run.work.target_error is not None:
@@ -771,7 +987,8 @@ class MasterAgent(FipaAgent):
         done = run.pilot_spp if task_id in run.profiles else 0
         spp = max(1, min(total - done, 1 << 20))
         if figure is not None:
-            run.in_flight[task_id] = (figure.cost * figure.pixels * spp, time.monotonic())
+            run.in_flight[row] = (figure.cost * figure.pixels * spp, time.monotonic())
+        run.row_spp[row] = spp
         return spp
 
     async def _on_result(self, run: _Run, incoming: Incoming) -> None:
@@ -782,25 +999,30 @@ class MasterAgent(FipaAgent):
             return
         match incoming.content:
             case TileResult() as tile if not self.admission.admitted(agent):
-                await self._give_back(run, tile.task_id, agent, Outcome.FAILED,
+                await self._give_back(run, tile.row_id, agent, Outcome.FAILED,
                                       "its agent is no longer admitted: tile refused")
             case TileResult() as tile if tile.work_id == run.work.work_id:
                 pixels, problem = await fetch_tile(self.blobs, tile)
                 if problem:
-                    await self._give_back(run, tile.task_id, agent, Outcome.FAILED, problem)
-                elif (done := progress.finish(tile.task_id, agent, tile, tile.t_real,
+                    await self._give_back(run, tile.row_id, agent, Outcome.FAILED, problem)
+                elif (done := progress.finish(tile.row_id, agent, tile, tile.t_real,
                                               tile.t_est)) is not None:
                     await self._bb(done, run)   # the one path of T_real to the Blackboard
-                    run.pixels[tile.task_id] = pixels
-                    planned = run.in_flight.pop(tile.task_id, None)
+                    run.pixels[tile.row_id] = pixels
+                    run.timeline.task_done(agent, tile.row_id, tile.t_real)
+                    planned = run.in_flight.pop(tile.row_id, None)
                     if planned is not None and planned[0] > 0:
                         run.measured.append((tile.t_real, planned[0]))
                     run.kernels[agent] = run.kernels.get(agent, 0) + tile.kernels
                     run.preview_clock.tile_arrived()
                     log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,
-                             tile.task_id, agent, tile.t_real)
+                             tile.row_id, agent, tile.t_real)
             case TaskFailed() as failed if failed.work_id == run.work.work_id:
-                await self._give_back(run, failed.task_id, agent, Outcome.FAILED,
+                # A task-failed names the task, not its pass: the pass is the one it holds.
+                row = progress.task_of(agent)
+                if row is None or split_row_id(row)[0] != failed.task_id:
+                    row = failed.task_id
+                await self._give_back(run, row, agent, Outcome.FAILED,
                                       f"{failed.kind.value}: {failed.detail}"[:300])
             case _:
                 task_id = progress.task_of(agent)
@@ -827,6 +1049,7 @@ class MasterAgent(FipaAgent):
     async def _give_back(self, run: _Run, task_id: str, agent: str, outcome: Outcome,
                          reason: str) -> None:
         run.in_flight.pop(task_id, None)
+        run.timeline.end(agent, "task", label=task_id, outcome=outcome.value)
         if (release := run.progress.give_back(task_id, agent, outcome, reason)) is not None:
             log.warning("work=%s task=%s %s on %s: %s", run.work.work_id, task_id,
                         outcome.value, agent, reason)

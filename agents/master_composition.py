@@ -13,16 +13,15 @@ hold NaN/Inf are a failed task and are rendered again, so composition only adds 
   (`magarro.render.interpolation_band`), as in the paper; the pilots are left out (the tasks are
   other estimators than the pilot's), and the report says so.
 
-The image goes back to the Repository as EXR (linear) and PNG (sRGB).
+The image goes back to the Repository as EXR (linear) and PNG (sRGB), encoded in memory side by
+side and uploaded as each is ready (`ship_image`).
 """
 
 from __future__ import annotations
 
 import asyncio
-import tempfile
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -195,14 +194,47 @@ def _scales(tiles, pilot, pilot_spp: int) -> list[float]:
     return scales
 
 
-def _write(composed: Composed):
-    from magarro.render.image_io import write_exr, write_png
+def encode_exr(image: np.ndarray) -> bytes:
+    """Linear float32 EXR bytes, ZIP-compressed (lossless), encoded in memory by OpenEXR's own
+    bindings: at 640x480 30 ms and 1.4 MB where Mitsuba's Bitmap (PIZ, its only lossless
+    choice) took 0.13-0.85 s for 2.5 MB, and no drjit thread count to raise around it."""
+    import io
 
-    with tempfile.TemporaryDirectory(prefix="magarro-compose-") as folder:
-        exr, png = Path(folder) / "image.exr", Path(folder) / "image.png"
-        write_exr(exr, composed.image)
-        write_png(png, composed.image)
-        return exr.read_bytes(), png.read_bytes()
+    import OpenEXR
+
+    from magarro.render.image_io import check_image
+
+    check_image(image, "the image")
+    pixels = np.ascontiguousarray(image[..., :3], dtype=np.float32)
+    out = io.BytesIO()
+    OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                 {"RGB": pixels}).write(out)
+    return out.getvalue()
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """sRGB PNG bytes, encoded in memory."""
+    import io
+
+    from PIL import Image
+
+    from magarro.render.image_io import check_image, to_srgb8
+
+    check_image(image, "the image")
+    out = io.BytesIO()
+    Image.fromarray(to_srgb8(image[..., :3])).save(out, format="PNG")
+    return out.getvalue()
+
+
+async def ship_image(blobs: BlobClient, repository_url: str,
+                     image: np.ndarray) -> tuple[BlobRef, BlobRef]:
+    """EXR and PNG encoded side by side (each in a thread: the agents are idle now) and each
+    uploaded as soon as it is encoded."""
+    async def one(encode) -> BlobRef:
+        return await blobs.upload(repository_url, await asyncio.to_thread(encode, image))
+
+    exr, png = await asyncio.gather(one(encode_exr), one(encode_png))
+    return exr, png
 
 
 def rebased(ref: BlobRef, repository_url: str) -> BlobRef:
@@ -215,14 +247,14 @@ def rebased(ref: BlobRef, repository_url: str) -> BlobRef:
 async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysis, progress,
                        sums: dict, *, pilot=None, pilot_spp: int = 0,
                        passes: list[tuple[TileResult, np.ndarray]] = ()) -> tuple[BlobRef, BlobRef, Composed]:
-    """Add (or blend) every done task's sums; upload EXR and PNG. Sums reused from an earlier
-    run are fetched (and checked) here."""
+    """Add (or blend) every done task's sums (each pass of a task is a row of `progress.done`);
+    upload EXR and PNG. Sums reused from an earlier run are fetched (and checked) here."""
     import msgspec
 
     tiles = []
-    for task_id, finished in sorted(progress.done.items()):
+    for row, finished in sorted(progress.done.items()):
         tile = finished.result
-        data = sums.get(task_id)
+        data = sums.get(row)
         if data is None:
             moved = msgspec.structs.replace(tile, tile=rebased(tile.tile, repository_url))
             data, problem = await fetch_tile(blobs, moved)
@@ -233,9 +265,7 @@ async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysi
     composed = await asyncio.to_thread(
         compose_sums, tiles, analysis.image_width, analysis.image_height, pilot=pilot,
         pilot_spp=pilot_spp)
-    exr, png = await asyncio.to_thread(_write, composed)
-    exr_ref = await blobs.upload(repository_url, exr)
-    png_ref = await blobs.upload(repository_url, png)
+    exr_ref, png_ref = await ship_image(blobs, repository_url, composed.image)
     return exr_ref, png_ref, composed
 
 

@@ -5,6 +5,8 @@ image."""
 
 from __future__ import annotations
 
+from magarro.ontology.rendering import split_row_id
+
 
 def _left_out(analysis, tiles) -> list[str]:
     notes = list(analysis.left_out)
@@ -22,7 +24,10 @@ def _left_out(analysis, tiles) -> list[str]:
     if shallow:
         limit = "unbounded depth" if baseline_depth == -1 else f"{baseline_depth} bounces"
         notes.append(f"{shallow} tasks rendered with less depth than the baseline's {limit}")
-    fewer = [t for t in tiles if t.spec.spp < baseline_spp]
+    task_spp: dict[str, int] = {}     # a task's samples over all its passes
+    for t in tiles:
+        task_spp[t.task_id] = task_spp.get(t.task_id, 0) + t.spec.spp
+    fewer = [t for t, spp in task_spp.items() if spp < baseline_spp]
     if fewer:
         notes.append(sample_note(len(fewer), tiles, baseline_spp,
                                  analysis.image_width * analysis.image_height))
@@ -59,17 +64,19 @@ def work_report(run, composition, *, seconds: float) -> dict:
     outlines = {t.task_id: t for t in analysis.tasks}
     tiles = [f.result for _, f in sorted(progress.done.items())]
     per_task = []
-    for task_id, finished in sorted(progress.done.items(), key=lambda kv: kv[0].zfill(8)):
-        tile, outline = finished.result, outlines[task_id]
-        spec = tile.spec
+    for row, finished in sorted(progress.done.items(), key=lambda kv: kv[0].zfill(8)):
+        tile = finished.result
+        task_id, pass_index = split_row_id(row)
+        outline, spec = outlines[task_id], tile.spec
         per_task.append({
-            "task": task_id, "agent": finished.agent, "reused": finished.reused,
+            "task": task_id, "pass": pass_index, "agent": finished.agent,
+            "reused": finished.reused,
             "rect": [spec.rect.x, spec.rect.y, spec.rect.width, spec.rect.height],
             "C": round(outline.complexity, 4), "Nd": round(outline.neighbour_difference, 4),
             "S": spec.rect.size, "Rl": tile.rl, "Ls": tile.ls, "Ibs": tile.ibs,
             "max_depth": spec.max_depth, "spp": spec.spp, "band": spec.band, "seed": spec.seed,
             "variant": spec.variant, "t_est": tile.t_est, "t_real": tile.t_real,
-            "attempts": progress.attempts.get(task_id, 0),
+            "attempts": progress.attempts.get(row, 0),
             "left_out": list(getattr(tile, "left_out", ())),
         })
     credits = {agent: {"credit": round(r.credit, 3), "finished": r.finished, "failed": r.failed,
@@ -109,6 +116,8 @@ def _render_path(run, composition, tiles) -> dict:
             "estimated_relmse": allocation.estimated_error,
             "uniform_relmse": allocation.uniform_error, "seconds": allocation.seconds},
         "kernels": dict(sorted(run.kernels.items())),
+        "top_up_passes": sum(1 for t in tiles if getattr(t, "pass_index", 0) > 0),
+        "timeline": run.timeline.as_json() if hasattr(run, "timeline") else None,
         "rendered_samples": sum(t.spec.spp * t.spec.tile.size for t in tiles),
         # tasks of an integrator that splats to the film, rendered as samples of the whole image
         "split_by_samples": sum(1 for t in tiles

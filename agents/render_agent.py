@@ -77,6 +77,14 @@ PENDING_GRACE = 10.0   # seconds after a cfp's reply-by that an unanswered propo
 SERVICE_TYPE = "render"
 
 
+@dataclass(frozen=True)
+class _Band:
+    """A band of a prepare-scene's pilot, shaped as a task outline for `_pilot`."""
+
+    task_id: str
+    rect: Rectangle
+
+
 class RenderFailure(Exception):
     def __init__(self, kind: FailureKind, detail: str) -> None:
         super().__init__(f"{kind.value}: {detail}")
@@ -234,7 +242,9 @@ class RenderAgent(FipaAgent):
                                             "work-announcement"), ontology=ERROR_ONTOLOGY)
 
     async def _prepare(self, prepare: PrepareScene) -> Reply:
-        """Load the scene and build its kernel (one pixel, one sample) ahead of the work."""
+        """Load the scene and build its kernel (one pixel, one sample) ahead of the work; with
+        `pilot_parts`, render this agent's band of the work's pilot too (beside the analysis)."""
+        from magarro.agents.pilot_plan import pilot_rows, pilot_samples
         from magarro.render.pixel_kernel import kernels_built
         from magarro.render.rect import Rect
 
@@ -250,6 +260,22 @@ class RenderAgent(FipaAgent):
 
             async with self.mitsuba:
                 built = await asyncio.to_thread(build)
+            if prepare.pilot_parts:
+                band = pilot_rows(prepare.pilot_index, prepare.pilot_parts, scene.width,
+                                  scene.height)
+                spp = prepare.pilot_spp or pilot_samples(scene.baseline.spp)
+                async with self.mitsuba:
+                    pilot = await asyncio.to_thread(
+                        self._pilot, scene, prepare.work_id,
+                        [_Band(task_id=f"rows-{band.y}", rect=band)], spp, depth,
+                        scene.baseline.rr_depth)
+                ref = await self._store(await asyncio.to_thread(pilot.to_npy))
+                region = pilot.region
+                return inform(ProfileReport(
+                    work_id=prepare.work_id, vcp=self.vcp, pilot=ref, pilot_spp=spp,
+                    pilot_region=Rectangle(x=region.x, y=region.y, width=region.w,
+                                           height=region.h),
+                    pilot_seconds=max(pilot.seconds[0], 1e-9), kernels=built + pilot.kernels))
             self.kernels[prepare.scene.sha256] = self.kernels.get(prepare.scene.sha256, 0) + built
         except RenderFailure as error:
             return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)

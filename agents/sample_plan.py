@@ -161,16 +161,22 @@ def _pooled_cost(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost]) ->
     return seconds / work if work > 0 and seconds > 0 else None
 
 
-def render_budget(*, time_budget: float, elapsed: float, agents: int) -> float:
+def render_budget(*, time_budget: float, elapsed: float, agents: int,
+                  end_seconds: float | None = None) -> float:
     """Agent-seconds of rendering left in a wall budget of `time_budget` s, `elapsed` spent."""
     if agents < 1:
         raise ValueError(f"need at least one agent, got {agents}")
-    return wall_left(time_budget=time_budget, elapsed=elapsed) * agents * AGENT_EFFICIENCY
+    return wall_left(time_budget=time_budget, elapsed=elapsed,
+                     end_seconds=end_seconds) * agents * AGENT_EFFICIENCY
 
 
-def wall_left(*, time_budget: float, elapsed: float) -> float:
-    """Wall seconds left for rendering: the budget less what is spent and the reserve."""
-    reserve = COMPOSE_RESERVE_S + COMPOSE_RESERVE_FRACTION * time_budget
+def wall_left(*, time_budget: float, elapsed: float, end_seconds: float | None = None) -> float:
+    """Wall seconds left for rendering: the budget less what is spent and the reserve, which is
+    the work's end (compose, encode, ship: `end_seconds` as the Master expects it, else
+    COMPOSE_RESERVE_S) plus COMPOSE_RESERVE_FRACTION of the budget, so that the image is in the
+    client's hands at 0.995 of the budget give or take the noise of the last pass and the end."""
+    reserve = (COMPOSE_RESERVE_S if end_seconds is None else end_seconds) \
+        + COMPOSE_RESERVE_FRACTION * time_budget
     return max(0.0, time_budget - elapsed - reserve)
 
 

@@ -151,18 +151,51 @@ async def _scene_runs(name, args, log) -> dict:
                                     "estimated": report.get("estimated_relmse"),
                                     "overhead": overhead, "kernels": kernels,
                                     "phases": report["phases_seconds"],
+                                    "timeline": _timeline_summary(report, wall),
+                                    "top_up_passes": report.get("top_up_passes", 0),
                                     "samples": report.get("rendered_samples")})
             log(f"{name} #{repeat}: MAgarRO budget {seconds:.2f}s wall {wall:.2f}s relMSE {err_m:.4g} "
                 f"(estimated {report.get('estimated_relmse') or float('nan'):.4g}) overhead "
                 f"{100 * overhead:.1f}% kernels/agent {kernels} cpu {cpu_m:.1f}s cost/sample "
                 f"x{cost_ratio:.2f} of plain's "
                 f"phases {report['phases_seconds']}")
-        for spp in sorted({max(1, args.spp // 8), max(1, args.spp // 4), max(1, args.spp // 2)}):
+        for spp in sorted({max(1, args.spp // 8), max(1, args.spp // 4), max(1, args.spp // 2)}
+                          if args.curve else ()):
             image, seconds, cpu = await asyncio.to_thread(plain, spp, 7 + spp)
             rows["curve"].append({"spp": spp, "seconds": seconds, "relmse": relmse(reference, image)})
     rows["curve"].append({"spp": args.spp, "seconds": statistics.median(p["seconds"] for p in rows["plain"]),
                           "relmse": statistics.median(p["relmse"] for p in rows["plain"])})
     return rows
+
+
+def _timeline_summary(report, wall: float) -> dict | None:
+    """Where the agents' wall time went (the report's timeline, summed over agents, seconds)
+    and the end: from the last result to the image in the client's hands."""
+    timeline = report.get("timeline")
+    if not timeline:
+        return None
+    kinds: dict[str, float] = {}
+    for figures in timeline["breakdown"].values():
+        for kind, seconds in figures.items():
+            kinds[kind] = kinds.get(kind, 0.0) + seconds
+    end = timeline.get("rendering_end")
+    if end is not None:
+        kinds["end (all agents)"] = len(timeline["breakdown"]) * max(0.0, wall - end)
+    kinds["master"] = {i["what"]: round(i["end"] - i["start"], 3) for i in timeline["master"]}
+    kinds["agents"] = len(timeline["breakdown"])
+    return kinds
+
+
+def _print_timeline(run, log) -> None:
+    summary = run.get("timeline")
+    if not summary:
+        return
+    agents = max(1, summary["agents"])
+    total = agents * run["seconds"]
+    parts = ", ".join(f"{kind} {seconds:.2f}s ({100 * seconds / total:.1f}%)"
+                      for kind, seconds in summary.items() if kind not in ("master", "agents"))
+    log(f"timeline of the longest run (agent-seconds of {agents} x {run['seconds']:.2f}s): {parts}; "
+        f"top-up passes {run.get('top_up_passes', 0)}; Master phases {summary['master']}")
 
 
 def _plot(results, path: Path) -> None:
@@ -197,6 +230,8 @@ def main() -> int:
     parser.add_argument("--tasks", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    parser.add_argument("--no-curve", dest="curve", action="store_false",
+                        help="skip plain's error-against-time curve (a quick run: no plot points)")
     parser.add_argument("--summary", type=Path, metavar="JSON",
                         help="reprint the summary and redraw the plot of an earlier run")
     args = parser.parse_args()
@@ -254,6 +289,7 @@ def _summary(results, log) -> None:
         plain = statistics.median(p["relmse"] for p in r["plain"])
         mine = statistics.median(m["relmse"] for m in r["magarro"])
         log(f"equal-time ratio {r['scene']} {mine / plain:.2f}")
+    _print_timeline(longest, log)
     log(f"rendered cost per sample {longest['cost_ratio']:.2f}x one full-image render's")
     log(f"overhead {100 * longest['overhead']:.1f}%")
     # the most any agent built in any work: the first work of each scene is a cold one

@@ -120,6 +120,16 @@ class BbCreateWork(_Value, tag="bb-create-work", kw_only=True):
     tasks: Annotated[tuple[BbTask, ...], Meta(min_length=1, max_length=MAX_TASKS)]
 
 
+class BbAddPass(_Value, tag="bb-add-pass", kw_only=True):
+    """Master: a top-up pass `pass_index` (>= 1) of task `id_task`, a new open row named
+    `pass_row_id(id_task, pass_index)` with the task's size and complexity (adding it again is a
+    no-op: a restarted Master)."""
+
+    id_work: Id
+    id_task: Id
+    pass_index: Annotated[int, Meta(ge=1, le=4096)]
+
+
 class BbWriteEstimate(_Value, tag="bb-write-estimate", kw_only=True):
     """A render agent's profiled T_est for a task that is not finished."""
 
@@ -189,9 +199,9 @@ class BbError(_Value, tag="bb-error", kw_only=True):
     detail: Text = ""
 
 
-Content = (BbQuery | BbRows | BbCreateWork | BbWriteEstimate | BbAssign | BbWriteReal | BbRelease
-           | BbError | BbWatch | BbProgress)
+Content = (BbQuery | BbRows | BbCreateWork | BbAddPass | BbWriteEstimate | BbAssign | BbWriteReal
+           | BbRelease | BbError | BbWatch | BbProgress)
 
 BLACKBOARD = register_ontology(Ontology(
-    ONTOLOGY_NAME, BbQuery, BbRows, BbCreateWork, BbWriteEstimate, BbAssign, BbWriteReal,
-    BbRelease, BbError, BbWatch, BbProgress, BbRow, BbTask))
+    ONTOLOGY_NAME, BbQuery, BbRows, BbCreateWork, BbAddPass, BbWriteEstimate, BbAssign,
+    BbWriteReal, BbRelease, BbError, BbWatch, BbProgress, BbRow, BbTask))

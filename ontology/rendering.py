@@ -50,6 +50,7 @@ Unit = Annotated[float, Meta(ge=0, le=1)]        # normalised complexity, neighb
 Variant = Annotated[str, Meta(pattern=r"^(scalar|llvm|cuda)_[a-z_]+$")]
 Ratio = Annotated[float, Meta(ge=0, le=1e12)]     # a non-negative figure (variance, error)
 Kernels = Annotated[int, Meta(ge=0, le=1 << 20)]
+PassIndex = Annotated[int, Meta(ge=0, le=4096)]   # 0: the task's first pass; k > 0: a top-up
 Text = Annotated[str, Meta(max_length=4096)]
 MAX_TASKS = 256  # a work of 256 tasks announces in about 46 KB, under the 64 KiB ACL limit
 
@@ -260,12 +261,20 @@ class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
 class PrepareScene(_Value, tag="prepare-scene", kw_only=True):
     """Master -> render agents (fipa-request), sent with the work-request, before the analysis:
     fetch and load the scene and build its kernel now, so that it overlaps the Analyst's work;
-    inform (the same term) when done. Optional: a work-announcement loads whatever is missing."""
+    inform (the same term) when done. Optional: a work-announcement loads whatever is missing.
+
+    With `pilot_parts` > 0 (rules samples) the agent also renders the work's pilot on its share
+    of the image, rows `pilot_index` of `pilot_parts` equal bands, at `pilot_spp` samples per
+    pixel (None: agents/pilot_plan's `pilot_samples` of the scene's baseline), and informs a `profile-report` with
+    the sums and `pilot_seconds` instead: the pilot overlaps the analysis too."""
 
     work_id: Id
     scene: BlobRef
     max_depth: Depth | None = None     # None: the scene's own
     variant: Variant | None = None
+    pilot_index: Annotated[int, Meta(ge=0, le=MAX_TASKS)] = 0
+    pilot_parts: Annotated[int, Meta(ge=0, le=MAX_TASKS)] = 0
+    pilot_spp: Samples | None = None
 
 
 class TaskCost(_Value, tag="task-cost", kw_only=True):
@@ -295,6 +304,7 @@ class ProfileReport(_Value, tag="profile-report", kw_only=True):
     pilot_region: Rectangle | None = None
     pilot_spp: Samples | None = None
     kernels: Kernels = 0
+    pilot_seconds: Seconds | None = None   # a prepare-scene's pilot: its rendering seconds
 
 
 class AnalyseScene(_Value, tag="analyse-scene", kw_only=True):
@@ -381,6 +391,10 @@ class RenderTask(_Value, tag="render-task", kw_only=True):
         _check_fits(self.rect, self.image_width, self.image_height, f"task {self.task_id}")
         _check_map(self.sample_map, self.rect, f"task {self.task_id}")
 
+    @property
+    def row_id(self) -> str:
+        return pass_row_id(self.task_id, self.pass_index)
+
 
 class BidRejected(_Value, tag="bid-rejected", kw_only=True):
     work_id: Id
@@ -417,6 +431,24 @@ class TileResult(_Value, tag="tile-result", kw_only=True):
     @property
     def sums_region(self) -> Rectangle:
         return self.region or self.spec.tile
+
+    @property
+    def row_id(self) -> str:
+        return pass_row_id(self.task_id, self.pass_index)
+
+
+def pass_row_id(task_id: str, pass_index: int) -> str:
+    """The id of a task's pass where passes are kept one per row (the Blackboard, the Master's
+    progress): the task's own id for its first pass, `TASK:pK` for the top-up pass k."""
+    return task_id if pass_index == 0 else f"{task_id}:p{pass_index}"
+
+
+def split_row_id(row_id: str) -> tuple[str, int]:
+    """(task id, pass index) of a `pass_row_id`."""
+    task_id, sep, k = row_id.rpartition(":p")
+    if sep and task_id and k.isdigit():
+        return task_id, int(k)
+    return row_id, 0
 
 
 class FailureKind(StrEnum):

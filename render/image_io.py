@@ -66,6 +66,11 @@ def write_grey_png(path: Path, grey: np.ndarray) -> None:
     Image.fromarray(np.asarray(grey, dtype=np.uint8), mode="L").save(str(path))
 
 
+def check_image(image: np.ndarray, what) -> None:
+    """ValueError unless `image` is (h, w, >= 3) and finite (`what` names it in the message)."""
+    _check(image, what)
+
+
 def _check(image: np.ndarray, path: Path) -> None:
     if image.ndim != 3 or image.shape[2] < 3:
         raise ValueError(f"{path}: an image must be (h, w, 3), got {image.shape}")

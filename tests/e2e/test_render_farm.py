@@ -233,6 +233,11 @@ def test_render__samples_rules_time_budget__unbiased_sums_within_budget_error_es
     assert report["rules"] == "samples" and report["biased"] == [] and report["composition"] == "sums"
     assert all(t["max_depth"] == 8 and t["band"] == 0 for t in report["per_task"])
     assert report["pilot"]["added"] and report["pilot"]["spp"] >= 2
+    # the pilot was rendered beside the analysis, a band of rows per agent, and costs every task
+    assert report["pilot"]["tasks"] == report["tasks"]
+    breakdown = report["timeline"]["breakdown"]
+    assert len(breakdown) == 2 and all(b["pilot_render"] > 0 and b["render"] > 0
+                                       for b in breakdown.values())
     assert report["total_seconds"] <= 12 * 1.25, report["phases_seconds"]
     assert max(report["kernels"].values()) <= 2
     measured, estimated = report["error"]["relmse"], report["estimated_relmse"]

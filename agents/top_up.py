@@ -1,0 +1,78 @@
+"""Top-up passes (rules `samples` with `--time`): no agent idle before the deadline. Pure.
+
+When an agent is free and no task is open, the time it has left until the deadline renders
+another pass of the task where more samples lower the image's error most per second. Task i
+(p_i pixels, v_i the relative variance of one sample, c_i the seconds of one sample of one
+pixel, n_i samples per pixel so far, in flight included) adds p_i v_i / n_i to the error
+(rules/sample_allocation), so one more sample per pixel removes p_i v_i / n_i^2 for p_i c_i
+seconds: the task to top up is the one with the largest v_i / (n_i^2 c_i).
+
+Its pass is sized to end by the deadline, but no bigger than what brings the task's gain per
+second down to the next best task's: beyond that point a pass of the other task pays more
+(n' = n_i sqrt(g_i / g_next), g = v / (n^2 c)). A pass shorter than `MIN_PASS_S` is not worth
+its fixed cost (an auction round, a pass launch, an upload: 0.1 s a pass measured at 320x240),
+and with less than two such passes left the pass takes all the time left.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+from magarro.rules.sample_allocation import MAX_FACTOR, TaskFigures
+
+MIN_PASS_S = 1.0          # a top-up shorter than this, with more time left, is grown to this
+LAST_PASS_MIN_S = 0.25    # less time than this left: no top-up at all (it would end late)
+# The tasks are planned to end this long before the deadline; top-ups fill it, sized at the
+# speed measured by then: a task planned at the start of a load change overran a 15 s budget
+# by 1 s, a 1-2 s pass planned at the end misses by a fraction of that.
+ENDGAME_S = 2 * MIN_PASS_S
+
+
+@dataclass(frozen=True, kw_only=True)
+class TopUp:
+    task_id: str
+    spp: int              # samples per pixel of the pass
+    seconds: float        # its predicted agent seconds (at the measured speed)
+
+
+def gain_per_second(figure: TaskFigures, spp_so_far: float) -> float:
+    """Error removed per agent second by one more sample per pixel of the task."""
+    n = max(spp_so_far, 1.0)
+    return figure.variance / (n * n * max(figure.cost, 1e-15))
+
+
+def choose_top_up(figures: Mapping[str, TaskFigures], spp_so_far: Mapping[str, float], *,
+                  seconds_left: float, speed: float, baseline_spp: int) -> TopUp | None:
+    """The pass one free agent renders in its `seconds_left` (agent seconds to the deadline,
+    reserve taken off), or None when no pass fits or pays. `speed`: measured over predicted
+    seconds so far (costs are the pilot's)."""
+    if not (math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be finite and > 0, got {speed}")
+    if seconds_left < LAST_PASS_MIN_S:
+        return None
+    cap = MAX_FACTOR * baseline_spp
+    ranked = sorted(((gain_per_second(f, spp_so_far.get(t, 0)), t) for t, f in figures.items()
+                     if spp_so_far.get(t, 0) < cap and f.variance > 0),
+                    key=lambda gt: (-gt[0], gt[1]))
+    if not ranked:
+        return None
+    best_gain, task_id = ranked[0]
+    figure, n = figures[task_id], max(1.0, float(spp_so_far.get(task_id, 0)))
+    per_spp = figure.pixels * figure.cost * speed      # agent seconds of one sample per pixel
+    fits = seconds_left / per_spp
+    if len(ranked) > 1 and ranked[1][0] > 0:
+        worth = n * math.sqrt(best_gain / ranked[1][0]) - n
+    else:
+        worth = fits
+    # At least MIN_PASS_S of rendering, at most what fits before the deadline and the per-task
+    # cap; with less than two such passes left, all of it (a shorter pass after this one would
+    # cost its fixed overhead for little).
+    wanted = max(worth, MIN_PASS_S / per_spp)
+    if seconds_left < 2 * MIN_PASS_S:
+        wanted = fits
+    spp = int(min(wanted, fits, cap - n))
+    if spp < 1:
+        return None
+    return TopUp(task_id=task_id, spp=spp, seconds=spp * per_spp)

@@ -1,0 +1,196 @@
+"""The time budget's parts, pure (no SPADE): top-up passes (agents/top_up) and their rows on
+the Blackboard, their composition at task level (ImageSums), the whole-image pilot's bands and
+costs (agents/pilot_plan), the image encoded in memory, the work timeline's attribution."""
+
+import numpy as np
+import pytest
+
+from magarro.agents.master_composition import ImageSums, compose_sums
+from magarro.agents.top_up import MIN_PASS_S, choose_top_up, gain_per_second
+from magarro.agents.work_timeline import WorkTimeline
+from magarro.ontology.rendering import (
+    BlobRef, Rectangle, TileResult, TileSpec, pass_row_id, split_row_id,
+)
+from magarro.rules.sample_allocation import TaskFigures
+
+SHA = "0" * 64
+W, H = 8, 4
+
+
+def _figures(**variance):
+    return {t: TaskFigures(task_id=t, pixels=1000, variance=v, cost=1e-6, done_spp=4)
+            for t, v in variance.items()}
+
+
+def test_choose_top_up__noisier_task_fewer_samples__chosen_first():
+    figures = _figures(a=1.0, b=4.0)
+    choice = choose_top_up(figures, {"a": 64, "b": 64}, seconds_left=10.0, speed=1.0,
+                           baseline_spp=256)
+    assert choice.task_id == "b"
+    # gain per second v / (n^2 c): the same noisy task with 4x the samples is worth less
+    assert gain_per_second(figures["b"], 256) < gain_per_second(figures["a"], 64)
+
+
+def test_choose_top_up__pass_sized_to_the_next_best_task_not_beyond():
+    figures = _figures(a=1.0, b=4.0)
+    choice = choose_top_up(figures, {"a": 64, "b": 64}, seconds_left=1000.0, speed=1.0,
+                           baseline_spp=4096)
+    # b's gain falls to a's at n = 64 * sqrt(4) = 128: 64 more samples, unless that is shorter
+    # than a pass worth its fixed cost (MIN_PASS_S)
+    assert choice.spp == max(64, int(MIN_PASS_S / (1000 * 1e-6)))
+    assert choice.seconds == pytest.approx(choice.spp * 1000 * 1e-6)
+
+
+def test_choose_top_up__deadline_close__pass_ends_by_it_or_none():
+    figures = _figures(a=1.0)
+    choice = choose_top_up(figures, {"a": 64}, seconds_left=0.5, speed=2.0, baseline_spp=256)
+    assert choice.seconds <= 0.5 + 1e-9 and choice.spp == int(0.5 / (1000 * 1e-6 * 2.0))
+    assert choose_top_up(figures, {"a": 64}, seconds_left=0.1, speed=1.0, baseline_spp=256) is None
+
+
+def test_choose_top_up__every_task_at_the_cap__none():
+    figures = _figures(a=1.0)
+    assert choose_top_up(figures, {"a": 16 * 256}, seconds_left=100.0, speed=1.0,
+                         baseline_spp=256) is None
+    with pytest.raises(ValueError, match="speed"):
+        choose_top_up(figures, {"a": 4}, seconds_left=1.0, speed=0.0, baseline_spp=256)
+
+
+def test_pass_row_id__round_trip__first_pass_is_the_task():
+    assert pass_row_id("7", 0) == "7" and split_row_id("7") == ("7", 0)
+    assert split_row_id(pass_row_id("7", 3)) == ("7", 3)
+
+
+def _tile(task_id, spp, pass_index=0):
+    rect = Rectangle(x=0, y=0, width=W, height=H)
+    spec = TileSpec(scene_sha256=SHA, image_width=W, image_height=H, rect=rect, band=0, spp=spp,
+                    max_depth=8, seed=1, variant="llvm_ad_rgb")
+    ref = BlobRef(url="http://localhost/blobs/" + SHA, sha256=SHA, size=1)
+    return TileResult(work_id="w", task_id=task_id, spec=spec, tile=ref, t_real=0.1,
+                      region=rect, pass_index=pass_index)
+
+
+def _sums(values, weight):
+    """Sums of samples `values` (h, w, n) of one pixel each, every sample weighing `weight`
+    (the lane weight K/spp; filter weight 1): (h, w, 8) with the odd samples' half."""
+    data = np.zeros((H, W, 8))
+    for first, part in ((0, values), (4, values[..., 1::2])):
+        data[..., first:first + 3] = weight * part.sum(axis=-1)[..., None]
+        data[..., first + 3] = weight * part.shape[-1]
+    return data
+
+
+def test_image_sums__passes_of_one_task__each_sample_weighs_k_over_its_total():
+    rng = np.random.default_rng(1)
+    k, spp = 16, (4, 12, 2)
+    values = rng.exponential(size=(H, W, sum(spp)))
+    image = ImageSums(W, H)
+    start = 0
+    for index, n in enumerate(spp):
+        image.add(_tile("0", n, index), _sums(values[..., start:start + n], k / n))
+        start += n
+    one_pass = _sums(values, k / sum(spp))   # the same samples rendered as one pass
+    assert np.allclose(image.total.data, one_pass)
+    # weight per unit area stays K: a neighbour rendered at K/spp sees no density step
+    assert np.allclose(image.total.data[..., 3], k)
+    composed = image.composed()
+    assert np.allclose(composed.image, values.mean(axis=-1)[..., None])
+
+
+def test_image_sums__row_added_twice__counted_once():
+    rng = np.random.default_rng(2)
+    image = ImageSums(W, H)
+    data = _sums(rng.exponential(size=(H, W, 4)), 4.0)
+    image.add(_tile("0", 4), data)
+    image.add(_tile("0", 4), data)
+    assert np.allclose(image.total.data, data)
+    # the pure composition of a task with passes is the same mix
+    more = _sums(rng.exponential(size=(H, W, 4)), 4.0)
+    composed = compose_sums([(_tile("0", 4), data), (_tile("0", 4, 1), more)], W, H)
+    assert np.allclose(composed.image, ((data + more)[..., :3] / (data + more)[..., 3:4]))
+
+
+def test_timeline__agent_seconds__attributed_to_pilot_tasks_and_idle():
+    timeline = WorkTimeline(started=0.0)
+    clock = iter([1.0, 3.0, 3.5, 9.5, 10.0])
+    timeline.now = lambda: next(clock)
+    timeline.begin("a", "pilot")              # 1.0
+    timeline.end("a", "pilot", busy=1.5)      # 3.0: 1.5 rendering, 0.5 other
+    timeline.begin("a", "task", label="3")    # 3.5
+    timeline.task_done("a", "3", 5.0)         # 9.5: 5 rendering, 1 other
+    timeline.rendering_end = 10.0
+    kinds = timeline.breakdown()["a"]
+    assert kinds == {"prepare": 0.0, "pilot_render": 1.5, "pilot_other": 0.5, "render": 5.0,
+                     "task_other": 1.0, "idle": 2.0}
+
+
+def _outline(task_id, x, y, w, h, cost):
+    from magarro.ontology.rendering import TaskOutline
+
+    return TaskOutline(task_id=task_id, rect=Rectangle(x=x, y=y, width=w, height=h),
+                       complexity=0.5, neighbour_difference=0.0, cost=cost)
+
+
+def test_pilot_rows__bands__cover_the_image_once():
+    from magarro.agents.pilot_plan import pilot_rows
+
+    bands = [pilot_rows(i, 3, 40, 10) for i in range(3)]
+    assert [(b.y, b.height) for b in bands] == [(0, 3), (3, 3), (6, 4)]
+    assert all(b.x == 0 and b.width == 40 for b in bands)
+    with pytest.raises(ValueError):
+        pilot_rows(3, 3, 40, 10)
+
+
+def test_pilot_costs__band_seconds__shared_by_the_maps_cost_over_covered_pixels():
+    from magarro.agents.pilot_plan import pilot_costs
+
+    # two tasks side by side over the whole height; the right one costs 3x per pixel by the map
+    tasks = [_outline("0", 0, 0, 4, 4, cost=16.0), _outline("1", 4, 0, 4, 4, cost=48.0)]
+    bands = [(Rectangle(x=0, y=0, width=8, height=2), 2.0),
+             (Rectangle(x=0, y=2, width=8, height=2), 2.0)]
+    costs = pilot_costs(tasks, bands, spp=4, baseline_spp=256)
+    assert costs["0"].profile_seconds == pytest.approx(1.0)
+    assert costs["1"].profile_seconds == pytest.approx(3.0)
+    assert costs["1"].cost == pytest.approx(3.0 * 256 / 4) and costs["1"].profile_spp == 4
+    # a band that never came (its agent failed): only the covered share is known
+    half = pilot_costs(tasks, bands[:1], spp=4, baseline_spp=256)
+    assert half["0"].profile_seconds == pytest.approx(0.5)
+    assert pilot_costs(tasks, [], spp=4, baseline_spp=256) == {}
+
+
+def test_blackboard_pass_row__added_assigned_done__and_a_restart_still_matches(tmp_path):
+    import msgspec
+
+    from magarro.agents.blackboard_store import BlackboardError, BlackboardStore
+    from magarro.ontology.blackboard import BbTask, TaskState
+
+    tasks = (BbTask(id_task="1", size=32, complexity=0.4),)
+    store = BlackboardStore(tmp_path / "bb.sqlite")
+    store.create_work("w", tasks)
+    row = store.add_pass("w", "1", 1)
+    assert (row.id_task, row.size, row.state) == ("1:p1", 32, TaskState.OPEN)
+    assert store.add_pass("w", "1", 1) == row           # a restarted Master adds it again
+    store.assign("w", "1:p1", "agent@localhost")
+    tile = msgspec.structs.replace(_tile("1", 8, 1), work_id="w")
+    with pytest.raises(BlackboardError, match="1:p1"):   # the first pass's row is not this one
+        store.write_real("w", "1", agent="agent@localhost", t_real=1.0, result=tile)
+    done = store.write_real("w", "1:p1", agent="agent@localhost", t_real=1.0, result=tile)
+    assert done.state is TaskState.DONE and done.result.pass_index == 1
+    # the work's tasks are its first passes: creating it again is no conflict
+    assert {r.id_task for r in store.create_work("w", tasks)} == {"1", "1:p1"}
+    with pytest.raises(BlackboardError):
+        store.add_pass("w", "9", 1)                      # no such task
+    store.close()
+
+
+def test_encode_exr__in_memory__read_back_by_mitsuba_bit_exact(tmp_path):
+    from magarro.agents.master_composition import encode_exr, encode_png
+    from magarro.render.image_io import read_exr
+
+    image = np.random.default_rng(3).exponential(size=(12, 20, 3)).astype(np.float32)
+    (tmp_path / "a.exr").write_bytes(encode_exr(image))
+    assert np.array_equal(read_exr(tmp_path / "a.exr"), image)
+    assert encode_png(image)[:8] == b"\x89PNG\r\n\x1a\n"
+    image[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        encode_exr(image)
