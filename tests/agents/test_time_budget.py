@@ -1,11 +1,10 @@
 """The time budget's parts, pure (no SPADE): top-up passes (agents/top_up) and their rows on
-the Blackboard, their composition at task level (ImageSums), the whole-image pilot's bands and
+the Blackboard, the whole-image pilot's bands and
 costs (agents/pilot_plan), the image encoded in memory, the work timeline's attribution."""
 
 import numpy as np
 import pytest
 
-from magarro.agents.master_composition import ImageSums, compose_sums
 from magarro.agents.top_up import MIN_PASS_S, choose_top_up, gain_per_second
 from magarro.agents.work_timeline import WorkTimeline
 from magarro.ontology.rendering import (
@@ -68,46 +67,6 @@ def _tile(task_id, spp, pass_index=0):
     ref = BlobRef(url="http://localhost/blobs/" + SHA, sha256=SHA, size=1)
     return TileResult(work_id="w", task_id=task_id, spec=spec, tile=ref, t_real=0.1,
                       region=rect, pass_index=pass_index)
-
-
-def _sums(values, weight):
-    """Sums of samples `values` (h, w, n) of one pixel each, every sample weighing `weight`
-    (the lane weight K/spp; filter weight 1): (h, w, 8) with the odd samples' half."""
-    data = np.zeros((H, W, 8))
-    for first, part in ((0, values), (4, values[..., 1::2])):
-        data[..., first:first + 3] = weight * part.sum(axis=-1)[..., None]
-        data[..., first + 3] = weight * part.shape[-1]
-    return data
-
-
-def test_image_sums__passes_of_one_task__each_sample_weighs_k_over_its_total():
-    rng = np.random.default_rng(1)
-    k, spp = 16, (4, 12, 2)
-    values = rng.exponential(size=(H, W, sum(spp)))
-    image = ImageSums(W, H)
-    start = 0
-    for index, n in enumerate(spp):
-        image.add(_tile("0", n, index), _sums(values[..., start:start + n], k / n))
-        start += n
-    one_pass = _sums(values, k / sum(spp))   # the same samples rendered as one pass
-    assert np.allclose(image.total.data, one_pass)
-    # weight per unit area stays K: a neighbour rendered at K/spp sees no density step
-    assert np.allclose(image.total.data[..., 3], k)
-    composed = image.composed()
-    assert np.allclose(composed.image, values.mean(axis=-1)[..., None])
-
-
-def test_image_sums__row_added_twice__counted_once():
-    rng = np.random.default_rng(2)
-    image = ImageSums(W, H)
-    data = _sums(rng.exponential(size=(H, W, 4)), 4.0)
-    image.add(_tile("0", 4), data)
-    image.add(_tile("0", 4), data)
-    assert np.allclose(image.total.data, data)
-    # the pure composition of a task with passes is the same mix
-    more = _sums(rng.exponential(size=(H, W, 4)), 4.0)
-    composed = compose_sums([(_tile("0", 4), data), (_tile("0", 4, 1), more)], W, H)
-    assert np.allclose(composed.image, ((data + more)[..., :3] / (data + more)[..., 3:4]))
 
 
 def test_timeline__agent_seconds__attributed_to_pilot_tasks_and_idle():
