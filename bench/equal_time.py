@@ -14,7 +14,8 @@ Per scene, in one process and one run, interleaved, `repeats` times:
   rendering, composition: everything but the farm's start-up, which is printed as the cold
   figure).
 
-Errors are relMSE against a reference rendered here with 4x the samples (through the pixel
+Errors are relMSE against a reference rendered here with `--reference-spp` samples (4x `--spp`
+unless given; cached under --out/cache; through the pixel
 kernel, whose own estimated error is printed: it adds to both sides, so the raw ratio is pulled
 towards 1; the "corrected" ratio takes it off). Prints medians, then per scene the line
 `equal-time ratio SCENE X.XX` (medians of MAgarRO's relMSE over plain's, raw), and for the
@@ -90,9 +91,10 @@ async def _scene_runs(name, args, log) -> dict:
     baseline = Baseline(spp=args.spp, max_depth=args.max_depth)
     threads = 2
     t0 = time.perf_counter()
+    reference_spp = args.reference_spp or 4 * args.spp
     reference, ref_error = await asyncio.to_thread(
-        _reference, name, args.width, args.height, 4 * args.spp, args.max_depth, args.out / "cache")
-    log(f"{name}: reference {4 * args.spp} spp ({time.perf_counter() - t0:.0f}s), its own "
+        _reference, name, args.width, args.height, reference_spp, args.max_depth, args.out / "cache")
+    log(f"{name}: reference {reference_spp} spp ({time.perf_counter() - t0:.0f}s), its own "
         f"estimated relMSE {ref_error:.3g}")
     scene = load_scene(name, width=args.width, height=args.height, baseline=baseline)
     rows = {"scene": name, "plain": [], "magarro": [], "curve": [], "reference_error": ref_error}
@@ -229,6 +231,9 @@ def main() -> int:
     parser.add_argument("--max-depth", type=int, default=8)
     parser.add_argument("--tasks", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--reference-spp", type=int, default=None,
+                        help="samples of the reference (default 4x --spp; its own error adds to both "
+                             "sides and pulls the raw ratio towards 1: 16x makes that 6%% of plain's)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     parser.add_argument("--no-curve", dest="curve", action="store_false",
                         help="skip plain's error-against-time curve (a quick run: no plot points)")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from magarro.platform.trace_check import ViolationKind
+from tests.live_trace import live_farm_violations
 
 DATA = Path(__file__).parent / "data"
 
@@ -166,13 +166,7 @@ def test_three_works_at_once__priority_first__one_cancelled__frames_written__tra
     assert not (outputs / ids["mid"] / "out.png").exists()
 
     check = magarro("trace", "check", str(trace), cwd=folder)
-    # The farm still runs: the Master's DF subscription (agents/render_directory.py) is the one
-    # conversation its live trace may leave open.
-    violations = [line for line in check.stdout.splitlines()
-                  if line.split(":", 1)[0] in {k.value for k in ViolationKind}]
-    assert all(line.startswith("never-closed") and "inform df@" in line and
-               "left in state SUBSCRIBED" in line for line in violations), check.stdout
-    assert len(violations) <= 1 and check.stderr == "", check.stdout + check.stderr
+    assert live_farm_violations(check.stdout) == [] and check.stderr == "", check.stdout + check.stderr
 
     # A restarted serve resumes its queue: a work queued just before the stop completes after
     # it, and the finished ones keep their states.
