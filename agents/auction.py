@@ -1,8 +1,9 @@
 """Auction resolution inside the Master (paper, "Auctioning"), as pure functions.
 
-One round: the Master sends a CFP with the open tasks to the idle render agents; each agent
-proposes for the most complex open tasks it can take (a `Proposal` naming one or more task ids).
-`resolve` then assigns each task to at most one agent:
+One round: the Master sends a CFP with the open tasks (`open-task` terms) to the idle render
+agents; each agent proposes for the most complex open tasks it can take (a `bid` naming one or
+more task ids, the same term the agent sent). `resolve` then assigns each task to at most one
+agent:
 
 1. tasks are taken from the most complex down (complexity descending, then task id), since the
    paper's agents "try to obtain more complex tasks first" and the slowest task bounds the work;
@@ -30,51 +31,13 @@ from types import MappingProxyType
 from typing import Iterable, Mapping
 
 from magarro.agents.credits import CreditLedger
+from magarro.ontology.rendering import Bid, OpenTask
 
 MAX_DISTINCT_FAILURES = 3
 
 
 class AuctionError(ValueError):
     """Input that an auction round cannot be resolved from."""
-
-
-@dataclass(frozen=True, kw_only=True, slots=True)
-class OpenTask:
-    task_id: str
-    complexity: float
-
-    def __post_init__(self) -> None:
-        if not self.task_id:
-            raise AuctionError("an open task needs an id")
-        if not _finite(self.complexity) or self.complexity < 0:
-            raise AuctionError(f"task {self.task_id}: complexity must be a finite number >= 0, "
-                               f"got {self.complexity!r}")
-
-
-@dataclass(frozen=True, kw_only=True, slots=True)
-class Proposal:
-    """One agent's bid: the tasks it would take, with its time estimate for each (seconds)."""
-
-    agent: str
-    task_ids: tuple[str, ...]
-    t_est: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
-    capacity: int = 1
-
-    def __post_init__(self) -> None:
-        if not self.agent:
-            raise AuctionError("a proposal needs the agent's name")
-        if isinstance(self.task_ids, str):
-            raise AuctionError(f"{self.agent}: task_ids must be a sequence of ids, not a string")
-        object.__setattr__(self, "task_ids", tuple(self.task_ids))
-        object.__setattr__(self, "t_est", MappingProxyType(dict(self.t_est)))
-        if isinstance(self.capacity, bool) or not isinstance(self.capacity, int) \
-                or self.capacity < 1:
-            raise AuctionError(f"{self.agent}: capacity must be an integer >= 1, "
-                               f"got {self.capacity!r}")
-        for task_id, seconds in self.t_est.items():
-            if not _finite(seconds) or seconds <= 0:
-                raise AuctionError(f"{self.agent}: estimate for {task_id} must be a positive "
-                                   f"finite number of seconds, got {seconds!r}")
 
 
 class RejectReason(StrEnum):
@@ -155,60 +118,82 @@ def work_failure(history: FailureHistory) -> WorkFailure | None:
     return None
 
 
-def resolve(open_tasks: Iterable[OpenTask], proposals: Iterable[Proposal], ledger: CreditLedger,
+def resolve(open_tasks: Iterable[OpenTask], bids: Mapping[str, Bid], ledger: CreditLedger,
             history: FailureHistory = FailureHistory()) -> AuctionResult:
-    """One auction round: see the module docstring."""
+    """One auction round: see the module docstring. `bids`: each bidder's name -> its bid (the
+    bidder is the propose's sender, so one bid per agent and round)."""
     tasks = sorted(open_tasks, key=lambda t: (-t.complexity, t.task_id))
+    for task in tasks:
+        _check_task(task)
     ids = [t.task_id for t in tasks]
     if len(set(ids)) != len(ids):
         raise AuctionError(f"open tasks repeat an id: {sorted({i for i in ids if ids.count(i) > 1})}")
-    proposals = list(proposals)
-    agents = [p.agent for p in proposals]
-    if len(set(agents)) != len(agents):
-        raise AuctionError("one proposal per agent and round; repeated: "
-                           f"{sorted({a for a in agents if agents.count(a) > 1})}")
+    for agent, bid in bids.items():
+        _check_bid(agent, bid)
 
     open_ids = set(ids)
-    capacity = {p.agent: p.capacity for p in proposals if ledger.may_bid(p.agent)}
-    bidders: dict[str, list[Proposal]] = {task_id: [] for task_id in ids}
-    for proposal in proposals:
-        if proposal.agent in capacity:
-            for task_id in dict.fromkeys(proposal.task_ids):
-                if task_id in open_ids and proposal.agent not in history.failed_by(task_id):
-                    bidders[task_id].append(proposal)
+    capacity = {agent: bid.capacity for agent, bid in bids.items() if ledger.may_bid(agent)}
+    bidders: dict[str, list[str]] = {task_id: [] for task_id in ids}
+    for agent in capacity:
+        for task_id in dict.fromkeys(c.task_id for c in bids[agent].choices):
+            if task_id in open_ids and agent not in history.failed_by(task_id):
+                bidders[task_id].append(agent)
 
     awards, unassigned, won = [], [], set()
     for task_id in ids:
-        candidates = [p for p in bidders[task_id] if capacity[p.agent] > 0]
+        candidates = [a for a in bidders[task_id] if capacity[a] > 0]
         if not candidates:
             unassigned.append(task_id)
             continue
-        best = min(candidates, key=lambda p: (-ledger.credit(p.agent),
-                                              p.t_est.get(task_id, math.inf), p.agent))
-        capacity[best.agent] -= 1
-        won.add(best.agent)
-        awards.append(Award(task_id=task_id, agent=best.agent))
+        best = min(candidates, key=lambda a: (-ledger.credit(a),
+                                              _estimate(bids[a], task_id), a))
+        capacity[best] -= 1
+        won.add(best)
+        awards.append(Award(task_id=task_id, agent=best))
 
-    rejections = []
-    for proposal in sorted(proposals, key=lambda p: p.agent):
-        if proposal.agent in won:
-            continue
-        rejections.append(Rejection(agent=proposal.agent, reason=_why_lost(
-            proposal, ledger, history, open_ids)))
+    rejections = [Rejection(agent=agent, reason=_why_lost(agent, bids[agent], ledger, history,
+                                                          open_ids))
+                  for agent in sorted(bids) if agent not in won]
     return AuctionResult(awards=tuple(awards), rejections=tuple(rejections),
                          unassigned=tuple(unassigned))
 
 
-def _why_lost(proposal: Proposal, ledger: CreditLedger, history: FailureHistory,
+def _estimate(bid: Bid, task_id: str) -> float:
+    """The bid's estimate for the task; none counts as slowest."""
+    seconds = bid.estimate(task_id)
+    return math.inf if seconds is None else seconds
+
+
+def _why_lost(agent: str, bid: Bid, ledger: CreditLedger, history: FailureHistory,
               open_ids: set[str]) -> RejectReason:
-    if not ledger.may_bid(proposal.agent):
+    if not ledger.may_bid(agent):
         return RejectReason.EXCLUDED
-    wanted = [t for t in proposal.task_ids if t in open_ids]
+    wanted = [c.task_id for c in bid.choices if c.task_id in open_ids]
     if not wanted:
         return RejectReason.NO_OPEN_TASK
-    if all(proposal.agent in history.failed_by(t) for t in wanted):
+    if all(agent in history.failed_by(t) for t in wanted):
         return RejectReason.FAILED_BEFORE
     return RejectReason.OUTBID
+
+
+def _check_task(task: OpenTask) -> None:
+    """The ontology checks ranges when it decodes; a term built in Python is checked here."""
+    if not task.task_id:
+        raise AuctionError("an open task needs an id")
+    if not _finite(task.complexity) or task.complexity < 0:
+        raise AuctionError(f"task {task.task_id}: complexity must be a finite number >= 0, "
+                           f"got {task.complexity!r}")
+
+
+def _check_bid(agent: str, bid: Bid) -> None:
+    if not agent:
+        raise AuctionError("a bid needs the agent's name")
+    if isinstance(bid.capacity, bool) or not isinstance(bid.capacity, int) or bid.capacity < 1:
+        raise AuctionError(f"{agent}: capacity must be an integer >= 1, got {bid.capacity!r}")
+    for choice in bid.choices:
+        if choice.t_est is not None and (not _finite(choice.t_est) or choice.t_est <= 0):
+            raise AuctionError(f"{agent}: estimate for {choice.task_id} must be a positive "
+                               f"finite number of seconds, got {choice.t_est!r}")
 
 
 def _finite(value: object) -> bool:

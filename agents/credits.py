@@ -43,7 +43,9 @@ class CreditError(ValueError):
     """An outcome the ledger cannot record."""
 
 
-class Outcome(StrEnum):
+class TaskEnd(StrEnum):
+    """How an awarded task ended (one `TaskOutcome` records it for the ledger)."""
+
     FINISHED = "finished"
     FAILED = "failed"
     TIMED_OUT = "timed-out"
@@ -55,15 +57,15 @@ class TaskOutcome:
     """What happened to one task awarded to `agent`. Times only for FINISHED."""
 
     agent: str
-    outcome: Outcome
+    outcome: TaskEnd
     t_est: float | None = None
     t_real: float | None = None
 
     def __post_init__(self) -> None:
         if not self.agent:
             raise CreditError("an outcome needs the agent's name")
-        object.__setattr__(self, "outcome", Outcome(self.outcome))
-        if self.outcome is Outcome.FINISHED:
+        object.__setattr__(self, "outcome", TaskEnd(self.outcome))
+        if self.outcome is TaskEnd.FINISHED:
             for name in ("t_est", "t_real"):
                 value = getattr(self, name)
                 if value is None or isinstance(value, bool) or not isinstance(
@@ -73,19 +75,19 @@ class TaskOutcome:
 
     @staticmethod
     def finished(agent: str, *, t_est: float, t_real: float) -> TaskOutcome:
-        return TaskOutcome(agent=agent, outcome=Outcome.FINISHED, t_est=t_est, t_real=t_real)
+        return TaskOutcome(agent=agent, outcome=TaskEnd.FINISHED, t_est=t_est, t_real=t_real)
 
     @staticmethod
     def failed(agent: str) -> TaskOutcome:
-        return TaskOutcome(agent=agent, outcome=Outcome.FAILED)
+        return TaskOutcome(agent=agent, outcome=TaskEnd.FAILED)
 
     @staticmethod
     def timed_out(agent: str) -> TaskOutcome:
-        return TaskOutcome(agent=agent, outcome=Outcome.TIMED_OUT)
+        return TaskOutcome(agent=agent, outcome=TaskEnd.TIMED_OUT)
 
     @staticmethod
     def vanished(agent: str) -> TaskOutcome:
-        return TaskOutcome(agent=agent, outcome=Outcome.VANISHED)
+        return TaskOutcome(agent=agent, outcome=TaskEnd.VANISHED)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -133,10 +135,10 @@ def reward(t_est: float, t_real: float) -> float:
 def apply(ledger: CreditLedger, outcome: TaskOutcome) -> CreditLedger:
     """The ledger after `outcome`."""
     old = ledger.record(outcome.agent)
-    if outcome.outcome is Outcome.FINISHED:
+    if outcome.outcome is TaskEnd.FINISHED:
         new = replace(old, credit=old.credit + reward(outcome.t_est, outcome.t_real),
                       finished=old.finished + 1, consecutive_failures=0)
-    elif outcome.outcome is Outcome.FAILED:
+    elif outcome.outcome is TaskEnd.FAILED:
         new = replace(old, credit=old.credit - FAILURE_PENALTY, failed=old.failed + 1,
                       consecutive_failures=old.consecutive_failures + 1)
     else:  # timed out or vanished: the Master waited for nothing

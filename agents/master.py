@@ -54,7 +54,7 @@ from pathlib import Path
 
 from magarro.agents import auction, eligibility
 from magarro.agents.blob_store import BlobClient, BlobError
-from magarro.agents.credits import Outcome
+from magarro.agents.credits import TaskEnd
 from magarro.agents.failure_record import FailureRecord
 from magarro.agents.master_composition import (
     PreviewClock, compose_work, fetch_sums, fetch_tile, preview_png,
@@ -74,7 +74,7 @@ from magarro.ontology.blackboard import (
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS, pass_row_id, split_row_id
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BlobRef, CallForBids, Capabilities,
-    OpenTask, PrepareScene, ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult,
+    PrepareScene, ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult,
     WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
@@ -716,7 +716,7 @@ class MasterAgent(FipaAgent):
             now = time.time()
             for task_id in progress.overdue(now):
                 agent = progress.assigned[task_id].agent
-                await self._give_back(run, task_id, agent, Outcome.TIMED_OUT,
+                await self._give_back(run, task_id, agent, TaskEnd.TIMED_OUT,
                                       "no result before its deadline")
             if self.directory.version != seen_version:  # the DF changed (an event, no period)
                 seen_version = self.directory.version
@@ -863,8 +863,7 @@ class MasterAgent(FipaAgent):
 
     async def _round(self, run: _Run, idle: list[str]) -> None:
         progress = run.progress
-        open_tasks = tuple(OpenTask(task_id=t, complexity=progress.complexity[t],
-                                    t_est=progress.costs.get(t)) for t in progress.open)
+        open_tasks = tuple(progress.auction_inputs())
         run.rounds += 1
         try:
             outcome = await self.contract_net(
@@ -884,33 +883,28 @@ class MasterAgent(FipaAgent):
         for agent in outcome.unfinished:
             task_id = progress.task_of(agent)
             if task_id:
-                await self._give_back(run, task_id, agent, Outcome.TIMED_OUT, "no result")
+                await self._give_back(run, task_id, agent, TaskEnd.TIMED_OUT, "no result")
         run.changed.set()
 
     async def _evaluate(self, run: _Run, idle: list[str], proposals) -> dict[str, RenderTask]:
         progress = run.progress
-        bids = []
         control = self.queue.control_of(run.work.work_id)
         if control.paused or control.cancelled:   # no new awards: every bid is rejected
             proposals = ()
-        for p in proposals:
-            if isinstance(p.content, Bid) and p.content.work_id == run.work.work_id:
-                bids.append(auction.Proposal(
-                    agent=p.sender, task_ids=tuple(c.task_id for c in p.content.choices),
-                    t_est={c.task_id: c.t_est for c in p.content.choices if c.t_est}))
+        bids = {p.sender: p.content for p in proposals
+                if isinstance(p.content, Bid) and p.content.work_id == run.work.work_id}
         result = auction.resolve(progress.auction_inputs(), bids, progress.ledger, progress.history)
         awarded: dict[str, RenderTask] = {}
         outlines = {t.task_id: t for t in run.analysis.tasks}
         chosen = []
         for award in result.awards:
-            bid = next(b for b in bids if b.agent == award.agent)
             if award.task_id not in progress.open:  # taken by a round that ran meanwhile
                 continue
             # Awarded in the model (so that a concurrent round does not award the same task),
             # then journalled, the round's writes side by side: each is a round trip through
             # the XMPP server.
             chosen.append((award, progress.award(award.task_id, award.agent,
-                                                 bid.t_est.get(award.task_id))))
+                                                 bids[award.agent].estimate(award.task_id))))
         outcomes = await asyncio.gather(*(self._bb(write, run) for _, write in chosen))
         for (award, _), assigned in zip(chosen, outcomes):
             if not assigned.ok:
@@ -999,12 +993,12 @@ class MasterAgent(FipaAgent):
             return
         match incoming.content:
             case TileResult() as tile if not self.admission.admitted(agent):
-                await self._give_back(run, tile.row_id, agent, Outcome.FAILED,
+                await self._give_back(run, tile.row_id, agent, TaskEnd.FAILED,
                                       "its agent is no longer admitted: tile refused")
             case TileResult() as tile if tile.work_id == run.work.work_id:
                 pixels, problem = await fetch_tile(self.blobs, tile)
                 if problem:
-                    await self._give_back(run, tile.row_id, agent, Outcome.FAILED, problem)
+                    await self._give_back(run, tile.row_id, agent, TaskEnd.FAILED, problem)
                 elif (done := progress.finish(tile.row_id, agent, tile, tile.t_real,
                                               tile.t_est)) is not None:
                     await self._bb(done, run)   # the one path of T_real to the Blackboard
@@ -1022,12 +1016,12 @@ class MasterAgent(FipaAgent):
                 row = progress.task_of(agent)
                 if row is None or split_row_id(row)[0] != failed.task_id:
                     row = failed.task_id
-                await self._give_back(run, row, agent, Outcome.FAILED,
+                await self._give_back(run, row, agent, TaskEnd.FAILED,
                                       f"{failed.kind.value}: {failed.detail}"[:300])
             case _:
                 task_id = progress.task_of(agent)
                 if task_id:
-                    await self._give_back(run, task_id, agent, Outcome.FAILED,
+                    await self._give_back(run, task_id, agent, TaskEnd.FAILED,
                                           f"unreadable result: {incoming.message.performative}")
         run.changed.set()
 
@@ -1046,23 +1040,23 @@ class MasterAgent(FipaAgent):
         except (BlobError, ValueError, OSError) as error:
             log.warning("work=%s preview not updated: %s", run.work.work_id, error)
 
-    async def _give_back(self, run: _Run, task_id: str, agent: str, outcome: Outcome,
+    async def _give_back(self, run: _Run, task_id: str, agent: str, outcome: TaskEnd,
                          reason: str) -> None:
         run.in_flight.pop(task_id, None)
         run.timeline.end(agent, "task", label=task_id, outcome=outcome.value)
         if (release := run.progress.give_back(task_id, agent, outcome, reason)) is not None:
             log.warning("work=%s task=%s %s on %s: %s", run.work.work_id, task_id,
                         outcome.value, agent, reason)
-            if outcome in (Outcome.FAILED, Outcome.TIMED_OUT):  # a vanished agent is not blamed
+            if outcome in (TaskEnd.FAILED, TaskEnd.TIMED_OUT):  # a vanished agent is not blamed
                 decided = self.failures.task_failed(agent, run.work.work_id)
                 await asyncio.to_thread(self.failures.save)
                 if decided:
                     log.warning("work=%s %s", run.work.work_id, decided)
                     run.progress.events.append(decided)
             await self._bb(release, run)
-            if outcome is Outcome.FAILED and not run.fatal:
+            if outcome is TaskEnd.FAILED and not run.fatal:
                 run.fatal = self._storage_full()  # a tile the Repository could not store
-        if outcome is Outcome.VANISHED:
+        if outcome is TaskEnd.VANISHED:
             run.agents.discard(agent)
             run.departed.add(agent)
         run.changed.set()
@@ -1075,7 +1069,7 @@ class MasterAgent(FipaAgent):
             return  # the DF did not answer: no verdict from silence
         for task_id, assignment in list(run.progress.assigned.items()):
             if assignment.agent not in present:
-                await self._give_back(run, task_id, assignment.agent, Outcome.VANISHED,
+                await self._give_back(run, task_id, assignment.agent, TaskEnd.VANISHED,
                                       "left the platform")
         for agent in run.agents - present:
             run.agents.discard(agent)

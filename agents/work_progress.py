@@ -30,7 +30,7 @@ from magarro.agents import auction, credits
 from magarro.agents.auction import FailureHistory, WorkFailure
 from magarro.agents.credits import CreditLedger, TaskOutcome
 from magarro.ontology.blackboard import BbAssign, BbRelease, BbRow, BbWriteReal, TaskState
-from magarro.ontology.rendering import TileResult
+from magarro.ontology.rendering import OpenTask, TileResult
 
 # How long an assigned task may take, relative to its estimate, before it counts as timed out
 # (plus a fixed slack for fetching the scene, compiling kernels and storing the tile).
@@ -91,8 +91,10 @@ class WorkProgress:
         """The verdict that gives the work up: one task failed by three different agents."""
         return auction.work_failure(self.history)
 
-    def auction_inputs(self) -> list[auction.OpenTask]:
-        return [auction.OpenTask(task_id=t, complexity=self.complexity[t]) for t in self.open]
+    def auction_inputs(self) -> list[OpenTask]:
+        """The open tasks as the cfp carries them (with the profiled cost, when known)."""
+        return [OpenTask(task_id=t, complexity=self.complexity[t], t_est=self.costs.get(t))
+                for t in self.open]
 
     def overdue(self, now: float | None = None) -> list[str]:
         now = time.time() if now is None else now
@@ -163,7 +165,7 @@ class WorkProgress:
         return BbWriteReal(id_work=self.work_id, id_task=task_id, t_real=t_real, agent=agent,
                            result=result if isinstance(result, TileResult) else None)
 
-    def give_back(self, task_id: str, agent: str, outcome: credits.Outcome,
+    def give_back(self, task_id: str, agent: str, outcome: credits.TaskEnd,
                   reason: str) -> BbRelease | None:
         """The agent failed, timed out or vanished: the task is open again (for others), or
         failed when this gives the work up (`failure()`); the journal entry, None (nothing

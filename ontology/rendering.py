@@ -332,6 +332,8 @@ class Analysis(_Value, tag="analysis", kw_only=True):
 
 
 class OpenTask(_Value, tag="open-task", kw_only=True):
+    """A task up for auction (the one open-task of the cfp and of `magarro.agents.auction`)."""
+
     task_id: Id
     complexity: Unit
     t_est: Seconds | None = None        # from the Blackboard, when profiled
@@ -356,6 +358,10 @@ class Bid(_Value, tag="bid", kw_only=True):
     work_id: Id
     choices: Annotated[tuple[BidChoice, ...], Meta(min_length=1, max_length=MAX_TASKS)]
     capacity: Annotated[int, Meta(ge=1, le=64)] = 1
+
+    def estimate(self, task_id: str) -> float | None:
+        """The bidder's seconds for `task_id`, None when it gave none (or did not bid for it)."""
+        return next((c.t_est for c in self.choices if c.task_id == task_id), None)
 
 
 class RenderTask(_Value, tag="render-task", kw_only=True):

@@ -3,10 +3,11 @@
 import pytest
 
 from magarro.agents.auction import (
-    MAX_DISTINCT_FAILURES, AuctionError, FailureHistory, OpenTask, Proposal, RejectReason,
-    record_failure, resolve, work_failure,
+    MAX_DISTINCT_FAILURES, AuctionError, FailureHistory, RejectReason, record_failure, resolve,
+    work_failure,
 )
 from magarro.agents.credits import CreditLedger, TaskOutcome, apply_all
+from magarro.ontology.rendering import Bid, BidChoice, OpenTask
 
 TASKS = (OpenTask(task_id="t1", complexity=0.9), OpenTask(task_id="t2", complexity=0.5),
          OpenTask(task_id="t3", complexity=0.1))
@@ -18,8 +19,10 @@ def ledger(**credits: int) -> CreditLedger:
                                       for a, n in credits.items() for _ in range(n)])
 
 
-def bid(agent, *task_ids, **t_est):
-    return Proposal(agent=agent, task_ids=task_ids, t_est=t_est)
+def bid(agent, *task_ids, capacity=1, **t_est):
+    """(agent, its bid): the bid term as the Master decodes it from the agent's propose."""
+    return agent, Bid(work_id="w", capacity=capacity, choices=tuple(
+        BidChoice(task_id=t, t_est=t_est.get(t)) for t in task_ids))
 
 
 @pytest.mark.parametrize("scenario, proposals, credits, awards, rejections", [
@@ -47,7 +50,7 @@ def bid(agent, *task_ids, **t_est):
      {"t1": "b", "t2": "c", "t3": "a"}, {}),
 ])
 def test_resolve__round__expected_awards(scenario, proposals, credits, awards, rejections):
-    result = resolve(TASKS, proposals, ledger(**credits))
+    result = resolve(TASKS, dict(proposals), ledger(**credits))
     assert {a.task_id: a.agent for a in result.awards} == awards, scenario
     assert {r.agent: r.reason for r in result.rejections} == rejections, scenario
     assert set(result.unassigned) == {t.task_id for t in TASKS} - set(awards)
@@ -55,12 +58,12 @@ def test_resolve__round__expected_awards(scenario, proposals, credits, awards, r
 
 def test_resolve__proposal_order__does_not_matter():
     proposals = [bid(x, "t1", "t2") for x in "dcba"]
-    assert resolve(TASKS, proposals, CreditLedger()) == resolve(TASKS, proposals[::-1],
-                                                                CreditLedger())
+    assert resolve(TASKS, dict(proposals), CreditLedger()) == resolve(
+        TASKS, dict(proposals[::-1]), CreditLedger())
 
 
 def test_resolve__each_task_at_most_one_agent_each_agent_one_task():
-    proposals = [bid(x, "t1", "t2", "t3") for x in "abcdef"]
+    proposals = dict(bid(x, "t1", "t2", "t3") for x in "abcdef")
     result = resolve(TASKS, proposals, CreditLedger())
     assert len({a.task_id for a in result.awards}) == len(result.awards) == 3
     assert len({a.agent for a in result.awards}) == 3
@@ -68,20 +71,19 @@ def test_resolve__each_task_at_most_one_agent_each_agent_one_task():
 
 
 def test_resolve__capacity_two__agent_takes_two_tasks():
-    result = resolve(TASKS, [Proposal(agent="a", task_ids=("t1", "t2"), capacity=2)],
-                     CreditLedger())
+    result = resolve(TASKS, dict([bid("a", "t1", "t2", capacity=2)]), CreditLedger())
     assert [a.task_id for a in result.awards] == ["t1", "t2"]
 
 
 def test_resolve__awards__most_complex_first():
-    result = resolve(TASKS, [bid(x, "t1", "t2", "t3") for x in "abc"], CreditLedger())
+    result = resolve(TASKS, dict(bid(x, "t1", "t2", "t3") for x in "abc"), CreditLedger())
     assert [a.task_id for a in result.awards] == ["t1", "t2", "t3"]
 
 
 def test_resolve__agent_that_keeps_failing__loses_its_bids():
     # a failed three times in a row: it may not bid, b (poorer than a once was) gets the task
     credits = apply_all(ledger(a=5), [TaskOutcome.failed("a")] * 3)
-    result = resolve(TASKS, [bid("a", "t1"), bid("b", "t1")], credits)
+    result = resolve(TASKS, dict([bid("a", "t1"), bid("b", "t1")]), credits)
     assert result.winner_of("t1") == "b"
     assert result.rejections[0].agent == "a"
     assert result.rejections[0].reason is RejectReason.EXCLUDED
@@ -90,14 +92,14 @@ def test_resolve__agent_that_keeps_failing__loses_its_bids():
 def test_reauction__after_failure__excludes_agent_that_failed_it():
     # t1 failed on a; CFP -> {a: t1, b: t1} with a richer --> b gets t1
     history = record_failure(FailureHistory(), "t1", "a", "render error")
-    result = resolve(TASKS, [bid("a", "t1"), bid("b", "t1")], ledger(a=5), history)
+    result = resolve(TASKS, dict([bid("a", "t1"), bid("b", "t1")]), ledger(a=5), history)
     assert result.winner_of("t1") == "b"
     assert [(r.agent, r.reason) for r in result.rejections] == [("a", RejectReason.FAILED_BEFORE)]
 
 
 def test_reauction__failer_also_bids_other_task__may_win_that_one():
     history = record_failure(FailureHistory(), "t1", "a", "timeout")
-    result = resolve(TASKS, [bid("a", "t1", "t2")], CreditLedger(), history)
+    result = resolve(TASKS, dict([bid("a", "t1", "t2")]), CreditLedger(), history)
     assert result.winner_of("t2") == "a" and "t1" in result.unassigned
 
 
@@ -132,14 +134,13 @@ def test_resolve__failures_spread_over_tasks__never_three_on_one__no_verdict():
 
 
 @pytest.mark.parametrize("make, match", [
-    (lambda: resolve(TASKS, [bid("a", "t1"), bid("a", "t2")], CreditLedger()), "one proposal"),
-    (lambda: resolve(TASKS + TASKS[:1], [], CreditLedger()), "repeat"),
-    (lambda: OpenTask(task_id="t", complexity=float("nan")), "complexity"),
-    (lambda: OpenTask(task_id="", complexity=1.0), "id"),
-    (lambda: Proposal(agent="a", task_ids="t1"), "not a string"),
-    (lambda: Proposal(agent="a", task_ids=("t1",), capacity=0), "capacity"),
-    (lambda: Proposal(agent="a", task_ids=("t1",), t_est={"t1": -1.0}), "positive"),
-    (lambda: Proposal(agent="", task_ids=("t1",)), "name"),
+    (lambda: resolve(TASKS + TASKS[:1], {}, CreditLedger()), "repeat"),
+    (lambda: resolve([OpenTask(task_id="t", complexity=float("nan"))], {}, CreditLedger()),
+     "complexity"),
+    (lambda: resolve([OpenTask(task_id="", complexity=1.0)], {}, CreditLedger()), "id"),
+    (lambda: resolve(TASKS, dict([bid("a", "t1", capacity=0)]), CreditLedger()), "capacity"),
+    (lambda: resolve(TASKS, dict([bid("a", "t1", t1=-1.0)]), CreditLedger()), "positive"),
+    (lambda: resolve(TASKS, dict([bid("", "t1")]), CreditLedger()), "name"),
 ])
 def test_bad_input__clear_error(make, match):
     with pytest.raises(AuctionError, match=match):
@@ -147,6 +148,6 @@ def test_bad_input__clear_error(make, match):
 
 
 def test_resolve__no_tasks_or_no_proposals__empty_result():
-    assert resolve((), [bid("a", "t1")], CreditLedger()).awards == ()
-    result = resolve(TASKS, (), CreditLedger())
+    assert resolve((), dict([bid("a", "t1")]), CreditLedger()).awards == ()
+    result = resolve(TASKS, {}, CreditLedger())
     assert result.awards == () and result.unassigned == ("t1", "t2", "t3")

@@ -2,7 +2,7 @@
 
 import pytest
 
-from magarro.agents.credits import Outcome
+from magarro.agents.credits import TaskEnd
 from magarro.agents.work_progress import WorkProgress
 
 
@@ -28,7 +28,7 @@ def test_work_progress__late_result_after_reassignment__ignored_no_duplicate_til
     p = progress()
     p.award("t1", "a", t_est=1.0, now=0.0)
     assert p.overdue(now=1e6) == ["t1"]
-    assert p.give_back("t1", "a", Outcome.TIMED_OUT, "silent past deadline")
+    assert p.give_back("t1", "a", TaskEnd.TIMED_OUT, "silent past deadline")
     p.award("t1", "b", t_est=1.0, now=0.0)
     assert p.finish("t1", "b", "tile-b", t_real=1.0)
     assert not p.finish("t1", "a", "tile-a", t_real=1.0)
@@ -41,7 +41,7 @@ def test_work_progress__three_agents_fail_one_task__work_failure_names_them():
     for agent in ("a", "b", "c"):
         p.award("t0", agent, t_est=1.0, now=0.0)
         assert p.failure() is None
-        p.give_back("t0", agent, Outcome.FAILED, "render-error")
+        p.give_back("t0", agent, TaskEnd.FAILED, "render-error")
     verdict = p.failure()
     assert verdict is not None and verdict.task_id == "t0"
     assert set(verdict.failed_agents) == {"a", "b", "c"}
@@ -93,13 +93,13 @@ def test_work_progress__each_change__returns_the_journal_write_that_records_it()
         id_work="w", id_task="t1", t_real=1.5, agent="a", result=tile)
     assert p.finish("t1", "a", tile, t_real=1.5) is None        # not assigned: no entry
     p.award("t0", "a", t_est=1.0, now=0.0)
-    assert p.give_back("t0", "a", Outcome.FAILED, "oops") == BbRelease(
+    assert p.give_back("t0", "a", TaskEnd.FAILED, "oops") == BbRelease(
         id_work="w", id_task="t0", reason="oops", give_up=False)
     for agent in ("b", "c"):                                    # the third agent gives it up
         p.award("t0", agent, t_est=1.0, now=0.0)
-        release = p.give_back("t0", agent, Outcome.FAILED, "oops")
+        release = p.give_back("t0", agent, TaskEnd.FAILED, "oops")
     assert release.give_up and p.failure() is not None
-    assert p.give_back("t0", "z", Outcome.FAILED, "not its task") is None
+    assert p.give_back("t0", "z", TaskEnd.FAILED, "not its task") is None
 
 
 def test_work_progress__journal_replayed_on_sqlite__restart_rebuilds_the_same_model():
