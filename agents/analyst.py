@@ -27,20 +27,13 @@ from magarro.platform.interaction import Incoming, Reply, agree, failed_because,
 SCENES_KEPT = 2
 
 
-def squash_complexity(relative: float) -> float:
-    """A task's complexity/size ratio over the image mean (1 = average), squashed to [0, 1):
-    r / (1 + r), so an average task is 0.5 whatever the scene, and a uniform scene is all 0.5."""
-    r = max(0.0, float(relative))
-    return r / (1.0 + r)
-
-
 def outlines(partition) -> tuple[TaskOutline, ...]:
     """The tasks of a `magarro.render.partition.Partition` as ontology terms."""
     return tuple(
         TaskOutline(task_id=str(t.id), rect=Rectangle(x=t.x, y=t.y, width=t.w, height=t.h),
-                    complexity=min(1.0, squash_complexity(t.relative_complexity)),
+                    complexity=min(1.0, t.complexity),
                     neighbour_difference=min(1.0, max(0.0, t.neighbour_difference)),
-                    cost=max(0.0, t.complexity), background_only=t.background_only,
+                    cost=max(0.0, t.cost), background_only=t.background_only,
                     specular_fraction=min(1.0, max(0.0, t.specular_fraction)), uniform=t.uniform)
         for t in partition.tasks)
 

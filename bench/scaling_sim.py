@@ -5,7 +5,7 @@
 The model, all of it here (pure, no Mitsuba, no SPADE; `simulate` is tested in tests/bench/):
 
 - A task has a `cost` (seconds on a speed-1 agent, measured) and an `estimate` (what the Master
-  and the agents know before rendering: the importance map's complexity or the profiled T_est).
+  and the agents know before rendering: the importance map's predicted cost or the profiled T_est).
 - An agent has a `speed` (a task takes cost / speed) and may fail at `fails_at` seconds: a task it
   holds then goes back to the pool `detect_s` later (the Master's result timeout or liveness
   check), and the agent never returns.

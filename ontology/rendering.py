@@ -46,7 +46,7 @@ Samples = Annotated[int, Meta(ge=1, le=1 << 20)]
 Depth = Annotated[int, Meta(ge=-1, le=1024)]     # Mitsuba's max_depth; -1 is unbounded
 Seed = Annotated[int, Meta(ge=0, le=2**32 - 1)]  # Mitsuba seeds are 32-bit
 Seconds = Annotated[float, Meta(gt=0, le=1e7)]
-Unit = Annotated[float, Meta(ge=0, le=1)]        # normalised complexity, neighbour difference
+Unit = Annotated[float, Meta(ge=0, le=1)]        # complexity (a ratio), neighbour difference
 Variant = Annotated[str, Meta(pattern=r"^(scalar|llvm|cuda)_[a-z_]+$")]
 Ratio = Annotated[float, Meta(ge=0, le=1e12)]     # a non-negative figure (variance, error)
 Kernels = Annotated[int, Meta(ge=0, le=1 << 20)]
@@ -182,9 +182,9 @@ class TaskOutline(_Value, tag="task-outline", kw_only=True):
     """One task as the Analyst made it: what the fuzzy rules read (C, Nd, S), and what the
     importance pass saw of it, so that an agent leaves out what the task does not need.
 
-    `complexity` is the task's complexity/size ratio squashed to [0, 1]: r / (1 + r) with r its
-    ratio over the image's mean (0.5: an average task). `cost` is the predicted seconds at the
-    baseline samples on the Analyst's machine. `specular_fraction`: share of its camera rays that
+    `complexity` is a ratio: the task's cost per pixel over the image's mean, squashed to [0, 1]
+    (r / (1 + r), 0.5: an average task; `magarro.render.partition.squash`). `cost` is seconds: the
+    predicted seconds at the baseline samples on the Analyst's machine. `specular_fraction`: share of its camera rays that
     hit a mirror or glass (0: no depth beyond direct light is needed for delta paths).
     """
 

@@ -11,7 +11,7 @@ Modules (import them directly; nothing is imported here, so `import magarro.rend
 - importance: `importance_map(scene)` -> `ImportanceMap` (cost per pixel, background and
   specular masks, `predicted_seconds(rect, spp=)`, `grey()`); `map_from_cost` for synthetic maps.
 - partition: `partition(imap, level=1|2|3, tasks=, min_size=)` -> `Partition` of `Task`s (size,
-  complexity, relative_complexity, neighbour_difference, background_only, specular_fraction,
+  cost in seconds, complexity as a ratio in [0, 1), neighbour_difference, background_only, specular_fraction,
   uniform) and `left_out` notes.
 - pixel_kernel: `render_sums(scene, rects, spp=, seed=, max_depth=, rr_depth=)` -> `SampleSums`
   (also `LoadedScene.render_sums`): one compiled kernel per (scene, max_depth, rr_depth), pixel

@@ -1,17 +1,18 @@
 """The paper's three-level partitioning of an image into tasks, from an importance map.
 
-Level 1: recursive division of a zone in two while its complexity exceeds the maximum and both
-halves keep the minimum size. Level 2: neighbouring zones of similar complexity/size ratio are
-joined while the union stays a rectangle and within the maximum complexity. Level 3: zones are
-balanced to nearly equal complexity (predicted time, the paper's aim of "tasks that all require
-roughly the same rendering time"): the image is cut into `tasks` parts of equal cost by recursive
-cost-quantile bisection, so complex areas get more, smaller tasks. It is compared with balancing
-level 2's zones (each gets as many tasks as its complexity holds targets, cut into equal parts,
-cheap neighbours joined); the one with the lower slowest/mean ratio wins. Tasks are rectangles covering the image exactly once.
+Level 1: recursive division of a zone in two while its cost exceeds the maximum and both halves
+keep the minimum size. Level 2: neighbouring zones of similar complexity are joined while the
+union stays a rectangle and within the maximum cost. Level 3: zones are balanced to nearly equal
+cost (the paper's aim of "tasks that all require roughly the same rendering time"): the image is
+cut into `tasks` parts of equal cost by recursive cost-quantile bisection, so complex areas get
+more, smaller tasks. It is compared with balancing level 2's zones (each gets as many tasks as
+its cost holds targets, cut into equal parts, cheap neighbours joined); the one with the lower
+slowest/mean ratio wins. Tasks are rectangles covering the image exactly once.
 
-Complexity is the importance map's predicted seconds at the baseline samples; the values the fuzzy
-rules read are normalised: `relative_complexity` (the task's complexity/size ratio over the
-image's, 1 is average) and `neighbour_difference` (in [0, 1]).
+Two words, two meanings, here and in the ontology: **cost** is seconds (the importance map's
+prediction at the baseline samples), **complexity** is a ratio (cost per pixel over the image's
+mean, squashed to [0, 1): what the fuzzy rules read as C). The other value they read,
+`neighbour_difference`, lies in [0, 1] too.
 """
 
 from __future__ import annotations
@@ -26,13 +27,21 @@ from magarro.render.rect import Rect
 UNIFORM_TOLERANCE = 0.05
 
 
+def squash(ratio: float) -> float:
+    """A cost-per-pixel ratio over the image's mean (1 = average) squashed to [0, 1): r / (1 + r),
+    so an average task has complexity 0.5 whatever the scene, and a uniform scene is all 0.5."""
+    r = max(0.0, float(ratio))
+    return r / (1.0 + r)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Task:
     """One rectangle of the image to render, with what the fuzzy rules and the Blackboard read.
 
-    complexity: predicted seconds at the baseline samples (importance map). size: pixels.
-    relative_complexity: complexity/size over the image's mean (1 = average).
-    neighbour_difference: max over neighbours of |r_i - r_j| / max(r_i, r_j), 0 (same) to 1.
+    cost: predicted seconds at the baseline samples (importance map). size: pixels.
+    complexity: cost/size over the image's mean, squashed to [0, 1) (`squash`; 0.5 = average).
+    neighbour_difference: max over neighbours of |r_i - r_j| / max(r_i, r_j) with r the cost/size
+    ratios, 0 (same) to 1.
     background_only: every camera ray misses the scene (one bounce and few samples suffice).
     specular_fraction: share of pixels whose camera ray hits a mirror or glass (0 in every task:
     the scene needs no depth for delta paths).
@@ -44,9 +53,9 @@ class Task:
     y: int
     w: int
     h: int
-    complexity: float
+    cost: float
     size: int
-    relative_complexity: float
+    complexity: float
     neighbour_difference: float
     neighbours: tuple[int, ...]
     background_only: bool
@@ -65,15 +74,15 @@ class Partition:
     level: int
     width: int
     height: int
-    max_complexity: float
+    max_cost: float
     min_size: int
     tasks: tuple[Task, ...]
     left_out: tuple[str, ...]
 
     @property
     def imbalance(self) -> float:
-        """Most complex task over the mean task complexity (1 is perfectly balanced)."""
-        values = [t.complexity for t in self.tasks]
+        """Costliest task over the mean task cost (1 is perfectly balanced)."""
+        values = [t.cost for t in self.tasks]
         mean = sum(values) / len(values)
         return max(values) / mean if mean > 0 else 1.0
 
@@ -95,13 +104,13 @@ class _Costs:
 
 
 def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min_size: int = 8,
-              max_complexity: float | None = None, similarity: float = 0.25,
+              max_cost: float | None = None, similarity: float = 0.25,
               balance_tolerance: float = 0.15) -> Partition:
     """Split the image of `importance` into tasks at `level` 1, 2 or 3.
 
-    `max_complexity` defaults to the total over `tasks`; `min_size` is the smallest side a split
-    may leave (a minimum larger than the image gives one task). `similarity` is how far two
-    complexity/size ratios may differ (relatively) to be joined at level 2.
+    `max_cost` (seconds) defaults to the total over `tasks`; `min_size` is the smallest side a
+    split may leave (a minimum larger than the image gives one task). `similarity` is how far two
+    cost/size ratios may differ (relatively) to be joined at level 2.
     """
     if level not in (1, 2, 3):
         raise ValueError(f"partition level must be 1, 2 or 3, got {level}")
@@ -115,9 +124,9 @@ def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min
     height, width = importance.cost.shape
     whole = Rect(0, 0, width, height)
     total = costs.sum(whole)
-    limit = max_complexity if max_complexity is not None else total / tasks
+    limit = max_cost if max_cost is not None else total / tasks
     if limit < 0:
-        raise ValueError(f"max_complexity must be >= 0, got {limit}")
+        raise ValueError(f"max_cost must be >= 0, got {limit}")
     notes: list[str] = []
     zones = _level1(whole, costs, limit, min_size)
     if level >= 2:
@@ -130,7 +139,7 @@ def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min
                       _equal_parts(whole, costs, tasks, min_size)]
         zones = min(candidates, key=lambda zs: (_imbalance(zs, costs), len(zs)))
     found = _tasks(zones, costs, importance)
-    return Partition(level=level, width=width, height=height, max_complexity=limit, min_size=min_size,
+    return Partition(level=level, width=width, height=height, max_cost=limit, min_size=min_size,
                      tasks=found, left_out=tuple(notes + _left_out(found)))
 
 
@@ -193,7 +202,7 @@ def _join(zones: list[Rect], costs: _Costs, allowed) -> list[Rect]:
 
 
 def _balance(zones: list[Rect], costs: _Costs, target: float, tolerance: float, min_size: int) -> list[Rect]:
-    """Give each zone as many tasks as its complexity holds targets, cut it into that many parts
+    """Give each zone as many tasks as its cost holds targets, cut it into that many parts
     of equal cost (recursive cost-quantile bisection), then join neighbours that fit one target."""
     parts: list[Rect] = []
     for zone in zones:
@@ -247,8 +256,8 @@ def _tasks(zones: list[Rect], costs: _Costs, importance: ImportanceMap) -> tuple
         block = importance.cost[zone.slices]
         low, high = float(block.min()), float(block.max())
         result.append(Task(
-            id=i, x=zone.x, y=zone.y, w=zone.w, h=zone.h, complexity=costs.sum(zone), size=zone.area,
-            relative_complexity=ratios[i] / mean_ratio if mean_ratio > 0 else 1.0,
+            id=i, x=zone.x, y=zone.y, w=zone.w, h=zone.h, cost=costs.sum(zone), size=zone.area,
+            complexity=squash(ratios[i] / mean_ratio if mean_ratio > 0 else 1.0),
             neighbour_difference=difference, neighbours=neighbours,
             background_only=bool(importance.background[zone.slices].all()),
             specular_fraction=float(importance.delta[zone.slices].mean()),

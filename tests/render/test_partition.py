@@ -28,9 +28,9 @@ def test_partition__random_maps_and_sizes__tasks_cover_image_exactly_once(h, w, 
     cost = np.random.default_rng(seed).gamma(0.5, size=(h, w))
     p = partition(map_from_cost(cost), level=level, tasks=tasks, min_size=min_size)
     assert _covers_once(p)
-    assert abs(sum(t.complexity for t in p.tasks) - cost.sum()) < 1e-6 * max(1, cost.sum())
+    assert abs(sum(t.cost for t in p.tasks) - cost.sum()) < 1e-6 * max(1, cost.sum())
     for t in p.tasks:
-        assert 0 <= t.neighbour_difference <= 1 and np.isfinite(t.relative_complexity)
+        assert 0 <= t.neighbour_difference <= 1 and 0 <= t.complexity < 1
 
 
 def test_partition__level3__balances_a_hot_spot_better_than_level1():
@@ -55,7 +55,7 @@ def test_partition__uniform_map__equal_tasks_and_zero_neighbour_difference():
 
 def test_partition__all_zero_cost__one_task_no_division_by_zero():
     p = partition(map_from_cost(np.zeros((16, 16))), level=3, tasks=8)
-    assert len(p.tasks) == 1 and p.tasks[0].relative_complexity == 1.0
+    assert len(p.tasks) == 1 and p.tasks[0].complexity == 0.5
 
 
 @pytest.mark.parametrize("h, w", [(1, 1), (1, 50), (50, 1), (2, 200)])
