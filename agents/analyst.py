@@ -71,7 +71,7 @@ class AnalystAgent(FipaAgent):
             return failed_because(f"analysis of {scene.name} failed: {error}")
         return inform(Analysis(
             work_id=job.work_id, image_width=scene.width, image_height=scene.height,
-            baseline_spp=scene.baseline.spp, baseline_max_depth=scene.baseline.max_depth,
+            baseline=scene.baseline,
             tasks=outlines(parts), left_out=tuple(parts.left_out)[:64],
             seconds=time.perf_counter() - started))
 

@@ -78,6 +78,7 @@ from magarro.ontology.rendering import (
     WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
+from magarro.scenes.baseline import Baseline
 from magarro.ontology.farm import (
     ONTOLOGY_NAME as FARM, ControlWork, Done, QueueQuery, SubmitWork, WorkQueued,
 )
@@ -160,6 +161,12 @@ class _Run:
     def by_samples(self) -> bool:
         return self.work.rules is RuleSet.SAMPLES
 
+    @property
+    def baseline(self) -> Baseline:
+        """The work's baseline: the scene's own with the request's --spp / --max-depth (applied
+        here only; the announcement and every render-task carry this one)."""
+        return self.analysis.baseline.overridden(spp=self.work.spp, max_depth=self.work.max_depth)
+
 
 def _sample_weight(run: _Run, spp: int | None) -> float:
     """Rules samples: each task's samples weigh K / spp, K = the baseline's samples for the whole
@@ -168,7 +175,7 @@ def _sample_weight(run: _Run, spp: int | None) -> float:
     the film's own filter, not one leaning to the denser side (render/pixel_kernel)."""
     if spp is None:
         return 1.0
-    return min(1e6, max(1e-6, (run.work.spp or run.analysis.baseline_spp) / spp))
+    return min(1e6, max(1e-6, run.baseline.spp / spp))
 
 
 SPEED_PRIOR_S = 1.0   # seconds of "as the pilot predicted" that the measured speed starts from
@@ -610,7 +617,7 @@ class MasterAgent(FipaAgent):
         # process died while rendering its band) is not waited for; its band stays unrendered.
         results = await self._announced(run, futures) if futures else []
         reports = {a: r for a, r in zip(futures, results) if isinstance(r, ProfileReport)}
-        baseline = run.work.spp or run.analysis.baseline_spp
+        baseline = run.baseline.spp
         run.pilot_spp = run.pilot_spp or pilot_samples(baseline)
         bands = []
         for agent, report in reports.items():
@@ -660,7 +667,7 @@ class MasterAgent(FipaAgent):
         figures = task_figures(pending, run.profiles,
                                run.pilot.data if run.pilot is not None else None,
                                pilot_spp=run.pilot_spp)
-        baseline = work.spp or a.baseline_spp
+        baseline = run.baseline.spp
         budget = None
         if work.time_budget is not None:
             budget = render_budget(time_budget=work.time_budget,
@@ -679,13 +686,11 @@ class MasterAgent(FipaAgent):
     def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
         from magarro.agents.pilot_plan import pilot_samples
 
-        a = run.analysis
-        baseline = run.work.spp or a.baseline_spp
-        run.pilot_spp = run.pilot_spp or pilot_samples(baseline)
+        a, baseline = run.analysis, run.baseline
+        run.pilot_spp = run.pilot_spp or pilot_samples(baseline.spp)
         return WorkAnnouncement(
             work_id=run.work.work_id, scene=run.work.scene, image_width=a.image_width,
-            image_height=a.image_height, baseline_spp=run.work.spp or a.baseline_spp,
-            baseline_max_depth=run.work.max_depth or a.baseline_max_depth,
+            image_height=a.image_height, baseline=baseline,
             optimisation=run.work.optimisation, tasks=a.tasks, profile=profile,
             variant=run.work.variant, pilot_spp=run.pilot_spp)
 
@@ -774,7 +779,7 @@ class MasterAgent(FipaAgent):
         added = 0
         for _ in idle:
             choice = choose_top_up(run.figures, so_far, seconds_left=left, speed=_speed(run),
-                                   baseline_spp=work.spp or run.analysis.baseline_spp)
+                                   baseline_spp=run.baseline.spp)
             if choice is None:
                 break
             k = passes.get(choice.task_id, 0) + 1
@@ -934,9 +939,7 @@ class MasterAgent(FipaAgent):
             work_id=work.work_id, task_id=outline.task_id, scene=work.scene,
             image_width=a.image_width, image_height=a.image_height, rect=outline.rect,
             complexity=outline.complexity, neighbour_difference=outline.neighbour_difference,
-            baseline_spp=work.spp or a.baseline_spp,
-            baseline_max_depth=work.max_depth or a.baseline_max_depth,
-            optimisation=work.optimisation, seed=seed, variant=work.variant,
+            baseline=run.baseline, optimisation=work.optimisation, seed=seed, variant=work.variant,
             spp=spp, sample_weight=_sample_weight(run, spp),
             sample_map=sample_map_for(run.figures.get(outline.task_id), spp) if spp else None,
             pass_index=pass_index)
@@ -973,7 +976,7 @@ class MasterAgent(FipaAgent):
                                              elapsed=time.perf_counter() - run.started)
                               - (ENDGAME_S if run.work.target_error is None else 0.0)),
                 agents=max(1, len(run.agents)), speed=_speed(run),
-                baseline_spp=run.work.spp or run.analysis.baseline_spp)
+                baseline_spp=run.baseline.spp)
             if run.work.target_error is not None:
                 total = min(total, run.allocation.spp[task_id])
             log.info("work=%s task=%s planned %d spp: open %d, busy %.2f s, speed %.3f",

@@ -8,28 +8,30 @@ from __future__ import annotations
 from magarro.ontology.rendering import split_row_id
 
 
-def _left_out(analysis, tiles) -> list[str]:
+def _shallower(depth: int, baseline) -> bool:
+    """A finite depth below the baseline's (-1, Mitsuba's unbounded depth: any positive one is)."""
+    return 0 < depth and (baseline.unbounded or depth < baseline.max_depth)
+
+
+def _left_out(analysis, tiles, baseline) -> list[str]:
     notes = list(analysis.left_out)
     capped = sum(1 for t in tiles if any("shorter side" in n for n in getattr(t, "left_out", ())))
     if capped:
         notes.append(f"{capped} tasks had their band narrowed to a tenth of their shorter side")
-    baseline_spp, baseline_depth = analysis.baseline_spp, analysis.baseline_max_depth
     no_band = sum(1 for t in tiles if t.spec.band == 0)
     if tiles and no_band:
         notes.append(f"{no_band} of {len(tiles)} tasks rendered with no interpolation band "
                      "(neighbours agree)")
-    # -1 is Mitsuba's unbounded depth: any positive depth is less.
-    shallow = sum(1 for t in tiles
-                  if 0 < t.spec.max_depth and (baseline_depth == -1 or t.spec.max_depth < baseline_depth))
+    shallow = sum(1 for t in tiles if _shallower(t.spec.max_depth, baseline))
     if shallow:
-        limit = "unbounded depth" if baseline_depth == -1 else f"{baseline_depth} bounces"
+        limit = "unbounded depth" if baseline.unbounded else f"{baseline.max_depth} bounces"
         notes.append(f"{shallow} tasks rendered with less depth than the baseline's {limit}")
     task_spp: dict[str, int] = {}     # a task's samples over all its passes
     for t in tiles:
         task_spp[t.task_id] = task_spp.get(t.task_id, 0) + t.spec.spp
-    fewer = [t for t, spp in task_spp.items() if spp < baseline_spp]
+    fewer = [t for t, spp in task_spp.items() if spp < baseline.spp]
     if fewer:
-        notes.append(sample_note(len(fewer), tiles, baseline_spp,
+        notes.append(sample_note(len(fewer), tiles, baseline.spp,
                                  analysis.image_width * analysis.image_height))
     return notes
 
@@ -46,14 +48,15 @@ def sample_note(fewer: int, tiles, baseline_spp: int, pixels: int) -> str:
 
 def _biased(run, tiles) -> list[str]:
     """Why the image is biased (empty: every task unbiased, at the baseline's depth)."""
-    baseline_depth = run.work.max_depth or run.analysis.baseline_max_depth
+    baseline = run.baseline
     outlines = {t.task_id: t for t in run.analysis.tasks}
-    shallow = [t for t in tiles if 0 < t.spec.max_depth < baseline_depth
+    shallow = [t for t in tiles if _shallower(t.spec.max_depth, baseline)
                and not outlines[t.task_id].background_only]
     notes = []
     if shallow:
         notes.append(f"{len(shallow)} tasks rendered with max_depth below the scene's "
-                     f"{baseline_depth} (paths cut: darker, no sample count removes it)")
+                     f"{'unbounded depth' if baseline.unbounded else baseline.max_depth} "
+                     "(paths cut: darker, no sample count removes it)")
     if any(t.spec.band > 0 for t in tiles):
         notes.append("tasks blended across interpolation bands")
     return notes
@@ -86,12 +89,11 @@ def work_report(run, composition, *, seconds: float) -> dict:
         "work_id": run.work.work_id, "scene": run.work.scene_name,
         "image": [analysis.image_width, analysis.image_height],
         "level": run.work.level, "optimisation": run.work.optimisation.value,
-        "baseline": {"spp": run.work.spp or analysis.baseline_spp,
-                     "max_depth": run.work.max_depth or analysis.baseline_max_depth},
+        "baseline": {"spp": run.baseline.spp, "max_depth": run.baseline.max_depth},
         "tasks": len(analysis.tasks), "agents": sorted(run.agents | run.took_part), "vcp": run.vcp,
         "auction_rounds": run.rounds, "phases_seconds": run.phases, "total_seconds": seconds,
         "per_task": per_task, "credits": credits, "events": progress.events,
-        "left_out": _left_out(analysis, tiles),
+        "left_out": _left_out(analysis, tiles, run.baseline),
         "rejected_tiles": [{"task": r.task_id, "reason": r.reason} for r in composition.rejected],
         "uncovered_pixels": composition.uncovered_pixels,
         **_render_path(run, composition, tiles),

@@ -250,12 +250,12 @@ class RenderAgent(FipaAgent):
 
         try:
             scene = await self._scene(prepare.scene)
-            depth = prepare.max_depth or scene.baseline.max_depth
+            baseline = scene.baseline.overridden(max_depth=prepare.max_depth)
 
             def build() -> int:
                 with kernels_built() as built:
-                    scene.render_sums([Rect(0, 0, 1, 1)], spp=1, seed=0, max_depth=depth,
-                                      rr_depth=scene.baseline.rr_depth)
+                    scene.render_sums([Rect(0, 0, 1, 1)], spp=1, seed=0,
+                                      max_depth=baseline.max_depth, rr_depth=baseline.rr_depth)
                 return built.compiled
 
             async with self.mitsuba:
@@ -267,8 +267,8 @@ class RenderAgent(FipaAgent):
                 async with self.mitsuba:
                     pilot = await asyncio.to_thread(
                         self._pilot, scene, prepare.work_id,
-                        [_Band(task_id=f"rows-{band.y}", rect=band)], spp, depth,
-                        scene.baseline.rr_depth)
+                        [_Band(task_id=f"rows-{band.y}", rect=band)], spp,
+                        baseline.max_depth, baseline.rr_depth)
                 ref = await self._store(await asyncio.to_thread(pilot.to_npy))
                 region = pilot.region
                 return inform(ProfileReport(
@@ -300,9 +300,9 @@ class RenderAgent(FipaAgent):
         while len(self.works) > MAX_WORKS:
             self.works.popitem(last=False)
         tasks = {t.task_id: t for t in announcement.tasks}
-        spp = announcement.pilot_spp or profile_spp(announcement.baseline_spp)
-        spp = min(spp, announcement.baseline_spp)
-        depth, rr = announcement.baseline_max_depth, scene.baseline.rr_depth
+        baseline = announcement.baseline
+        spp = min(announcement.pilot_spp or profile_spp(baseline.spp), baseline.spp)
+        depth, rr = baseline.max_depth, baseline.rr_depth
         chosen = [tasks[t] for t in announcement.profile if t in tasks]
         for task_id in set(announcement.profile) - set(tasks):
             self.log.warning("work %s: asked to profile unknown task %s", announcement.work_id,
@@ -317,7 +317,7 @@ class RenderAgent(FipaAgent):
             return failure(error_content(detail), ontology=ERROR_ONTOLOGY)
         costs = []
         for outline, seconds in zip(chosen, pilot.seconds):
-            cost = profiled_cost(seconds, spp=spp, baseline_spp=announcement.baseline_spp,
+            cost = profiled_cost(seconds, spp=spp, baseline_spp=baseline.spp,
                                  vcp=self.vcp)
             work.costs[outline.task_id] = cost
             costs.append(TaskCost(task_id=outline.task_id, cost=min(cost, 1e7),
@@ -446,11 +446,10 @@ class RenderAgent(FipaAgent):
                 scene_has_delta = any(t.specular_fraction > 0 for t in work.announcement.tasks)
             if task.spp is not None:   # rules `samples`: the Master allocated the samples
                 plan = plan_samples(task, outline, scene_sha256=task.scene.sha256,
-                                    variant=scene.variant, rr_depth=scene.baseline.rr_depth)
+                                    variant=scene.variant)
             else:
                 plan = plan_tile(task, outline, self.expert, scene_sha256=task.scene.sha256,
-                                 variant=scene.variant, rr_depth=scene.baseline.rr_depth,
-                                 scene_has_delta=scene_has_delta)
+                                 variant=scene.variant, scene_has_delta=scene_has_delta)
             rect = Rect(task.rect.x, task.rect.y, task.rect.width, task.rect.height)
             grown = rect.grown(plan.settings.band, scene.width, scene.height)
             s = plan.settings
@@ -514,7 +513,7 @@ class RenderAgent(FipaAgent):
             bid = cost / self.vcp if cost else None
         if bid is None:
             return None
-        seconds = expected_seconds(bid, baseline_spp=task.baseline_spp, spp=plan.settings.spp,
+        seconds = expected_seconds(bid, baseline_spp=task.baseline.spp, spp=plan.settings.spp,
                                    rect_px=task.rect.size, tile_px=tile_px)
         return min(max(seconds, 1e-9), 1e7)
 

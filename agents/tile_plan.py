@@ -1,14 +1,15 @@
 """What a render agent renders for an awarded task: its fuzzy rules' choice, minus what the task
 does not need. Pure (the rule set's evaluation is pure computation); no SPADE, no Mitsuba.
 
-    plan = plan_tile(task, outline, expert, scene_sha256=..., variant=..., rr_depth=5)
+    plan = plan_tile(task, outline, expert, scene_sha256=..., variant=...)
     plan.settings  -> magarro.render.tile.TileSettings (spp, max_depth, band, seed, rr_depth)
     plan.spec      -> the tile-spec that lets anyone render the tile again
     plan.left_out  -> what was left out, in words, for the report
 
 The rules read C = the task's complexity, Nd = its neighbour difference, S = its size in pixels
-and Op = the user's optimisation level (magarro.rules.expert), and lower the baseline's depth
-and samples and choose the band (magarro.rules.render_settings). Then, from the task's outline
+and Op = the user's optimisation level (magarro.rules.expert), and lower the task's baseline's
+depth and samples and choose the band (magarro.rules.render_settings, which reads the baseline
+as it is sent, an unbounded -1 included). Then, from the task's outline
 (the Analyst's importance pass, kept from the work-announcement):
 
 - a background-only task (every camera ray leaves the scene) is rendered with depth 1: a ray
@@ -33,11 +34,9 @@ from dataclasses import dataclass
 from magarro.ontology.rendering import Level, RenderTask, TaskOutline, TileSpec
 from magarro.render.tile import TileSettings
 from magarro.rules.expert import Expert, TaskSituation
-from magarro.rules.render_settings import Baseline
 
 MAX_BAND_FRACTION = 0.1
 DIFFUSE_DEPTH = 5          # camera ray + 4 diffuse bounces: Mitsuba's default rr_depth
-UNBOUNDED_DEPTH_AS = 16    # a baseline max_depth of -1 (unbounded) is read as this by the rules
 DEFAULT_VARIANT = "llvm_ad_rgb"
 
 
@@ -60,21 +59,16 @@ def _level(label: str) -> Level | None:
 
 
 def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
-              scene_sha256: str, variant: str, rr_depth: int = 5,
-              scene_has_delta: bool = True) -> TilePlan:
+              scene_sha256: str, variant: str, scene_has_delta: bool = True) -> TilePlan:
     """The settings and spec of `task` (see module docstring). `scene_has_delta`: some task of
     the work sees a mirror or glass (unknown counts as yes). ValueError for a task the rules
     cannot read (the engine refuses non-finite inputs)."""
-    depth_base = task.baseline_max_depth if task.baseline_max_depth > 0 else UNBOUNDED_DEPTH_AS
-    baseline = Baseline(max_depth=depth_base, spp=task.baseline_spp,
-                        rr_depth=max(1, min(rr_depth, depth_base)))
+    baseline = task.baseline
     situation = TaskSituation(complexity=task.complexity,
                               neighbour_difference=task.neighbour_difference,
                               size_px=float(task.rect.size), optimisation=task.optimisation.value)
     chosen = expert.choose(situation, baseline)
     depth, band, left_out = chosen.max_depth, chosen.band_px, []
-    if task.baseline_max_depth == -1 and depth == depth_base:
-        depth = -1  # the rules kept the scene's own (unbounded) depth
     if outline is not None and outline.background_only:
         if depth != 1:
             left_out.append(f"depth {depth} -> 1: the task sees only background")
@@ -91,7 +85,7 @@ def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
         left_out.append(f"band {band} -> {widest}: at most {MAX_BAND_FRACTION:.0%} of the "
                         "task's shorter side")
         band = widest
-    rr = max(1, min(baseline.rr_depth, depth)) if depth > 0 else baseline.rr_depth
+    rr = min(baseline.rr_depth, depth) if depth > 0 else baseline.rr_depth
     settings = TileSettings(spp=chosen.spp, max_depth=depth, band=band, seed=task.seed,
                             rr_depth=rr)
     spec = TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
@@ -106,21 +100,21 @@ def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
 def baseline_spec(task: RenderTask, *, scene_sha256: str, variant: str) -> TileSpec:
     """The spec of `task` at its baseline settings (for a failure before any plan was made)."""
     return TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
-                    image_height=task.image_height, rect=task.rect, spp=task.baseline_spp,
-                    max_depth=task.baseline_max_depth, seed=task.seed,
+                    image_height=task.image_height, rect=task.rect, spp=task.baseline.spp,
+                    max_depth=task.baseline.max_depth, seed=task.seed,
                     variant=variant or DEFAULT_VARIANT)
 
 
 def plan_samples(task: RenderTask, outline: TaskOutline | None, *, scene_sha256: str,
-                 variant: str, rr_depth: int = 5) -> TilePlan:
+                 variant: str) -> TilePlan:
     """Rules `samples`: the Master's allocation (`task.spp`) at the baseline's depth and the
     scene's roulette, no band (the sums add exactly). The depth is never cut, not even for a
     background-only task: a path whose camera ray leaves the scene ends there at any depth, so
     depth 1 would save nothing and cost a second kernel (0.4-1.7 s to compile here)."""
     if task.spp is None:
         raise ValueError(f"task {task.task_id}: no allocated samples (rules samples need them)")
-    depth, left_out = task.baseline_max_depth, []
-    rr = max(1, rr_depth)
+    depth, left_out = task.baseline.max_depth, []
+    rr = task.baseline.rr_depth
     settings = TileSettings(spp=task.spp, max_depth=depth, band=0, seed=task.seed, rr_depth=rr)
     spec = TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
                     image_height=task.image_height, rect=task.rect, band=0, spp=task.spp,

@@ -18,11 +18,8 @@ LEVELS = ("VS", "S", "N", "B", "VB")   # --opt: the paper's optimisation levels
 def scene_baseline(loaded, *, spp: int | None, max_depth: int | None):
     """The baseline of a render: the scene's own sample count and depths, each replaced only by
     the flag that names it; (baseline, departures: one line per flag that changed something)."""
-    from magarro.scenes import Baseline
-
     own = loaded.baseline
-    baseline = Baseline(spp=spp or own.spp, max_depth=max_depth or own.max_depth,
-                        rr_depth=own.rr_depth)
+    baseline = own.overridden(spp=spp or None, max_depth=max_depth or None)
     departures = []
     if spp and spp != own.spp:
         departures.append(f"--spp {spp} instead of the scene's {own.spp} samples per pixel")

@@ -18,7 +18,9 @@ travels in, is docs/ontology-rendering.md. In brief:
 Large payloads (scenes, tiles, images, reports) never travel in ACL: a `blob-ref` names them by
 URL, SHA-256 and size, and the receiver checks the digest of what it fetched.
 
-Every `tile-result` and `task-failed` carries a `tile-spec`: everything needed to render that
+A scene's baseline (samples, depth, roulette) travels as one `baseline` term
+(`magarro.scenes.baseline.Baseline`, registered here). Every `tile-result` and `task-failed`
+carries a `tile-spec`: everything needed to render that
 tile again (scene digest, image size, rectangle, band, samples, depth, seed, variant).
 
 Ranges are checked on decode (a value out of range is a `ContentError` naming the field); terms
@@ -33,6 +35,7 @@ from typing import Annotated
 from msgspec import Meta
 
 from magarro.ontology.language import Ontology, Term, register_ontology
+from magarro.scenes.baseline import Baseline
 
 ONTOLOGY_NAME = "magarro-rendering"
 
@@ -245,8 +248,7 @@ class WorkAnnouncement(_Value, tag="work-announcement", kw_only=True):
     scene: BlobRef
     image_width: Extent
     image_height: Extent
-    baseline_spp: Samples
-    baseline_max_depth: Depth
+    baseline: Baseline                   # the work's: the scene's with the request's overrides
     optimisation: Level
     tasks: Annotated[tuple[TaskOutline, ...], Meta(max_length=MAX_TASKS)]
     profile: Annotated[tuple[Id, ...], Meta(max_length=MAX_TASKS)] = ()  # tasks this agent profiles
@@ -324,8 +326,7 @@ class Analysis(_Value, tag="analysis", kw_only=True):
     work_id: Id
     image_width: Extent
     image_height: Extent
-    baseline_spp: Samples
-    baseline_max_depth: Depth
+    baseline: Baseline                   # the scene's own (no override applied)
     tasks: Annotated[tuple[TaskOutline, ...], Meta(max_length=MAX_TASKS)]
     left_out: Annotated[tuple[Text, ...], Meta(max_length=64)] = ()
     seconds: Annotated[float, Meta(ge=0, le=1e7)] = 0.0
@@ -367,8 +368,9 @@ class Bid(_Value, tag="bid", kw_only=True):
 class RenderTask(_Value, tag="render-task", kw_only=True):
     """The task awarded (accept-proposal): what the agent needs to choose Rl, Ls, Ibs and render.
 
-    `baseline_spp` and `baseline_max_depth` are the unoptimised settings; the agent's rules
-    lower them (and choose the band) according to C, Nd, S and the user's optimisation level.
+    `baseline` holds the work's unoptimised settings (the request's overrides applied); the
+    agent's rules lower them (and choose the band) according to C, Nd, S and the user's
+    optimisation level.
     """
 
     work_id: Id
@@ -379,8 +381,7 @@ class RenderTask(_Value, tag="render-task", kw_only=True):
     rect: Rectangle
     complexity: Unit
     neighbour_difference: Unit = 0.0
-    baseline_spp: Samples
-    baseline_max_depth: Depth
+    baseline: Baseline
     optimisation: Level
     seed: Seed
     variant: Variant | None = None
@@ -531,7 +532,8 @@ RENDERING = register_ontology(Ontology(
     ONTOLOGY_NAME, WorkRequest, PrepareScene, WorkAnnouncement, ProfileReport, TaskCost, AnalyseScene, Analysis,
     CallForBids, Bid, RenderTask, BidRejected,
     TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo, BlobStored,
-    BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice, Requirement, Capabilities))
+    BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice, Requirement, Capabilities,
+    Baseline))
 
 
 def check(term):

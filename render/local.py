@@ -59,12 +59,12 @@ def render_local(scene: LoadedScene, options: LocalOptions = LocalOptions(), *,
     parts = partition(imap, level=options.level, tasks=options.tasks, min_size=options.min_size)
     phases["partition"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    spp = options.spp or scene.baseline.spp
-    depth = options.max_depth or scene.baseline.max_depth
+    baseline = scene.baseline.overridden(spp=options.spp or None, max_depth=options.max_depth or None)
     tiles = tuple(
-        render_tile(scene, task.rect, TileSettings(spp=spp, max_depth=depth, band=options.band,
+        render_tile(scene, task.rect, TileSettings(spp=baseline.spp, max_depth=baseline.max_depth,
+                                                   band=options.band,
                                                    seed=task_seed(options.seed, task.id),
-                                                   rr_depth=scene.baseline.rr_depth), task_id=task.id)
+                                                   rr_depth=baseline.rr_depth), task_id=task.id)
         for task in parts.tasks)
     phases["tiles"] = time.perf_counter() - t0
     t0 = time.perf_counter()

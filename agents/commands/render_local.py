@@ -19,14 +19,11 @@ def run_local(args: argparse.Namespace) -> int:
     from magarro.render.reference import reference_for
     from magarro.render.scene import SceneError, load_scene
     from magarro.render.variant import VariantError
-    from magarro.scenes import Baseline
 
     try:
         scene = load_scene(args.scene, width=args.width, height=args.height, variant=args.variant)
-        if args.spp or args.max_depth:
-            scene.baseline = Baseline(spp=args.spp or scene.baseline.spp,
-                                      max_depth=args.max_depth or scene.baseline.max_depth,
-                                      rr_depth=scene.baseline.rr_depth)
+        scene.baseline = scene.baseline.overridden(spp=args.spp or None,
+                                                   max_depth=args.max_depth or None)
         options = LocalOptions(level=args.level, tasks=args.tasks,
                                min_size=local_setting(args, "--min-size"),
                                band=local_setting(args, "--band"),

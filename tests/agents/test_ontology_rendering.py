@@ -5,6 +5,7 @@ import hashlib
 import msgspec
 import pytest
 
+from magarro.scenes.baseline import Baseline
 from magarro.ontology.blackboard import (
     BLACKBOARD, BbAssign, BbCreateWork, BbError, BbErrorReason, BbQuery, BbRelease, BbRow, BbRows,
     BbTask, BbWriteEstimate, BbWriteReal, Order, TaskState,
@@ -32,15 +33,15 @@ FAILED = TaskFailed(work_id="w1", task_id="t1", spec=SPEC, kind=FailureKind.REND
 RENDERING_TERMS = [
     WorkRequest(work_id="w1", scene=REF, scene_name="cornell", level=3, optimisation=Level.N,
                 reference=REF),
-    WorkAnnouncement(work_id="w1", scene=REF, image_width=64, image_height=32, baseline_spp=64,
-                     baseline_max_depth=8, optimisation=Level.VB,
+    WorkAnnouncement(work_id="w1", scene=REF, image_width=64, image_height=32,
+                     baseline=Baseline(spp=64, max_depth=8), optimisation=Level.VB,
                      tasks=(TaskOutline(task_id="t1", rect=RECT, complexity=0.5,
                                         neighbour_difference=0.1),)),
     CallForBids(work_id="w1", tasks=(OpenTask(task_id="t1", complexity=0.9, t_est=1.5),
                                      OpenTask(task_id="t2", complexity=0.1))),
     Bid(work_id="w1", choices=(BidChoice(task_id="t1", t_est=1.2), BidChoice(task_id="t2"))),
     RenderTask(work_id="w1", task_id="t1", scene=REF, image_width=64, image_height=32, rect=RECT,
-               complexity=0.5, baseline_spp=64, baseline_max_depth=8, optimisation=Level.N,
+               complexity=0.5, baseline=Baseline(spp=64, max_depth=8), optimisation=Level.N,
                seed=2**32 - 1, variant="scalar_rgb"),
     BidRejected(work_id="w1", reason="outbid"),
     RESULT,
@@ -58,7 +59,7 @@ RENDERING_TERMS = [
                                                  profile_spp=5),), pilot=REF, pilot_region=RECT,
                   pilot_spp=5, kernels=1),
     RenderTask(work_id="w1", task_id="t1", scene=REF, image_width=64, image_height=32, rect=RECT,
-               complexity=0.5, baseline_spp=64, baseline_max_depth=8, optimisation=Level.N,
+               complexity=0.5, baseline=Baseline(spp=64, max_depth=8), optimisation=Level.N,
                seed=3, spp=300),
     TileResult(work_id="w1", task_id="t1", spec=SPEC, tile=REF, t_real=0.5,
                region=Rectangle(x=9, y=0, width=30, height=15), kernels=0),
@@ -160,7 +161,7 @@ def test_announcement__max_tasks_worst_case__fits_acl_content_limit():
         x=10000, y=10000, width=1000, height=1000), complexity=0.123456789012345,
         neighbour_difference=0.98765432109876) for i in range(MAX_TASKS))
     work = WorkAnnouncement(work_id="w" * 40, scene=REF, image_width=20000, image_height=20000,
-                            baseline_spp=1024, baseline_max_depth=8, optimisation=Level.N,
+                            baseline=Baseline(spp=1024, max_depth=8), optimisation=Level.N,
                             tasks=tasks)
     assert len(RENDERING.encode(work).encode()) < MAX_CONTENT_BYTES
     too_many = _mangle(work, tasks=[msgspec.to_builtins(tasks[0])] * (MAX_TASKS + 1))

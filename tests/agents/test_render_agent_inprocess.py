@@ -95,8 +95,8 @@ async def platform(embedded_xmpp, tmp_path_factory):
 
 def _announcement(work_id, scene, *, spp=2, profile=("t1", "t2")):
     return WorkAnnouncement(
-        work_id=work_id, scene=scene, image_width=W, image_height=H, baseline_spp=spp,
-        baseline_max_depth=8, optimisation=Level.VS, profile=profile,
+        work_id=work_id, scene=scene, image_width=W, image_height=H,
+                                                                                       baseline=Baseline(spp=spp, max_depth=8), optimisation=Level.VS, profile=profile,
         tasks=tuple(TaskOutline(task_id=t, rect=r, complexity=0.3 + 0.4 * (t == "t2"),
                                 neighbour_difference=0.5) for t, r in RECTS.items()))
 
@@ -104,7 +104,7 @@ def _announcement(work_id, scene, *, spp=2, profile=("t1", "t2")):
 def _render_task(work_id, task_id, scene, *, spp=2, extra=None):
     return RenderTask(work_id=work_id, task_id=task_id, scene=scene, image_width=W,
                       image_height=H, rect=RECTS[task_id], complexity=0.7,
-                      neighbour_difference=0.5, baseline_spp=spp, baseline_max_depth=8,
+                      neighbour_difference=0.5, baseline=Baseline(spp=spp, max_depth=8),
                       optimisation=Level.VS, seed=11, **(extra or {}))
 
 

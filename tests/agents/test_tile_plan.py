@@ -3,6 +3,7 @@ need (pure: the shipped rule set, no Mitsuba)."""
 
 import pytest
 
+from magarro.scenes.baseline import Baseline
 from magarro.agents.render_agent import expected_seconds
 from magarro.agents.tile_plan import DIFFUSE_DEPTH, plan_tile
 from magarro.ontology.rendering import Level, Rectangle, RenderTask, TaskOutline, check
@@ -16,10 +17,10 @@ def expert():
     return Expert.from_file()
 
 
-def _task(*, c=0.5, nd=0.0, op=Level.VS, spp=64, depth=8, w=16, h=16):
+def _task(*, c=0.5, nd=0.0, op=Level.VS, spp=64, depth=8, w=16, h=16, rr=5):
     return RenderTask(work_id="w1", task_id="t1", scene=_ref(), image_width=96, image_height=96,
                       rect=Rectangle(x=16, y=16, width=w, height=h), complexity=c,
-                      neighbour_difference=nd, baseline_spp=spp, baseline_max_depth=depth,
+                      neighbour_difference=nd, baseline=Baseline(spp=spp, max_depth=depth, rr_depth=rr),
                       optimisation=op, seed=7)
 
 
@@ -105,7 +106,8 @@ def test_plan_tile__wide_band_on_a_small_task__capped_to_a_tenth_of_its_side(exp
 def test_plan_tile__unbounded_baseline_depth__kept_unbounded_at_vs(expert):
     plan = plan_tile(_task(op=Level.VS, depth=-1), _outline(), expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
-    assert plan.settings.max_depth == -1
+    assert plan.settings.max_depth == -1 and plan.spec.max_depth == -1
+    assert plan.settings.rr_depth == 5
 
 
 def test_expected_seconds__scaled_by_samples_and_band_pixels():
@@ -116,12 +118,13 @@ def test_expected_seconds__scaled_by_samples_and_band_pixels():
 
 def test_plan_samples__allocated__baseline_depth_no_band_roulette_of_the_scene():
     # rules samples: the Master's samples, the baseline's depth, no band, the scene's rr_depth
+    # (carried in the task's baseline)
     import msgspec
 
     from magarro.agents.tile_plan import plan_samples
 
-    task = msgspec.structs.replace(_task(op=Level.VB, c=0.9, nd=0.9), spp=300)
-    plan = plan_samples(task, _outline(), scene_sha256=SHA, variant="llvm_ad_rgb", rr_depth=4)
+    task = msgspec.structs.replace(_task(op=Level.VB, c=0.9, nd=0.9, rr=4), spp=300)
+    plan = plan_samples(task, _outline(), scene_sha256=SHA, variant="llvm_ad_rgb")
     s = plan.settings
     assert (s.spp, s.max_depth, s.band, s.rr_depth, s.seed) == (300, 8, 0, 4, 7)
     assert check(plan.spec).rr_depth == 4 and plan.left_out == ()

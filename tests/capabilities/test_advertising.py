@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import pytest_asyncio
 
+from magarro.scenes.baseline import Baseline
 from magarro.agents.eligibility import advertised
 from magarro.agents.master import MasterAgent, Services, _Run
 from magarro.agents.render_agent import RenderAgent
@@ -88,8 +89,8 @@ def _master(tmp_path: Path) -> MasterAgent:
 def _run(requires=None) -> _Run:
     scene = BlobRef(url="http://127.0.0.1:1/b", sha256="0" * 64, size=1)
     work = WorkRequest(work_id="w1", scene=scene, requires=requires)
-    analysis = Analysis(work_id="w1", image_width=8, image_height=8, baseline_spp=4,
-                        baseline_max_depth=4, tasks=())
+    analysis = Analysis(work_id="w1", image_width=8, image_height=8,
+                        baseline=Baseline(spp=4, max_depth=4), tasks=())
     return _Run(work, analysis, WorkProgress({}))
 
 

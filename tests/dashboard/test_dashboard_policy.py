@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from magarro.scenes.baseline import Baseline
 from magarro.agents.dashboard import check_access, is_loopback, scene_refusal
 from magarro.agents.dashboard_client import SceneSubmission
 from magarro.agents.master_composition import PREVIEW_MAX_SIDE, PreviewClock, preview_png
@@ -93,8 +94,8 @@ def _finished(task_id: str, rect: Rectangle, band: int) -> Finished:
 
 
 def test_preview__done_tiles_shown__open_ones_black():
-    analysis = Analysis(work_id="w", image_width=8, image_height=4, baseline_spp=1,
-                        baseline_max_depth=2, tasks=())
+    analysis = Analysis(work_id="w", image_width=8, image_height=4,
+                        baseline=Baseline(spp=1, max_depth=2), tasks=())
     left = _finished("0", Rectangle(x=0, y=0, width=4, height=4), band=1)
     assert left.result.spec.tile.width == 5          # one column of band beyond the rect
     sums = np.zeros((4, 5, CHANNELS), dtype=np.float32)   # sample sums of the grown tile
@@ -107,8 +108,8 @@ def test_preview__done_tiles_shown__open_ones_black():
 
 
 def test_preview__large_image__scaled_to_the_limit():
-    analysis = Analysis(work_id="w", image_width=2048, image_height=1024, baseline_spp=1,
-                        baseline_max_depth=2, tasks=())
+    analysis = Analysis(work_id="w", image_width=2048, image_height=1024,
+                        baseline=Baseline(spp=1, max_depth=2), tasks=())
     image = Image.open(io.BytesIO(preview_png(analysis, {}, {})))
     assert max(image.size) == PREVIEW_MAX_SIDE
 

@@ -14,6 +14,7 @@ from types import SimpleNamespace
 
 import pytest
 
+from magarro.scenes.baseline import Baseline
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.master import MasterAgent, Services, WorkError, _keep_first_analysis, _Run
 from magarro.agents.master_report import work_report
@@ -32,8 +33,8 @@ SCENE = BlobRef(url="http://127.0.0.1:1/blobs/" + "a" * 64, sha256="a" * 64, siz
 
 
 def _analysis(work_id="w-1", tasks=2, seconds=0.0) -> Analysis:
-    return Analysis(work_id=work_id, image_width=8 * tasks, image_height=8, baseline_spp=4,
-                    baseline_max_depth=4, seconds=seconds, tasks=tuple(
+    return Analysis(work_id=work_id, image_width=8 * tasks, image_height=8,
+                    baseline=Baseline(spp=4, max_depth=4), seconds=seconds, tasks=tuple(
                         TaskOutline(task_id=str(i), rect=Rectangle(x=8 * i, y=0, width=8,
                                                                     height=8), complexity=0.5)
                         for i in range(tasks)))

@@ -51,7 +51,8 @@ def test_sample_map_term__wrong_count_or_grid__refused_on_decode():
                                                   "sha256": "a" * 64, "size": 1},
                 image_width=16, image_height=16,
                 rect={"@type": "rectangle", "x": 0, "y": 0, "width": 8, "height": 16},
-                complexity=0.5, baseline_spp=4, baseline_max_depth=8, optimisation="VS", seed=1)
+                complexity=0.5, baseline={"@type": "baseline", "spp": 4, "max-depth": 8},
+                optimisation="VS", seed=1)
     encoded = msgspec.json.encode({"@type": "render-task", **_kebab(task),
                                    "sample-map": msgspec.to_builtins(good)})
     assert msgspec.json.decode(encoded, type=RenderTask).sample_map == good

@@ -7,7 +7,8 @@ import pytest
 
 from magarro.rules.engine import Evaluation
 from magarro.rules.expert import TaskSituation
-from magarro.rules.render_settings import Baseline, level_position, task_settings
+from magarro.rules.render_settings import LATITUDE, Latitude, level_position, task_settings
+from magarro.scenes.baseline import Baseline
 
 PAPER = Baseline(max_depth=8, spp=1024)  # the paper's unoptimised settings
 
@@ -56,16 +57,33 @@ def test_tiny_and_huge_baselines__never_below_1_sample_or_depth_1_nor_above_base
     for rl, ls, ibs in itertools.product((0.0, 0.07, 0.5, 1.0), repeat=3):
         s = task_settings(evaluation(rl, ls, ibs), rule_set, baseline)
         assert 1 <= s.max_depth <= max_depth and 1 <= s.spp <= spp
-        assert 1 <= s.rr_depth <= s.max_depth and 0 <= s.band_px <= baseline.max_band_px
+        assert 1 <= s.rr_depth <= s.max_depth and 0 <= s.band_px <= LATITUDE.max_band_px
 
 
-@pytest.mark.parametrize("field, value", [("max_depth", 0), ("max_depth", -1), ("spp", 0),
-                                          ("spp", 2.5), ("min_depth", 0), ("max_band_px", -1),
-                                          ("min_spp_fraction", 0.0), ("min_spp_fraction", 1.5),
-                                          ("spp", True)])
+@pytest.mark.parametrize("field, value", [("max_depth", 0), ("max_depth", -2), ("spp", 0),
+                                          ("spp", 2.5), ("rr_depth", 0), ("spp", True)])
 def test_baseline__out_of_range__value_error_names_field(field, value):
     with pytest.raises(ValueError, match=field):
         Baseline(**{"max_depth": 8, "spp": 1024, field: value})
+
+
+@pytest.mark.parametrize("field, value", [("min_depth", 0), ("max_band_px", -1),
+                                          ("min_spp_fraction", 0.0), ("min_spp_fraction", 1.5),
+                                          ("unbounded_depth_as", 0)])
+def test_latitude__out_of_range__value_error_names_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        Latitude(**{field: value})
+
+
+def test_unbounded_baseline__top_of_rl_keeps_minus_one__lower_is_finite(rule_set):
+    # -1 is read by the rules as they are: the range [3, 16], its top the scene's own -1
+    unbounded = Baseline(max_depth=-1, spp=64, rr_depth=5)
+    top = task_settings(evaluation(1.0, 1.0, 0.0), rule_set, unbounded)
+    low = task_settings(evaluation(0.0, 1.0, 0.0), rule_set, unbounded)
+    middle = task_settings(evaluation(0.5, 1.0, 0.0), rule_set, unbounded)
+    assert (top.max_depth, top.rr_depth) == (-1, 5)
+    assert (low.max_depth, low.rr_depth) == (LATITUDE.min_depth, LATITUDE.min_depth)
+    assert LATITUDE.min_depth < middle.max_depth < LATITUDE.unbounded_depth_as
 
 
 def test_settings__say_which_rules_fired_and_are_frozen(expert):
