@@ -19,7 +19,7 @@ import time
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.scene_cache import SceneCache, SceneUnavailable
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME, AnalyseScene, Analysis, Rectangle, TaskOutline,
+    ONTOLOGY_NAME, AnalyseScene, Analysis, TaskOutline,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
@@ -30,7 +30,7 @@ SCENES_KEPT = 2
 def outlines(partition) -> tuple[TaskOutline, ...]:
     """The tasks of a `magarro.render.partition.Partition` as ontology terms."""
     return tuple(
-        TaskOutline(task_id=str(t.id), rect=Rectangle(x=t.x, y=t.y, width=t.w, height=t.h),
+        TaskOutline(task_id=str(t.id), rect=t.rect,
                     complexity=min(1.0, t.complexity),
                     neighbour_difference=min(1.0, max(0.0, t.neighbour_difference)),
                     cost=max(0.0, t.cost), background_only=t.background_only,

@@ -635,7 +635,6 @@ class MasterAgent(FipaAgent):
     async def _add_pilot(self, run: _Run, agent: str, report: ProfileReport) -> bool:
         """The agent's pilot sums into the work's image (rules samples); a pilot that cannot
         be used is left out and said (its tasks then take the median figures)."""
-        from magarro.render.rect import Rect
         from magarro.render.sample_sums import SumsAccumulator
 
         if report.pilot is None or report.pilot_region is None:
@@ -651,8 +650,7 @@ class MasterAgent(FipaAgent):
         a = run.analysis
         if run.pilot is None:
             run.pilot = SumsAccumulator(a.image_width, a.image_height)
-        r = report.pilot_region
-        run.pilot.add(Rect(r.x, r.y, r.width, r.height), sums)
+        run.pilot.add(report.pilot_region, sums)
         return True
 
     def _allocate(self, run: _Run) -> None:

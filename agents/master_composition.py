@@ -41,12 +41,6 @@ class Composed:
     estimated_error: float | None = None
 
 
-def _rect(r: Rectangle):
-    from magarro.render.rect import Rect
-
-    return Rect(r.x, r.y, r.width, r.height)
-
-
 async def fetch_sums(blobs: BlobClient, ref: BlobRef, region: Rectangle,
                      what: str) -> tuple[np.ndarray | None, str]:
     """The sums of `region` and "", or None and what is wrong with them."""
@@ -69,11 +63,7 @@ async def fetch_tile(blobs: BlobClient, tile: TileResult) -> tuple[np.ndarray | 
     spec = tile.spec
     grown = spec.tile
     region = tile.sums_region
-    inside = (region.x <= grown.x and region.y <= grown.y
-              and region.x + region.width >= grown.x + grown.width
-              and region.y + region.height >= grown.y + grown.height
-              and region.fits(spec.image_width, spec.image_height))
-    if not inside:
+    if not (region.holds(grown) and region.fits(spec.image_width, spec.image_height)):
         return None, f"tile {tile.task_id}: its region does not hold its rectangle"
     return await fetch_sums(blobs, tile.tile, region, f"tile {tile.task_id}")
 
@@ -82,13 +72,13 @@ def _band_tile(tile: TileResult, sums: np.ndarray):
     from magarro.render.sample_sums import resolve
     from magarro.render.tile import TileResult as Tile, TileSettings
 
-    spec, region = tile.spec, _rect(tile.sums_region)
-    grown = _rect(spec.tile)
+    spec, region = tile.spec, tile.sums_region
+    grown = spec.tile
     image = resolve(sums)
     top, left = grown.y - region.y, grown.x - region.x
-    pixels = np.ascontiguousarray(image[top:top + grown.h, left:left + grown.w])
+    pixels = np.ascontiguousarray(image[top:top + grown.height, left:left + grown.width])
     return Tile(task_id=int(tile.task_id) if tile.task_id.isdigit() else hash(tile.task_id),
-                rect=_rect(spec.rect), grown=grown, pixels=pixels, seconds=tile.t_real,
+                rect=spec.rect, grown=grown, pixels=pixels, seconds=tile.t_real,
                 settings=TileSettings(spp=spec.spp, max_depth=max(1, spec.max_depth)
                                       if spec.max_depth != -1 else -1, band=spec.band,
                                       seed=spec.seed),
@@ -161,7 +151,7 @@ def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height:
         total.data += pilot.data
     scales = _scales(tiles, pilot, pilot_spp)
     for (tile, sums), scale in zip(tiles, scales):
-        total.add(_rect(tile.sums_region), sums if scale == 1.0 else sums * np.float32(scale))
+        total.add(tile.sums_region, sums if scale == 1.0 else sums * np.float32(scale))
     error = estimated_relmse(total.data)
     return Composed(image=total.image(), mode="sums", uncovered_pixels=int(total.uncovered.sum()),
                     estimated_error=error if np.isfinite(error) else None)

@@ -246,7 +246,6 @@ class RenderAgent(FipaAgent):
         `pilot_parts`, render this agent's band of the work's pilot too (beside the analysis)."""
         from magarro.agents.pilot_plan import pilot_rows, pilot_samples
         from magarro.render.pixel_kernel import kernels_built
-        from magarro.render.rect import Rect
 
         try:
             scene = await self._scene(prepare.scene)
@@ -254,7 +253,7 @@ class RenderAgent(FipaAgent):
 
             def build() -> int:
                 with kernels_built() as built:
-                    scene.render_sums([Rect(0, 0, 1, 1)], spp=1, seed=0,
+                    scene.render_sums([Rectangle(0, 0, 1, 1)], spp=1, seed=0,
                                       max_depth=baseline.max_depth, rr_depth=baseline.rr_depth)
                 return built.compiled
 
@@ -270,11 +269,9 @@ class RenderAgent(FipaAgent):
                         [_Band(task_id=f"rows-{band.y}", rect=band)], spp,
                         baseline.max_depth, baseline.rr_depth)
                 ref = await self._store(await asyncio.to_thread(pilot.to_npy))
-                region = pilot.region
                 return inform(ProfileReport(
                     work_id=prepare.work_id, vcp=self.vcp, pilot=ref, pilot_spp=spp,
-                    pilot_region=Rectangle(x=region.x, y=region.y, width=region.w,
-                                           height=region.h),
+                    pilot_region=pilot.region,
                     pilot_seconds=max(pilot.seconds[0], 1e-9), kernels=built + pilot.kernels))
             self.kernels[prepare.scene.sha256] = self.kernels.get(prepare.scene.sha256, 0) + built
         except RenderFailure as error:
@@ -329,8 +326,7 @@ class RenderAgent(FipaAgent):
             except RenderFailure as error:
                 self.log.warning("work %s: pilot sums not stored (%s): they are not added",
                                  announcement.work_id, error)
-            region = Rectangle(x=pilot.region.x, y=pilot.region.y, width=pilot.region.w,
-                               height=pilot.region.h)
+            region = pilot.region
         await self._write_estimates(announcement.work_id, costs)
         return inform(ProfileReport(
             work_id=announcement.work_id, costs=tuple(costs), vcp=self.vcp, pilot=pilot_ref,
@@ -343,10 +339,7 @@ class RenderAgent(FipaAgent):
         untimed, so the times are rendering only)."""
         from magarro.render.pilot import pilot_pass
 
-        from magarro.render.rect import Rect
-
-        rects = [(o.task_id, Rect(o.rect.x, o.rect.y, o.rect.width, o.rect.height))
-                 for o in outlines]
+        rects = [(o.task_id, o.rect) for o in outlines]
         return pilot_pass(scene, work_id, rects, spp=spp,
                           max_depth=max_depth, rr_depth=rr_depth)
 
@@ -433,7 +426,6 @@ class RenderAgent(FipaAgent):
 
     async def _render(self, task: RenderTask) -> Reply:
         from magarro.render.pixel_kernel import kernels_built
-        from magarro.render.rect import Rect
 
         plan = None
         try:
@@ -450,7 +442,7 @@ class RenderAgent(FipaAgent):
             else:
                 plan = plan_tile(task, outline, self.expert, scene_sha256=task.scene.sha256,
                                  variant=scene.variant, scene_has_delta=scene_has_delta)
-            rect = Rect(task.rect.x, task.rect.y, task.rect.width, task.rect.height)
+            rect = task.rect
             grown = rect.grown(plan.settings.band, scene.width, scene.height)
             s = plan.settings
 
@@ -472,7 +464,7 @@ class RenderAgent(FipaAgent):
                                     f"{error}") from None
             if tile.nonfinite:
                 raise RenderFailure(FailureKind.NONFINITE_PIXELS, f"{tile.nonfinite} of "
-                                    f"{tile.region.area} pixels are NaN or Inf; not shipped")
+                                    f"{tile.region.size} pixels are NaN or Inf; not shipped")
             data = await asyncio.to_thread(tile.to_npy)
             ref = await self._store(data)
         except RenderFailure as error:
@@ -489,9 +481,8 @@ class RenderAgent(FipaAgent):
                         f"{plan.settings.spp} spp of its rectangle",) + tuple(plan.left_out)
             plan = dataclasses.replace(plan, left_out=left_out)
         t_real = max(tile.seconds, 1e-6)
-        t_est = self._estimate(task, work, plan, grown.area)
-        region = Rectangle(x=tile.region.x, y=tile.region.y, width=tile.region.w,
-                           height=tile.region.h)
+        t_est = self._estimate(task, work, plan, grown.size)
+        region = tile.region
         result = TileResult(work_id=task.work_id, task_id=task.task_id, spec=plan.spec,
                             tile=ref, region=region, t_real=t_real, t_est=t_est, rl=plan.rl,
                             ls=plan.ls, ibs=plan.ibs, nonfinite_pixels=0,

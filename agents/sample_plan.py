@@ -81,7 +81,7 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
         pixel_var = pixel_variance(pilot_data, pilot_spp)
         for t in tasks:
             if t.task_id in variance:
-                shapes[t.task_id] = task_shape(pixel_var, _rect(t.rect),
+                shapes[t.task_id] = task_shape(pixel_var, t.rect,
                                                cost.get(t.task_id, fallback_cost))
                 variance[t.task_id] = shapes[t.task_id].variance
     fallback_var = statistics.median(variance.values()) if variance else 0.0
@@ -94,14 +94,8 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
             for t in tasks]
 
 
-def _rect(r):
-    from magarro.render.rect import Rect
-
-    return Rect(r.x, r.y, r.width, r.height)
-
-
 def task_shape(pixel_var: np.ndarray, rect, cost: float | np.ndarray) -> BlockShape:
-    """The block shape of the task over `rect` (a render Rect): the pilot's per-pixel
+    """The block shape of the task over `rect` (the task's Rectangle): the pilot's per-pixel
     variance pooled per block (render/sample_map), blurred over the 3x3 blocks around (a
     block's few pilot samples are noisy), `cost` per block (a grid) or the task's (uniform
     within it: the Master has no finer cost than the task's)."""

@@ -59,7 +59,7 @@ def _cpu_seconds(pids) -> float:
 
 
 def _reference(name, width, height, spp, max_depth, cache: Path):
-    from magarro.render.rect import Rect
+    from magarro.render.rect import Rectangle
     from magarro.render.sample_sums import estimated_relmse, resolve
     from magarro.render.scene import load_scene
     from magarro.scenes import Baseline
@@ -69,7 +69,7 @@ def _reference(name, width, height, spp, max_depth, cache: Path):
     if path.is_file():
         data = np.load(path)
     else:
-        data = scene.render_sums([Rect(0, 0, width, height)], spp=spp, seed=12345,
+        data = scene.render_sums([Rectangle(0, 0, width, height)], spp=spp, seed=12345,
                                  max_depth=max_depth, rr_depth=scene.baseline.rr_depth).data
         cache.mkdir(parents=True, exist_ok=True)
         np.save(path, data)

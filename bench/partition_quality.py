@@ -20,7 +20,7 @@ from scipy.stats import spearmanr
 
 from magarro.render.importance import importance_map
 from magarro.render.partition import partition
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.scene import load_scene
 from magarro.scenes import Baseline
 
@@ -55,7 +55,7 @@ def main() -> None:
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     scene = load_scene("hetero", width=args.width, height=args.height,
                        baseline=Baseline(spp=args.spp, max_depth=args.depth))
-    whole = Rect(0, 0, scene.width, scene.height)
+    whole = Rectangle(0, 0, scene.width, scene.height)
     full = timed(scene, whole, args.spp, args.depth, 1)
     print(f"scene hetero {scene.width}x{scene.height}, {args.spp} spp, depth {args.depth}, variant {scene.variant}; "
           f"full render {full:.2f} s ({args.clock} clock)")
@@ -74,7 +74,7 @@ def main() -> None:
     gx, gy = args.grid, max(1, round(args.grid * scene.height / scene.width))
     xs = [round(i * scene.width / gx) for i in range(gx + 1)]
     ys = [round(j * scene.height / gy) for j in range(gy + 1)]
-    rects = [Rect(xs[i], ys[j], xs[i + 1] - xs[i], ys[j + 1] - ys[j]) for j in range(gy) for i in range(gx)]
+    rects = [Rectangle(xs[i], ys[j], xs[i + 1] - xs[i], ys[j + 1] - ys[j]) for j in range(gy) for i in range(gx)]
     measured = [timed(scene, r, args.spp, args.depth, 11 + k, args.repeats) for k, r in enumerate(rects)]
     again = [timed(scene, r, args.spp, args.depth, 31 + k, args.repeats) for k, r in enumerate(rects)]
     print(f"machine noise: rank correlation of two measurements of the same {len(rects)} equal tiles "

@@ -56,7 +56,7 @@ def main() -> None:
 
 
 def _reference(scene, name, args):
-    from magarro.render.rect import Rect
+    from magarro.render.rect import Rectangle
     from magarro.render.sample_sums import estimated_relmse, resolve
 
     spp = 4 * args.spp
@@ -64,7 +64,7 @@ def _reference(scene, name, args):
     if path.is_file():
         data = np.load(path)
     else:
-        data = scene.render_sums([Rect(0, 0, args.width, args.height)], spp=spp, seed=12345,
+        data = scene.render_sums([Rectangle(0, 0, args.width, args.height)], spp=spp, seed=12345,
                                  max_depth=args.max_depth, rr_depth=scene.baseline.rr_depth).data
         args.reference_dir.mkdir(parents=True, exist_ok=True)
         np.save(path, data)
@@ -77,7 +77,7 @@ def _scene(name, args) -> None:
     from magarro.render.importance import analysis_map
     from magarro.render.metrics import relmse
     from magarro.render.partition import partition
-    from magarro.render.rect import Rect
+    from magarro.render.rect import Rectangle
     from magarro.render import sample_map
     from magarro.render.sample_map import block_size, expand, pooled
     from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
@@ -89,7 +89,7 @@ def _scene(name, args) -> None:
     w, h, spp, depth = args.width, args.height, args.spp, args.max_depth
     scene = load_scene(name, width=w, height=h, baseline=Baseline(spp=spp, max_depth=depth))
     rr = scene.baseline.rr_depth
-    whole = Rect(0, 0, w, h)
+    whole = Rectangle(0, 0, w, h)
     t0 = time.perf_counter()
     reference, ref_error, ref_data = _reference(scene, name, args)
     print(f"{name}: reference {4 * spp} spp, own relMSE {ref_error:.6f} "
@@ -97,7 +97,7 @@ def _scene(name, args) -> None:
     imap = analysis_map(scene)
     tasks = [t.rect for t in partition(imap, level=3, tasks=16).tasks]
     cost_px = np.maximum(imap.cost, 1e-12)           # relative: only ratios matter here
-    scene.render_sums([Rect(0, 0, 1, 1)], spp=1, seed=0, max_depth=depth, rr_depth=rr)
+    scene.render_sums([Rectangle(0, 0, 1, 1)], spp=1, seed=0, max_depth=depth, rr_depth=rr)
 
     def render(rects, n, seed, counts=None, mean=None):
         c0 = _cpu()
@@ -132,7 +132,7 @@ def _scene(name, args) -> None:
                                     np.broadcast_to(c, v.shape), pixels)
                 shape = dataclasses.replace(shape, block=block_size(r))
             shapes[i] = shape
-            figures.append(TaskFigures(task_id=str(i), pixels=r.area, variance=shape.variance,
+            figures.append(TaskFigures(task_id=str(i), pixels=r.size, variance=shape.variance,
                                        cost=shape.cost, done_spp=first_spp))
         budget = sum(f.pixels * (cost_px[r.slices].mean()) * (spp - first_spp)
                      for f, r in zip(figures, tasks))
@@ -147,7 +147,7 @@ def _scene(name, args) -> None:
             sums, seconds = render([r], n, 100 + i, counts=counts, mean=n)
             cpu += seconds
             samples += int(counts.sum())
-            passes.append((sums, PassFigures(task_id=str(i), pixels=r.area, density=1.0,
+            passes.append((sums, PassFigures(task_id=str(i), pixels=r.size, density=1.0,
                                              samples=float(counts.sum()))))
         scales = pass_scales([p for _, p in passes], pilot_spp=first_spp,
                              pilot_tasks={str(i) for i in range(len(tasks))})

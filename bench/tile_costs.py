@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -30,7 +30,7 @@ class CostMap:
     margin: int                 # filter margin of the scene (crops are grown by it)
     block: int
 
-    def seconds(self, rect: Rect) -> float:
+    def seconds(self, rect: Rectangle) -> float:
         h, w = self.density.shape
         g = rect.grown(self.margin, w, h)
         return self.fixed + float(self.density[g.y:g.y1, g.x:g.x1].sum())
@@ -39,23 +39,23 @@ class CostMap:
         return float(self.density.sum())
 
 
-def equal_tiles(width: int, height: int, size: int) -> list[Rect]:
+def equal_tiles(width: int, height: int, size: int) -> list[Rectangle]:
     """Row-major equal blocks of `size` pixels (the last row and column may be smaller)."""
     if size < 1 or width < 1 or height < 1:
         raise ValueError(f"need positive sizes, got {width}x{height} blocks of {size}")
-    return [Rect(x, y, min(size, width - x), min(size, height - y))
+    return [Rectangle(x, y, min(size, width - x), min(size, height - y))
             for y in range(0, height, size) for x in range(0, width, size)]
 
 
-def equal_strips(width: int, height: int, n: int) -> list[Rect]:
+def equal_strips(width: int, height: int, n: int) -> list[Rectangle]:
     """`n` horizontal strips of (nearly) equal height covering the image."""
     if n < 1 or n > height:
         raise ValueError(f"cannot cut {height} rows into {n} strips")
     cuts = [round(i * height / n) for i in range(n + 1)]
-    return [Rect(0, cuts[i], width, cuts[i + 1] - cuts[i]) for i in range(n)]
+    return [Rectangle(0, cuts[i], width, cuts[i + 1] - cuts[i]) for i in range(n)]
 
 
-def _timed(scene, rect: Rect, *, spp: int, max_depth: int, seed: int) -> float:
+def _timed(scene, rect: Rectangle, *, spp: int, max_depth: int, seed: int) -> float:
     t0 = time.perf_counter()
     scene.render(rect, spp=spp, max_depth=max_depth, seed=seed)
     return time.perf_counter() - t0
@@ -65,7 +65,7 @@ def measure_cost_map(scene, *, spp: int, max_depth: int, block: int = 8, repeats
     """Needs drjit's thread count set by the caller (one thread: one render agent)."""
     margin = scene.filter_margin
     tiles = equal_tiles(scene.width, scene.height, block)
-    tiny = Rect(0, 0, 1, 1)
+    tiny = Rectangle(0, 0, 1, 1)
     for _ in range(2):
         _timed(scene, tiny, spp=1, max_depth=max_depth, seed=1)
     fixed = statistics.median(_timed(scene, tiny, spp=1, max_depth=max_depth, seed=2 + i) for i in range(5))
@@ -78,11 +78,11 @@ def measure_cost_map(scene, *, spp: int, max_depth: int, block: int = 8, repeats
         seconds = min(_timed(scene, r, spp=spp, max_depth=max_depth, seed=100 + k * 7 + i)
                       for i in range(repeats))
         # the block's share (its own pixels) of the rectangle rendered with its margin
-        density[r.y:r.y1, r.x:r.x1] = max(0.0, seconds - fixed) / g.area
+        density[r.y:r.y1, r.x:r.x1] = max(0.0, seconds - fixed) / g.size
     return CostMap(density=density, fixed=fixed, margin=margin, block=block)
 
 
-def measure_tiles(scene, rects: list[Rect], *, spp: int, max_depth: int) -> list[float]:
+def measure_tiles(scene, rects: list[Rectangle], *, spp: int, max_depth: int) -> list[float]:
     """Seconds of each rectangle at the given settings, warm (a first render compiles its crop)."""
     out = []
     for k, r in enumerate(rects):

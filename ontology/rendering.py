@@ -19,8 +19,9 @@ Large payloads (scenes, tiles, images, reports) never travel in ACL: a `blob-ref
 URL, SHA-256 and size, and the receiver checks the digest of what it fetched.
 
 A scene's baseline (samples, depth, roulette) travels as one `baseline` term
-(`magarro.scenes.baseline.Baseline`, registered here). Every `tile-result` and `task-failed`
-carries a `tile-spec`: everything needed to render that
+(`magarro.scenes.baseline.Baseline`) and every rectangle as one `rectangle` term
+(`magarro.render.rect.Rectangle`): the classes of the render core, registered here. Every
+`tile-result` and `task-failed` carries a `tile-spec`: everything needed to render that
 tile again (scene digest, image size, rectangle, band, samples, depth, seed, variant).
 
 Ranges are checked on decode (a value out of range is a `ContentError` naming the field); terms
@@ -35,6 +36,7 @@ from typing import Annotated
 from msgspec import Meta
 
 from magarro.ontology.language import Ontology, Term, register_ontology
+from magarro.render.rect import Extent, Pixels, Rectangle
 from magarro.scenes.baseline import Baseline
 
 ONTOLOGY_NAME = "magarro-rendering"
@@ -42,8 +44,6 @@ ONTOLOGY_NAME = "magarro-rendering"
 Sha256 = Annotated[str, Meta(pattern=r"^[0-9a-f]{64}$")]
 Url = Annotated[str, Meta(pattern=r"^https?://[^\s]+$", max_length=2048)]
 Id = Annotated[str, Meta(pattern=r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$")]
-Pixels = Annotated[int, Meta(ge=0, le=65_536)]
-Extent = Annotated[int, Meta(ge=1, le=65_536)]
 Bytes = Annotated[int, Meta(ge=0, le=1 << 40)]
 Samples = Annotated[int, Meta(ge=1, le=1 << 20)]
 Depth = Annotated[int, Meta(ge=-1, le=1024)]     # Mitsuba's max_depth; -1 is unbounded
@@ -89,30 +89,6 @@ class BlobRef(_Value, tag="blob-ref", kw_only=True):
     url: Url
     sha256: Sha256
     size: Bytes
-
-
-class Rectangle(_Value, tag="rectangle", kw_only=True):
-    """Pixels [x, x + width) x [y, y + height) of the image; y grows downwards."""
-
-    x: Pixels
-    y: Pixels
-    width: Extent
-    height: Extent
-
-    @property
-    def size(self) -> int:
-        """The paper's Size: the number of pixels."""
-        return self.width * self.height
-
-    def fits(self, width: int, height: int) -> bool:
-        return self.x + self.width <= width and self.y + self.height <= height
-
-    def grown(self, band: int, width: int, height: int) -> Rectangle:
-        """This rectangle grown by `band` pixels on every side, clipped to the image."""
-        x0, y0 = max(0, self.x - band), max(0, self.y - band)
-        x1 = min(width, self.x + self.width + band)
-        y1 = min(height, self.y + self.height + band)
-        return Rectangle(x=x0, y=y0, width=x1 - x0, height=y1 - y0)
 
 
 def _check_fits(rect: Rectangle, width: int, height: int, what: str) -> None:

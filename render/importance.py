@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.scene import LoadedScene
 
 COMPILE_SUSPECT_SECONDS = 0.05
@@ -52,7 +52,7 @@ class ImportanceMap:
     def height(self) -> int:
         return int(self.cost.shape[0])
 
-    def predicted_seconds(self, rect: Rect, *, spp: int | None = None) -> float:
+    def predicted_seconds(self, rect: Rectangle, *, spp: int | None = None) -> float:
         """Predicted time of rendering `rect` at `spp` samples (default: the baseline)."""
         work = float(self.cost[rect.slices].sum())
         return self.call_seconds + work * (spp or self.baseline_spp) / self.baseline_spp
@@ -124,7 +124,7 @@ def _paths_map(scene: LoadedScene, *, spp: int, max_depth: int | None, seed: int
     # compile its kernel), less the fixed cost of a call, over the summed cost of one sample.
     if calibrate:
         call = _call_seconds(scene, 1, depth, seed)
-        whole = Rect(0, 0, scene.width, scene.height)
+        whole = Rectangle(0, 0, scene.width, scene.height)
         _timed(scene, whole, 1, depth, seed)
         spent = _timed(scene, whole, 1, depth, seed + 1)
         per_unit = max(spent - call, 0.02 * spent) * scene.baseline.spp / max(float(units.sum()), 1e-12)
@@ -166,22 +166,22 @@ def timed_map(scene: LoadedScene, *, block: int | None = None, spp: int | None =
     per_pixel: list[float] = []                       # timed seconds per pixel so far
     for y in range(0, height, side):
         for x in range(0, width, side):
-            rect = Rect(x, y, min(side, width - x), min(side, height - y))
+            rect = Rectangle(x, y, min(side, width - x), min(side, height - y))
             spent = _timed(scene, rect, spp, depth, seed)
             # A new crop compiles its kernel (100-300 ms) unless the disk cache has it: a time
             # far above the blocks' so far is compilation, so the block is timed again.
-            if not per_pixel or spent > max(COMPILE_SUSPECT_SECONDS, 4 * rect.area * float(np.median(per_pixel))):
+            if not per_pixel or spent > max(COMPILE_SUSPECT_SECONDS, 4 * rect.size * float(np.median(per_pixel))):
                 spent = _timed(scene, rect, spp, depth, seed + 1)
-            per_pixel.append(spent / rect.area)
+            per_pixel.append(spent / rect.size)
             work = max(spent - call, 0.02 * spent) * scene.baseline.spp / spp
-            cost[rect.slices] = work / rect.area
+            cost[rect.slices] = work / rect.size
     background, delta = _masks(scene, mask_pixels)
     return ImportanceMap(cost=cost, background=background, delta=delta, block=side, spp=spp,
                          baseline_spp=scene.baseline.spp, call_seconds=call,
                          seconds=time.perf_counter() - started)
 
 
-def _timed(scene: LoadedScene, rect: Rect, spp: int, depth: int, seed: int) -> float:
+def _timed(scene: LoadedScene, rect: Rectangle, spp: int, depth: int, seed: int) -> float:
     t0 = time.perf_counter()
     scene.render(rect, spp=spp, max_depth=depth, seed=seed)
     return time.perf_counter() - t0
@@ -207,7 +207,7 @@ def map_from_cost(cost: np.ndarray, *, background: np.ndarray | None = None, del
 
 
 def _call_seconds(scene: LoadedScene, spp: int, depth: int, seed: int) -> float:
-    one = Rect(0, 0, 1, 1)
+    one = Rectangle(0, 0, 1, 1)
     scene.render(one, spp=spp, max_depth=depth, seed=seed)
     times = []
     for i in range(3):

@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.tile import TileResult
 
 
@@ -58,8 +58,8 @@ def compose(tiles: Sequence[TileResult], width: int, height: int) -> Composition
     return Composition(image=image, rejected=tuple(rejected), uncovered_pixels=int((~covered).sum()))
 
 
-def band_weights(rect: Rect, grown: Rect, band: int, width: int, height: int) -> np.ndarray:
-    """The tile's weight over its grown rectangle (grown.h, grown.w)."""
+def band_weights(rect: Rectangle, grown: Rectangle, band: int, width: int, height: int) -> np.ndarray:
+    """The tile's weight over its grown rectangle (grown.height, grown.width)."""
     wx = _ramp(rect.x, rect.x1, grown.x, grown.x1, band, width)
     wy = _ramp(rect.y, rect.y1, grown.y, grown.y1, band, height)
     return np.outer(wy, wx)
@@ -82,18 +82,18 @@ def _problem(tile: TileResult, width: int, height: int) -> str:
         return f"rendered for a {tile.width}x{tile.height} image, not {width}x{height}"
     if tile.grown != tile.rect.grown(tile.settings.band, width, height):
         return f"grown rectangle {tile.grown} does not match task {tile.rect} with band {tile.settings.band}"
-    if tile.pixels.shape != (tile.grown.h, tile.grown.w, 3):
-        return f"pixels of shape {tile.pixels.shape} for a {tile.grown.w}x{tile.grown.h} tile"
+    if tile.pixels.shape != (tile.grown.height, tile.grown.width, 3):
+        return f"pixels of shape {tile.pixels.shape} for a {tile.grown.width}x{tile.grown.height} tile"
     bad = tile.nonfinite
     if bad:
         return f"{bad} pixels with NaN or Inf (task {tile.rect}, seed {tile.settings.seed})"
     return ""
 
 
-def _check_cover(rects: Sequence[Rect], width: int, height: int) -> None:
+def _check_cover(rects: Sequence[Rectangle], width: int, height: int) -> None:
     count = np.zeros((height, width), dtype=np.int32)
     for r in rects:
-        if not r.inside(width, height):
+        if not r.fits(width, height):
             raise ValueError(f"task {r} lies outside the {width}x{height} image")
         count[r.slices] += 1
     if (count != 1).any():

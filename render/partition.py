@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from magarro.render.importance import ImportanceMap
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 
 UNIFORM_TOLERANCE = 0.05
 
@@ -38,7 +38,8 @@ def squash(ratio: float) -> float:
 class Task:
     """One rectangle of the image to render, with what the fuzzy rules and the Blackboard read.
 
-    cost: predicted seconds at the baseline samples (importance map). size: pixels.
+    rect: the task's pixels (its Size, the paper's, is `rect.size`).
+    cost: predicted seconds at the baseline samples (importance map).
     complexity: cost/size over the image's mean, squashed to [0, 1) (`squash`; 0.5 = average).
     neighbour_difference: max over neighbours of |r_i - r_j| / max(r_i, r_j) with r the cost/size
     ratios, 0 (same) to 1.
@@ -49,22 +50,14 @@ class Task:
     """
 
     id: int
-    x: int
-    y: int
-    w: int
-    h: int
+    rect: Rectangle
     cost: float
-    size: int
     complexity: float
     neighbour_difference: float
     neighbours: tuple[int, ...]
     background_only: bool
     specular_fraction: float
     uniform: bool
-
-    @property
-    def rect(self) -> Rect:
-        return Rect(self.x, self.y, self.w, self.h)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -95,12 +88,12 @@ class _Costs:
         self.table = np.zeros((cost.shape[0] + 1, cost.shape[1] + 1))
         self.table[1:, 1:] = cost.cumsum(0).cumsum(1)
 
-    def sum(self, r: Rect) -> float:
+    def sum(self, r: Rectangle) -> float:
         t = self.table
         return float(t[r.y1, r.x1] - t[r.y, r.x1] - t[r.y1, r.x] + t[r.y, r.x])
 
-    def ratio(self, r: Rect) -> float:
-        return self.sum(r) / r.area
+    def ratio(self, r: Rectangle) -> float:
+        return self.sum(r) / r.size
 
 
 def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min_size: int = 8,
@@ -122,7 +115,7 @@ def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min
         raise ValueError(f"similarity must lie in [0, 1], got {similarity}")
     costs = _Costs(importance.cost)
     height, width = importance.cost.shape
-    whole = Rect(0, 0, width, height)
+    whole = Rectangle(0, 0, width, height)
     total = costs.sum(whole)
     limit = max_cost if max_cost is not None else total / tasks
     if limit < 0:
@@ -143,13 +136,13 @@ def partition(importance: ImportanceMap, *, level: int = 3, tasks: int = 16, min
                      tasks=found, left_out=tuple(notes + _left_out(found)))
 
 
-def _imbalance(zones: list[Rect], costs: _Costs) -> float:
+def _imbalance(zones: list[Rectangle], costs: _Costs) -> float:
     values = [costs.sum(z) for z in zones]
     mean = sum(values) / len(values)
     return max(values) / mean if mean > 0 else 1.0
 
 
-def _level1(whole: Rect, costs: _Costs, limit: float, min_size: int) -> list[Rect]:
+def _level1(whole: Rectangle, costs: _Costs, limit: float, min_size: int) -> list[Rectangle]:
     leaves, stack = [], [whole]
     while stack:
         zone = stack.pop()
@@ -161,27 +154,27 @@ def _level1(whole: Rect, costs: _Costs, limit: float, min_size: int) -> list[Rec
     return leaves
 
 
-def _halves(zone: Rect, min_size: int, cut: int | None = None, vertical: bool | None = None):
+def _halves(zone: Rectangle, min_size: int, cut: int | None = None, vertical: bool | None = None):
     """Two rectangles from cutting `zone` across its longer side (or the other when too short)."""
-    order = (True, False) if zone.w >= zone.h else (False, True)
+    order = (True, False) if zone.width >= zone.height else (False, True)
     for split_x in ([vertical] if vertical is not None else order):
-        length = zone.w if split_x else zone.h
+        length = zone.width if split_x else zone.height
         if length < 2 * min_size:
             continue
         at = min(max(cut if cut is not None else length // 2, min_size), length - min_size)
         if split_x:
-            return Rect(zone.x, zone.y, at, zone.h), Rect(zone.x + at, zone.y, zone.w - at, zone.h)
-        return Rect(zone.x, zone.y, zone.w, at), Rect(zone.x, zone.y + at, zone.w, zone.h - at)
+            return Rectangle(zone.x, zone.y, at, zone.height), Rectangle(zone.x + at, zone.y, zone.width - at, zone.height)
+        return Rectangle(zone.x, zone.y, zone.width, at), Rectangle(zone.x, zone.y + at, zone.width, zone.height - at)
     return None
 
 
-def _similar(costs: _Costs, a: Rect, b: Rect, similarity: float) -> bool:
+def _similar(costs: _Costs, a: Rectangle, b: Rectangle, similarity: float) -> bool:
     ra, rb = costs.ratio(a), costs.ratio(b)
     top = max(ra, rb)
     return top == 0 or abs(ra - rb) / top <= similarity
 
 
-def _join(zones: list[Rect], costs: _Costs, allowed) -> list[Rect]:
+def _join(zones: list[Rectangle], costs: _Costs, allowed) -> list[Rectangle]:
     """Join pairs whose union is a rectangle and `allowed`, cheapest union first, until none."""
     zones = list(zones)
     while True:
@@ -201,10 +194,10 @@ def _join(zones: list[Rect], costs: _Costs, allowed) -> list[Rect]:
         zones.append(union)
 
 
-def _balance(zones: list[Rect], costs: _Costs, target: float, tolerance: float, min_size: int) -> list[Rect]:
+def _balance(zones: list[Rectangle], costs: _Costs, target: float, tolerance: float, min_size: int) -> list[Rectangle]:
     """Give each zone as many tasks as its cost holds targets, cut it into that many parts
     of equal cost (recursive cost-quantile bisection), then join neighbours that fit one target."""
-    parts: list[Rect] = []
+    parts: list[Rectangle] = []
     for zone in zones:
         share = costs.sum(zone) / target if target > 0 else 0.0
         parts.extend(_equal_parts(zone, costs, max(1, int(np.ceil(share - tolerance))), min_size))
@@ -212,7 +205,7 @@ def _balance(zones: list[Rect], costs: _Costs, target: float, tolerance: float, 
     return _join(parts, costs, lambda a, b, u: costs.sum(u) <= ceiling)
 
 
-def _equal_parts(zone: Rect, costs: _Costs, count: int, min_size: int) -> list[Rect]:
+def _equal_parts(zone: Rectangle, costs: _Costs, count: int, min_size: int) -> list[Rectangle]:
     if count <= 1:
         return [zone]
     first = count // 2
@@ -222,9 +215,9 @@ def _equal_parts(zone: Rect, costs: _Costs, count: int, min_size: int) -> list[R
     return _equal_parts(halves[0], costs, first, min_size) + _equal_parts(halves[1], costs, count - first, min_size)
 
 
-def _quantile_halves(zone: Rect, costs: _Costs, fraction: float, min_size: int):
+def _quantile_halves(zone: Rectangle, costs: _Costs, fraction: float, min_size: int):
     """Cut `zone` where `fraction` of its cost lies before the cut, along its longer side if possible."""
-    order = (True, False) if zone.w >= zone.h else (False, True)
+    order = (True, False) if zone.width >= zone.height else (False, True)
     block = costs.cost[zone.slices]
     for split_x in order:
         profile = block.sum(axis=0 if split_x else 1)
@@ -240,10 +233,10 @@ def _quantile_halves(zone: Rect, costs: _Costs, fraction: float, min_size: int):
     return None
 
 
-def _tasks(zones: list[Rect], costs: _Costs, importance: ImportanceMap) -> tuple[Task, ...]:
+def _tasks(zones: list[Rectangle], costs: _Costs, importance: ImportanceMap) -> tuple[Task, ...]:
     zones = sorted(zones, key=lambda r: (r.y, r.x))
     whole = sum(costs.sum(z) for z in zones)
-    mean_ratio = whole / sum(z.area for z in zones)
+    mean_ratio = whole / sum(z.size for z in zones)
     ratios = [costs.ratio(z) for z in zones]
     result = []
     for i, zone in enumerate(zones):
@@ -256,7 +249,7 @@ def _tasks(zones: list[Rect], costs: _Costs, importance: ImportanceMap) -> tuple
         block = importance.cost[zone.slices]
         low, high = float(block.min()), float(block.max())
         result.append(Task(
-            id=i, x=zone.x, y=zone.y, w=zone.w, h=zone.h, cost=costs.sum(zone), size=zone.area,
+            id=i, rect=zone, cost=costs.sum(zone),
             complexity=squash(ratios[i] / mean_ratio if mean_ratio > 0 else 1.0),
             neighbour_difference=difference, neighbours=neighbours,
             background_only=bool(importance.background[zone.slices].all()),

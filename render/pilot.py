@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.sample_sums import CHANNELS, array_to_npy
 
 
@@ -30,8 +30,8 @@ def pilot_seed(work_id: str, task_id: str) -> int:
 class Pilot:
     seconds: tuple[float, ...]          # per task, in the order given, fixed cost taken off
     fixed_seconds: float
-    region: Rect | None                 # what `data` covers (None: no task)
-    data: np.ndarray | None             # sums (region.h, region.w, 5)
+    region: Rectangle | None                 # what `data` covers (None: no task)
+    data: np.ndarray | None             # sums (region.height, region.width, 5)
     spp: int
     kernels: int                        # kernels compiled (history on), 0 when all were reused
 
@@ -39,7 +39,7 @@ class Pilot:
         return array_to_npy(self.data)
 
 
-def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rect]], *, spp: int,
+def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rectangle]], *, spp: int,
                max_depth: int, rr_depth: int) -> Pilot:
     from magarro.render.pixel_kernel import kernels_built
 
@@ -55,7 +55,7 @@ def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
     if not tasks:
         return Pilot(seconds=(), fixed_seconds=0.0, region=None, data=None, spp=spp, kernels=0)
     first = tasks[0][1]
-    one = [Rect(first.x, first.y, 1, 1)]
+    one = [Rectangle(first.x, first.y, 1, 1)]
     render_sums(scene, one, spp=1, seed=0, max_depth=max_depth, rr_depth=rr_depth)  # compiles
     # Every pass has a fixed cost (launch, the full-size block read back) that does not scale
     # with the samples: measured on one pixel and taken off each task's time, so that the cost
@@ -73,6 +73,6 @@ def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
         regions.append(sums.region)
     x0, y0 = min(r.x for r in regions), min(r.y for r in regions)
     x1, y1 = max(r.x1 for r in regions), max(r.y1 for r in regions)
-    region = Rect(x0, y0, x1 - x0, y1 - y0)
+    region = Rectangle(x0, y0, x1 - x0, y1 - y0)
     return Pilot(seconds=tuple(seconds), fixed_seconds=fixed, region=region,
                  data=total[region.slices].astype(np.float32), spp=spp, kernels=0)

@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.sample_sums import CHANNELS, SampleSums
 
 MAX_LANES = 1 << 24    # lanes per pass: bounded memory, any pass count reuses the kernel
@@ -50,7 +50,7 @@ def pass_seed(seed: int, index: int) -> int:
     return int.from_bytes(digest[:4], "little")
 
 
-def pixel_table(rects: Sequence[Rect], width: int) -> np.ndarray:
+def pixel_table(rects: Sequence[Rectangle], width: int) -> np.ndarray:
     """Linear pixel indices (y * width + x) of every pixel of `rects`, row by row."""
     parts = []
     for r in rects:
@@ -114,7 +114,7 @@ def count_kernels() -> KernelCount | None:
     return KernelCount(compiled=compiled, launched=len(kernels))
 
 
-def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth: int,
+def render_sums(scene, rects: Sequence[Rectangle], *, spp: int, seed: int, max_depth: int,
                 rr_depth: int, lanes: int = MAX_LANES, weight: float = 1.0,
                 counts: np.ndarray | None = None) -> SampleSums:
     """Sums of `spp` samples per pixel of `rects` through the scene's own integrator, over the
@@ -144,7 +144,7 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
         raise ValueError(f"a {width}x{height} image has 2^31 pixels or more (the kernel's "
                          "pixel index keeps its top bit for the sample's half)")
     for r in rects:
-        if not r.inside(width, height):
+        if not r.fits(width, height):
             raise ValueError(f"rectangle {r} lies outside the {width}x{height} image")
     table = pixel_table(rects, width)
     uniform_for = ""
@@ -172,7 +172,7 @@ def render_sums(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth:
     started = time.perf_counter()
     x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
     x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
-    region = Rect(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), width, height)
+    region = Rectangle(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), width, height)
     total, dropped, index = None, 0, 0
     density = weight * spp
     with scene.whole_film():
@@ -266,14 +266,14 @@ def _sampler_count(scene, n: int) -> int:
     return int(sampler.sample_count())
 
 
-def sample_share(rects: Sequence[Rect], spp: int, width: int, height: int) -> int:
+def sample_share(rects: Sequence[Rectangle], spp: int, width: int, height: int) -> int:
     """Samples per pixel of the whole image that carry the same work as `spp` samples of the
     pixels of `rects` (at least 1)."""
-    area = sum(r.area for r in rects)
+    area = sum(r.size for r in rects)
     return max(1, round(spp * area / (width * height)))
 
 
-def split_by_samples(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_depth: int,
+def split_by_samples(scene, rects: Sequence[Rectangle], *, spp: int, seed: int, max_depth: int,
                      rr_depth: int) -> SampleSums:
     """A task of an integrator that splats to the film (the particle tracer: its light paths
     land anywhere on the film, there is no per-pixel sample to gather): its share of the work
@@ -282,7 +282,7 @@ def split_by_samples(scene, rects: Sequence[Rect], *, spp: int, seed: int, max_d
     mean of independent whole images. The sample weight is 1: every task's samples cover the
     film alike, so no density differs between tasks."""
     share = sample_share(rects, spp, scene.width, scene.height)
-    sums = _render_sums_scalar(scene, [Rect(0, 0, scene.width, scene.height)], spp=share,
+    sums = _render_sums_scalar(scene, [Rectangle(0, 0, scene.width, scene.height)], spp=share,
                                seed=seed, max_depth=max_depth, rr_depth=rr_depth)
     return SampleSums(region=sums.region, data=sums.data, width=sums.width, height=sums.height,
                       spp=spp, seconds=sums.seconds, split_by_samples=share)
@@ -296,8 +296,8 @@ def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth, weight=
     started = time.perf_counter()
     x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
     x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
-    region = Rect(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), scene.width, scene.height)
-    data = np.zeros((region.h, region.w, CHANNELS), dtype=np.float32)
+    region = Rectangle(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), scene.width, scene.height)
+    data = np.zeros((region.height, region.width, CHANNELS), dtype=np.float32)
     for i, r in enumerate(rects):
         at = (slice(r.y - region.y, r.y1 - region.y), slice(r.x - region.x, r.x1 - region.x))
         for half, n in ((0, spp - spp // 2), (4, spp // 2)):
@@ -314,7 +314,7 @@ def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth, weight=
 
 
 def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray, seed: int,
-          total_spp: int, region: Rect):
+          total_spp: int, region: Rectangle):
     """One kernel launch of `launch`: lane i renders a sample of pixel `slot[i]`, weighted
     `even` or `odd` (per pixel) by the parity of its index among its pixel's samples. Pixels,
     slots and weights are data, so any layout of samples reuses the one kernel.

@@ -26,7 +26,7 @@ import numpy as np
 
 from magarro.render.finite import nonfinite_pixels
 from magarro.render.metrics import RELMSE_EPSILON
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 
 CHANNELS = 8          # R, G, B, W of all samples, then R, G, B, W of the odd samples
 R, G, B, W, R1, G1, B1, W1 = range(CHANNELS)
@@ -34,10 +34,10 @@ R, G, B, W, R1, G1, B1, W1 = range(CHANNELS)
 
 @dataclass(frozen=True, eq=False)
 class SampleSums:
-    """Sums (region.h, region.w, 5) over `region` of an image `width` x `height`; `spp` samples
+    """Sums (region.height, region.width, 5) over `region` of an image `width` x `height`; `spp` samples
     per pixel of the task's own pixels, `seconds` of rendering, `kernels` compiled on the way."""
 
-    region: Rect
+    region: Rectangle
     data: np.ndarray
     width: int
     height: int
@@ -51,10 +51,10 @@ class SampleSums:
     samples: int = 0            # samples rendered over the task's pixels
 
     def __post_init__(self) -> None:
-        if self.data.shape != (self.region.h, self.region.w, CHANNELS):
+        if self.data.shape != (self.region.height, self.region.width, CHANNELS):
             raise ValueError(f"sums of shape {self.data.shape} for region {self.region} "
-                             f"(need {(self.region.h, self.region.w, CHANNELS)})")
-        if not self.region.inside(self.width, self.height):
+                             f"(need {(self.region.height, self.region.width, CHANNELS)})")
+        if not self.region.fits(self.width, self.height):
             raise ValueError(f"region {self.region} lies outside the {self.width}x{self.height} image")
 
     @property
@@ -132,10 +132,10 @@ class SumsAccumulator:
         self.width, self.height = width, height
         self.data = np.zeros((height, width, CHANNELS), dtype=np.float64)
 
-    def add(self, region: Rect, data: np.ndarray) -> None:
-        if not region.inside(self.width, self.height):
+    def add(self, region: Rectangle, data: np.ndarray) -> None:
+        if not region.fits(self.width, self.height):
             raise ValueError(f"region {region} lies outside the {self.width}x{self.height} image")
-        if data.shape != (region.h, region.w, CHANNELS):
+        if data.shape != (region.height, region.width, CHANNELS):
             raise ValueError(f"sums of shape {data.shape} for region {region}")
         if not np.isfinite(data).all():
             raise ValueError(f"sums over {region} hold NaN or Inf: not added")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.scene_xml import (
     IntegratorNode, XmlSceneError, depths_of, integrator_tree_of, integrator_with_depth, parse_xml,
 )
@@ -97,14 +97,14 @@ class LoadedScene:
         return (f"LoadedScene({self.name!r}, {self.width}x{self.height}, digest={self.digest[:12]}, "
                 f"variant={self.variant}, baseline={self.baseline})")
 
-    def render(self, rect: Rect | None = None, *, spp: int, max_depth: int, seed: int = 0,
+    def render(self, rect: Rectangle | None = None, *, spp: int, max_depth: int, seed: int = 0,
                rr_depth: int | None = None) -> np.ndarray:
         """Linear float32 pixels (h, w, 3) of `rect` (default: the whole image).
 
         The film crop is set to `rect` grown by the filter margin, the margin trimmed afterwards.
         """
-        rect = rect or Rect(0, 0, self.width, self.height)
-        if not rect.inside(self.width, self.height):
+        rect = rect or Rectangle(0, 0, self.width, self.height)
+        if not rect.fits(self.width, self.height):
             raise SceneError(f"{self.name}: rectangle {rect} lies outside the {self.width}x{self.height} image")
         if spp < 1:
             raise SceneError(f"{self.name}: spp must be >= 1, got {spp}")
@@ -120,9 +120,9 @@ class LoadedScene:
             self._set_crop(crop)
             image = mi.render(self._scene, spp=int(spp), seed=int(seed), integrator=integrator)
             pixels = np.array(image, dtype=np.float32)  # forces the lazy tensor: time after this
-        pixels = pixels.reshape(crop.h, crop.w, -1)[..., :3]
+        pixels = pixels.reshape(crop.height, crop.width, -1)[..., :3]
         top, left = rect.y - crop.y, rect.x - crop.x
-        return np.ascontiguousarray(pixels[top:top + rect.h, left:left + rect.w])
+        return np.ascontiguousarray(pixels[top:top + rect.height, left:left + rect.width])
 
     def render_sums(self, rects, *, spp: int, seed: int, max_depth: int, rr_depth: int,
                     weight: float = 1.0, counts=None):
@@ -142,7 +142,7 @@ class LoadedScene:
         v = (np.arange(height) + 0.5) / height
         uu, vv = (a.ravel() for a in np.meshgrid(u, v))
         with self._lock:
-            self._set_crop(Rect(0, 0, self.width, self.height))
+            self._set_crop(Rectangle(0, 0, self.width, self.height))
             if self.variant.startswith("scalar"):
                 hits = [self._hit_scalar(float(a), float(b)) for a, b in zip(uu, vv)]
                 background = np.array([h[0] for h in hits], dtype=bool)
@@ -166,7 +166,7 @@ class LoadedScene:
         if self.variant.startswith("scalar"):
             raise SceneError(f"{self.name}: path statistics need a vectorised variant, not {self.variant}")
         with self._lock:
-            self._set_crop(Rect(0, 0, self.width, self.height))
+            self._set_crop(Rectangle(0, 0, self.width, self.height))
             return path_counts(self._scene, self._sensor, width, height, spp=spp, max_depth=max_depth,
                                rr_depth=self.baseline.rr_depth, seed=seed)
 
@@ -179,9 +179,9 @@ class LoadedScene:
             return True, False
         return False, bool(mi.has_flag(si.bsdf(ray).flags(), mi.BSDFFlags.Delta))
 
-    def _set_crop(self, crop: Rect) -> None:
+    def _set_crop(self, crop: Rectangle) -> None:
         self._params["film.crop_offset"] = [crop.x, crop.y]
-        self._params["film.crop_size"] = [crop.w, crop.h]
+        self._params["film.crop_size"] = [crop.width, crop.height]
         self._params.update()
 
     @property
@@ -197,7 +197,7 @@ class LoadedScene:
     def whole_film(self):
         """The scene's lock held, the film's crop the whole image (for the pixel kernel)."""
         with self._lock:
-            self._set_crop(Rect(0, 0, self.width, self.height))
+            self._set_crop(Rectangle(0, 0, self.width, self.height))
             yield self
 
     def integrator(self, max_depth: int, rr_depth: int):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from magarro.render.finite import nonfinite_pixels
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.scene import MAX_SEED, LoadedScene
 
 
@@ -48,11 +48,11 @@ def task_seed(base: int, task_id: int) -> int:
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class TileResult:
-    """The linear float32 pixels (grown.h, grown.w, 3) of one task grown by its band."""
+    """The linear float32 pixels (grown.height, grown.width, 3) of one task grown by its band."""
 
     task_id: int
-    rect: Rect
-    grown: Rect
+    rect: Rectangle
+    grown: Rectangle
     pixels: np.ndarray
     seconds: float
     settings: TileSettings
@@ -76,18 +76,18 @@ class TileResult:
 
     @classmethod
     def from_record(cls, record: dict, pixels: np.ndarray) -> "TileResult":
-        grown = Rect(*record["grown"])
-        if pixels.shape != (grown.h, grown.w, 3):
+        grown = Rectangle(*record["grown"])
+        if pixels.shape != (grown.height, grown.width, 3):
             raise ValueError(f"tile {record['task_id']}: pixels have shape {pixels.shape}, "
-                             f"the grown rectangle needs {(grown.h, grown.w, 3)}")
+                             f"the grown rectangle needs {(grown.height, grown.width, 3)}")
         settings = TileSettings(spp=record["spp"], max_depth=record["max_depth"], band=record["band"],
                                 seed=record["seed"], rr_depth=record.get("rr_depth", 5))
-        return cls(task_id=record["task_id"], rect=Rect(*record["rect"]), grown=grown, pixels=pixels,
+        return cls(task_id=record["task_id"], rect=Rectangle(*record["rect"]), grown=grown, pixels=pixels,
                    seconds=float(record["seconds"]), settings=settings, scene_digest=record["scene_digest"],
                    variant=record["variant"], width=record["width"], height=record["height"])
 
 
-def render_tile(scene: LoadedScene, rect: Rect, settings: TileSettings, *, task_id: int = 0) -> TileResult:
+def render_tile(scene: LoadedScene, rect: Rectangle, settings: TileSettings, *, task_id: int = 0) -> TileResult:
     """Render `rect` grown by `settings.band` (clipped to the image). Thread-safe per scene."""
     grown = rect.grown(settings.band, scene.width, scene.height)
     started = time.perf_counter()

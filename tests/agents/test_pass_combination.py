@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from magarro.agents.master_composition import PassFigures, compose_sums, pass_scales
-from magarro.ontology.rendering import BlobRef, Rectangle, SampleMap, TileResult, TileSpec
-from magarro.render.rect import Rect
+from magarro.ontology.rendering import BlobRef, SampleMap, TileResult, TileSpec
+from magarro.render.rect import Rectangle
 from magarro.render.sample_map import expand
 from magarro.render.sample_sums import W, SumsAccumulator, resolve
 from magarro.render.scene import load_scene
@@ -14,16 +14,12 @@ from magarro.scenes import Baseline
 
 WIDTH, HEIGHT = 32, 24
 SHA = "b" * 64
-LEFT, RIGHT = Rect(0, 0, 16, HEIGHT), Rect(16, 0, 16, HEIGHT)
+LEFT, RIGHT = Rectangle(0, 0, 16, HEIGHT), Rectangle(16, 0, 16, HEIGHT)
 
 
 @pytest.fixture(scope="module")
 def cornell():
     return load_scene("cornell", width=WIDTH, height=HEIGHT, baseline=Baseline(spp=16, max_depth=6))
-
-
-def _rectangle(r):
-    return Rectangle(x=r.x, y=r.y, width=r.w, height=r.h)
 
 
 def _pass(scene, task_id, rect, spp, seed, *, weight=1.0, sample_map=None, index=0,
@@ -35,11 +31,11 @@ def _pass(scene, task_id, rect, spp, seed, *, weight=1.0, sample_map=None, index
     sums = scene.render_sums([rect], spp=spp, seed=seed, max_depth=6, rr_depth=5, weight=weight,
                              counts=counts)
     spec = TileSpec(scene_sha256=SHA, image_width=WIDTH, image_height=HEIGHT,
-                    rect=_rectangle(rect), spp=spp, max_depth=6, seed=seed,
+                    rect=rect, spp=spp, max_depth=6, seed=seed,
                     variant="llvm_ad_rgb", sample_weight=weight, sample_map=sample_map)
     tile = TileResult(work_id="w", task_id=task_id, spec=spec,
                       tile=BlobRef(url="http://localhost/blobs/" + SHA, sha256=SHA, size=1),
-                      region=_rectangle(sums.region), t_real=0.1, pass_index=index,
+                      region=sums.region, t_real=0.1, pass_index=index,
                       density=sums.density if with_density else None, samples=sums.samples)
     return tile, sums.data
 

@@ -266,7 +266,7 @@ class _NanScene:
         from magarro.render.sample_sums import CHANNELS, SampleSums
 
         r = rects[0]
-        return SampleSums(region=r, data=np.full((r.h, r.w, CHANNELS), np.nan, dtype=np.float32),
+        return SampleSums(region=r, data=np.full((r.height, r.width, CHANNELS), np.nan, dtype=np.float32),
                           width=W, height=H, spp=spp)
 
 

@@ -9,7 +9,7 @@ from farm_runs import trace_overheads
 from plain_curve import CurvePoint, error_at_time, time_at_error
 from tile_costs import CostMap, equal_strips, equal_tiles
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 
 
 def point(spp, seconds, relmse):
@@ -53,8 +53,8 @@ def test_equal_tiles__cover_image_exactly_once(width, height, size):
 def test_equal_strips__n_strips_cover_image(n):
     strips = equal_strips(160, 120, n)
     assert len(strips) == n
-    assert sum(r.area for r in strips) == 160 * 120
-    assert max(r.h for r in strips) - min(r.h for r in strips) <= 1
+    assert sum(r.size for r in strips) == 160 * 120
+    assert max(r.height for r in strips) - min(r.height for r in strips) <= 1
 
 
 def test_equal_strips__more_strips_than_rows__value_error():
@@ -64,8 +64,8 @@ def test_equal_strips__more_strips_than_rows__value_error():
 
 def test_cost_map__rect_cost_is_fixed_plus_density_over_grown_rect():
     m = CostMap(density=np.full((10, 10), 0.01), fixed=0.004, margin=1, block=5)
-    assert m.seconds(Rect(2, 2, 3, 3)) == pytest.approx(0.004 + 25 * 0.01)
-    assert m.seconds(Rect(0, 0, 10, 10)) == pytest.approx(0.004 + 1.0)   # clipped at the image
+    assert m.seconds(Rectangle(2, 2, 3, 3)) == pytest.approx(0.004 + 25 * 0.01)
+    assert m.seconds(Rectangle(0, 0, 10, 10)) == pytest.approx(0.004 + 1.0)   # clipped at the image
 
 
 def rec(t, event, agent, perf, content, protocol="fipa-contract-net"):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from magarro.render.interpolation_band import band_weights, compose
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.tile import TileResult, TileSettings, pixels_from_npy, pixels_to_npy
 
 
@@ -17,7 +17,7 @@ def _tile(task_id, rect, band, image, w, h, *, spp=4):
 
 def _grid(w, h, n):
     xs = np.linspace(0, w, n + 1).astype(int)
-    return [Rect(int(a), 0, int(b - a), h) for a, b in zip(xs, xs[1:]) if b > a]
+    return [Rectangle(int(a), 0, int(b - a), h) for a, b in zip(xs, xs[1:]) if b > a]
 
 
 @pytest.mark.parametrize("band", [0, 1, 3, 40])
@@ -30,7 +30,7 @@ def test_compose__constant_tiles__constant_image_for_any_band(band):
 
 def test_band_weights__two_neighbours_same_band__sum_to_one():
     w, h, band = 20, 4, 3
-    a, b = Rect(0, 0, 10, h), Rect(10, 0, 10, h)
+    a, b = Rectangle(0, 0, 10, h), Rectangle(10, 0, 10, h)
     total = np.zeros((h, w))
     for r in (a, b):
         g = r.grown(band, w, h)
@@ -41,7 +41,7 @@ def test_band_weights__two_neighbours_same_band__sum_to_one():
 def test_compose__band_blends_offset_tiles_linearly():
     # left tile renders 0, right tile renders 1, band 4 -> a ramp instead of a step
     w, h, band = 24, 2, 4
-    left, right = Rect(0, 0, 12, h), Rect(12, 0, 12, h)
+    left, right = Rectangle(0, 0, 12, h), Rectangle(12, 0, 12, h)
     tiles = [_tile(0, left, band, np.zeros((h, w, 3)), w, h), _tile(1, right, band, np.ones((h, w, 3)), w, h)]
     row = compose(tiles, w, h).image[0, :, 0]
     assert np.all(np.diff(row) >= 0) and np.max(np.diff(row)) <= 1 / (2 * band) + 1e-6
@@ -62,7 +62,7 @@ def test_compose__tile_with_nan__rejected_and_never_in_output():
 def test_compose__tasks_overlap_or_leave_holes__clear_error():
     image = np.ones((4, 8, 3))
     with pytest.raises(ValueError, match="exactly once"):
-        compose([_tile(0, Rect(0, 0, 5, 4), 0, image, 8, 4)], 8, 4)
+        compose([_tile(0, Rectangle(0, 0, 5, 4), 0, image, 8, 4)], 8, 4)
 
 
 def test_npy__round_trip__same_pixels_and_no_pickle():

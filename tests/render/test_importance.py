@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from magarro.render.importance import importance_map
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.scene import load_scene
 from magarro.scenes import Baseline
 
@@ -29,7 +29,7 @@ def test_importance_map__values__finite_positive_and_grey_image(hetero_map):
     assert imap.cost.shape == (36, 48) and np.all(np.isfinite(imap.cost)) and imap.cost.min() > 0
     grey = imap.grey()
     assert grey.dtype == np.uint8 and grey.max() == 255
-    assert imap.predicted_seconds(Rect(0, 0, 48, 36)) > imap.predicted_seconds(Rect(0, 0, 12, 12))
+    assert imap.predicted_seconds(Rectangle(0, 0, 48, 36)) > imap.predicted_seconds(Rectangle(0, 0, 12, 12))
 
 
 def test_importance_map__bad_spp__value_error(hetero_map):

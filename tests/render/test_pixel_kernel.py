@@ -7,7 +7,7 @@ from magarro.render.metrics import relmse
 from magarro.render.pixel_kernel import (
     count_kernels, kernel_history_on, pass_seed, pixel_table, reach,
 )
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.sample_sums import (
     CHANNELS, W, W1, SumsAccumulator, estimated_relmse, halves, resolve,
 )
@@ -22,12 +22,12 @@ def cornell():
 
 @pytest.fixture(scope="module")
 def reference(cornell):
-    return resolve(cornell.render_sums([Rect(0, 0, 32, 24)], spp=1024, seed=999, max_depth=6,
+    return resolve(cornell.render_sums([Rectangle(0, 0, 32, 24)], spp=1024, seed=999, max_depth=6,
                                        rr_depth=5).data)
 
 
 def test_pixel_table__two_rects__row_major_indices():
-    table = pixel_table([Rect(1, 0, 2, 1), Rect(0, 2, 1, 2)], width=4)
+    table = pixel_table([Rectangle(1, 0, 2, 1), Rectangle(0, 2, 1, 2)], width=4)
     assert table.tolist() == [1, 2, 8, 12] and table.dtype == np.uint32
 
 
@@ -41,7 +41,7 @@ def test_render_sums__whole_image__error_as_mi_render_within_noise(cornell, refe
     # 1024-spp reference agree (medians of three seeds within 25%); means within 2%
     ours, plain = [], []
     for seed in (1, 2, 3):
-        sums = cornell.render_sums([Rect(0, 0, 32, 24)], spp=16, seed=seed, max_depth=6, rr_depth=5)
+        sums = cornell.render_sums([Rectangle(0, 0, 32, 24)], spp=16, seed=seed, max_depth=6, rr_depth=5)
         ours.append(relmse(reference, sums.image()))
         plain.append(relmse(reference, cornell.render(spp=16, max_depth=6, seed=seed)))
         assert sums.image().mean() == pytest.approx(reference.mean(), rel=0.05)
@@ -54,13 +54,13 @@ def test_render_sums__whole_image__error_as_mi_render_within_noise(cornell, refe
 def test_render_sums__tasks_added__seamless_as_one_render(cornell, reference):
     # four tasks' sums added: every pixel gets the weight of a whole-image render (no seam at
     # the tasks' edges, no margin), and the error equals a whole render's at those samples
-    rects = [Rect(0, 0, 13, 10), Rect(13, 0, 19, 10), Rect(0, 10, 20, 14), Rect(20, 10, 12, 14)]
+    rects = [Rectangle(0, 0, 13, 10), Rectangle(13, 0, 19, 10), Rectangle(0, 10, 20, 14), Rectangle(20, 10, 12, 14)]
     total = SumsAccumulator(32, 24)
     for i, r in enumerate(rects):
         sums = cornell.render_sums([r], spp=32, seed=40 + i, max_depth=6, rr_depth=5)
         assert sums.region == r.grown(reach(cornell.filter_radius), 32, 24)
         total.add(sums.region, sums.data)
-    whole = cornell.render_sums([Rect(0, 0, 32, 24)], spp=32, seed=77, max_depth=6, rr_depth=5)
+    whole = cornell.render_sums([Rectangle(0, 0, 32, 24)], spp=32, seed=77, max_depth=6, rr_depth=5)
     inner = (slice(3, -3), slice(3, -3))     # away from the image border (fewer splats there)
     ratio = total.data[..., W][inner] / whole.data[..., W][inner]
     # per pixel the weight is random (sample positions); per column and row across a seam its
@@ -76,11 +76,11 @@ def test_render_sums__new_rects_spp_seeds__no_new_kernel(cornell):
     # first render of a depth compiles; any other rectangle, size, offset, spp or seed reuses it
     kernel_history_on()
     count_kernels()                   # what earlier tests left in the history
-    cornell.render_sums([Rect(0, 0, 2, 2)], spp=1, seed=0, max_depth=5, rr_depth=3)
+    cornell.render_sums([Rectangle(0, 0, 2, 2)], spp=1, seed=0, max_depth=5, rr_depth=3)
     first = count_kernels()
     assert first is not None and first.launched == 1
-    for i, (r, spp) in enumerate([(Rect(3, 4, 7, 5), 3), (Rect(20, 1, 12, 23), 8),
-                                  (Rect(0, 0, 32, 24), 2)]):
+    for i, (r, spp) in enumerate([(Rectangle(3, 4, 7, 5), 3), (Rectangle(20, 1, 12, 23), 8),
+                                  (Rectangle(0, 0, 32, 24), 2)]):
         cornell.render_sums([r], spp=spp, seed=100 + i, max_depth=5, rr_depth=3)
         again = count_kernels()
         assert again.compiled == 0 and again.launched >= 1, (r, spp, again)
@@ -88,9 +88,9 @@ def test_render_sums__new_rects_spp_seeds__no_new_kernel(cornell):
 
 def test_render_sums__bad_input__clear_error(cornell):
     with pytest.raises(ValueError, match="outside"):
-        cornell.render_sums([Rect(30, 0, 4, 4)], spp=1, seed=0, max_depth=6, rr_depth=5)
+        cornell.render_sums([Rectangle(30, 0, 4, 4)], spp=1, seed=0, max_depth=6, rr_depth=5)
     with pytest.raises(ValueError, match="spp"):
-        cornell.render_sums([Rect(0, 0, 4, 4)], spp=0, seed=0, max_depth=6, rr_depth=5)
+        cornell.render_sums([Rectangle(0, 0, 4, 4)], spp=0, seed=0, max_depth=6, rr_depth=5)
     with pytest.raises(ValueError, match="no rectangle"):
         cornell.render_sums([], spp=1, seed=0, max_depth=6, rr_depth=5)
 
@@ -99,9 +99,9 @@ def test_render_sums__many_passes__same_as_one(cornell, reference):
     # a lane budget that forces 16 passes of 2 spp: same expected image, same error
     from magarro.render.pixel_kernel import render_sums
 
-    split = render_sums(cornell, [Rect(0, 0, 32, 24)], spp=32, seed=5, max_depth=6, rr_depth=5,
+    split = render_sums(cornell, [Rectangle(0, 0, 32, 24)], spp=32, seed=5, max_depth=6, rr_depth=5,
                         lanes=32 * 24 * 2)
-    whole = render_sums(cornell, [Rect(0, 0, 32, 24)], spp=32, seed=6, max_depth=6, rr_depth=5)
+    whole = render_sums(cornell, [Rectangle(0, 0, 32, 24)], spp=32, seed=6, max_depth=6, rr_depth=5)
     assert split.data[..., W].sum() == pytest.approx(whole.data[..., W].sum(), rel=0.01)
     assert relmse(reference, split.image()) < 1.4 * relmse(reference, whole.image())
 
@@ -110,8 +110,8 @@ def test_render_sums__many_passes__same_as_one(cornell, reference):
 def test_estimated_relmse__from_the_halves__near_measured(cornell, reference, spp):
     # the difference of the two halves predicts the error against a reference (the reference's
     # own error, a quarter of a 256-spp image's, taken off) within a factor 1.5
-    sums = cornell.render_sums([Rect(0, 0, 32, 24)], spp=spp, seed=11, max_depth=6, rr_depth=5)
-    own = estimated_relmse(cornell.render_sums([Rect(0, 0, 32, 24)], spp=1024, seed=12,
+    sums = cornell.render_sums([Rectangle(0, 0, 32, 24)], spp=spp, seed=11, max_depth=6, rr_depth=5)
+    own = estimated_relmse(cornell.render_sums([Rectangle(0, 0, 32, 24)], spp=1024, seed=12,
                                                max_depth=6, rr_depth=5).data)
     measured = relmse(reference, sums.image()) - own
     estimate = estimated_relmse(sums.data)
@@ -119,7 +119,7 @@ def test_estimated_relmse__from_the_halves__near_measured(cornell, reference, sp
 
 
 def test_render_sums__halves__equal_weight_and_both_unbiased(cornell, reference):
-    sums = cornell.render_sums([Rect(0, 0, 32, 24)], spp=64, seed=3, max_depth=6, rr_depth=5)
+    sums = cornell.render_sums([Rectangle(0, 0, 32, 24)], spp=64, seed=3, max_depth=6, rr_depth=5)
     odd = sums.data[..., W1].sum()
     assert odd == pytest.approx(sums.data[..., W].sum() / 2, rel=0.02)
     image, even, odd_image = halves(sums.data)
@@ -132,11 +132,11 @@ def test_sums_accumulator__nonfinite_or_wrong_shape__refused_nothing_added():
     bad = np.zeros((2, 2, CHANNELS), dtype=np.float32)
     bad[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        total.add(Rect(0, 0, 2, 2), bad)
+        total.add(Rectangle(0, 0, 2, 2), bad)
     with pytest.raises(ValueError, match="shape"):
-        total.add(Rect(0, 0, 2, 2), np.zeros((3, 2, CHANNELS)))
+        total.add(Rectangle(0, 0, 2, 2), np.zeros((3, 2, CHANNELS)))
     with pytest.raises(ValueError, match="outside"):
-        total.add(Rect(7, 7, 2, 2), np.zeros((2, 2, CHANNELS)))
+        total.add(Rectangle(7, 7, 2, 2), np.zeros((2, 2, CHANNELS)))
     assert not total.data.any() and total.uncovered.all()
 
 
@@ -168,7 +168,7 @@ def test_render_sums__neighbours_with_different_samples__weight_k_over_spp_flat_
     # tasks of 8 and 128 spp side by side: weighted K/spp, the splat weight per pixel is the same
     # on both sides and across the edge (the film's filter, unbiased); unweighted, the pixels at
     # the edge lean to the denser side (their weight steps 16x within the filter's reach)
-    left, right = Rect(0, 0, 16, 24), Rect(16, 0, 16, 24)
+    left, right = Rectangle(0, 0, 16, 24), Rectangle(16, 0, 16, 24)
 
     def weights(weighted):
         total = SumsAccumulator(32, 24)
@@ -185,13 +185,13 @@ def test_render_sums__neighbours_with_different_samples__weight_k_over_spp_flat_
 
 
 def test_render_sums__weight__scales_sums_image_unchanged(cornell):
-    one = cornell.render_sums([Rect(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5)
-    half = cornell.render_sums([Rect(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5,
+    one = cornell.render_sums([Rectangle(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5)
+    half = cornell.render_sums([Rectangle(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5,
                                weight=0.5)
     assert np.allclose(half.data, one.data * 0.5, rtol=1e-5, atol=1e-7)
     assert np.allclose(half.image(), one.image(), rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="weight"):
-        cornell.render_sums([Rect(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5, weight=0)
+        cornell.render_sums([Rectangle(0, 0, 8, 8)], spp=4, seed=5, max_depth=6, rr_depth=5, weight=0)
 
 
 def test_render_sums__particle_tracer__split_by_samples_over_the_whole_image():
@@ -202,9 +202,9 @@ def test_render_sums__particle_tracer__split_by_samples_over_the_whole_image():
     scene = load_scene(scene_path("particle_lights"), width=24, height=16)
     depth, rr = scene.baseline.max_depth, scene.baseline.rr_depth
     total = SumsAccumulator(24, 16)
-    for i, r in enumerate([Rect(0, 0, 12, 16), Rect(12, 0, 12, 16)]):
+    for i, r in enumerate([Rectangle(0, 0, 12, 16), Rectangle(12, 0, 12, 16)]):
         sums = scene.render_sums([r], spp=64, seed=i, max_depth=depth, rr_depth=rr)
-        assert sums.split_by_samples == 32 and sums.region == Rect(0, 0, 24, 16)
+        assert sums.split_by_samples == 32 and sums.region == Rectangle(0, 0, 24, 16)
         total.add(sums.region, sums.data)
     assert total.data[..., W].min() == pytest.approx(64) and total.data[..., W1].min() == 32
     plain = scene.render(spp=256, max_depth=depth, seed=9)

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from magarro.render.pixel_kernel import pixel_table
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.sample_map import MAX_BLOCKS, block_size, expand, grid, pooled
 
 
 def test_expand__blocks_cut_by_the_edge__each_pixel_its_blocks_count_in_table_order():
-    rect = Rect(3, 2, 5, 3)                     # blocks of 2: 2 rows x 3 columns, edges cut
+    rect = Rectangle(3, 2, 5, 3)                     # blocks of 2: 2 rows x 3 columns, edges cut
     counts = np.array([[2, 3, 4], [5, 6, 7]])
     per_pixel = expand(counts, rect, 2)
     table = pixel_table([rect], width=10)
@@ -22,12 +22,12 @@ def test_expand__blocks_cut_by_the_edge__each_pixel_its_blocks_count_in_table_or
 
 def test_expand__map_of_another_grid__clear_error():
     with pytest.raises(ValueError, match="needs"):
-        expand(np.ones((1, 1)), Rect(0, 0, 5, 5), 2)
+        expand(np.ones((1, 1)), Rectangle(0, 0, 5, 5), 2)
 
 
 def test_pooled__means_and_pixels_per_block():
     values = np.arange(30, dtype=float).reshape(5, 6)
-    means, pixels = pooled(values, Rect(1, 1, 5, 4), 3)
+    means, pixels = pooled(values, Rectangle(1, 1, 5, 4), 3)
     assert pixels.tolist() == [[9, 6], [3, 2]]
     assert means[0, 0] == pytest.approx(values[1:4, 1:4].mean())
     assert means[1, 1] == pytest.approx(values[4:5, 4:6].mean())
@@ -35,7 +35,7 @@ def test_pooled__means_and_pixels_per_block():
 
 @pytest.mark.parametrize("w, h", [(8, 8), (160, 120), (640, 480), (4096, 2160)])
 def test_block_size__any_task__at_most_max_blocks_numbers(w, h):
-    rows, cols = grid(Rect(0, 0, w, h), block_size(Rect(0, 0, w, h)))
+    rows, cols = grid(Rectangle(0, 0, w, h), block_size(Rectangle(0, 0, w, h)))
     assert rows * cols <= MAX_BLOCKS
 
 

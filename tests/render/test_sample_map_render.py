@@ -6,7 +6,7 @@ import pytest
 
 from magarro.render.metrics import relmse
 from magarro.render.pixel_kernel import count_kernels, kernel_history_on, pixel_table, render_sums
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.sample_sums import (
     W, W1, SumsAccumulator, estimated_relmse, pixel_error, resolve,
 )
@@ -23,13 +23,13 @@ def cornell():
 
 @pytest.fixture(scope="module")
 def reference(cornell):
-    return resolve(cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=1024, seed=999,
+    return resolve(cornell.render_sums([Rectangle(0, 0, WIDTH, HEIGHT)], spp=1024, seed=999,
                                        max_depth=6, rr_depth=5).data)
 
 
 def _step(low, high):
     """Per pixel of the whole image: `low` samples left of x = 16, `high` from it on."""
-    xs = pixel_table([Rect(0, 0, WIDTH, HEIGHT)], WIDTH) % WIDTH
+    xs = pixel_table([Rectangle(0, 0, WIDTH, HEIGHT)], WIDTH) % WIDTH
     return np.where(xs < WIDTH // 2, low, high)
 
 
@@ -45,7 +45,7 @@ def test_render_sums__map_with_a_10_to_1_step__weight_flat_across_the_step(corne
     counts = _step(4, 40)
     total = None
     for seed in (3, 4, 5):
-        sums = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=8, seed=seed, max_depth=6,
+        sums = cornell.render_sums([Rectangle(0, 0, WIDTH, HEIGHT)], spp=8, seed=seed, max_depth=6,
                                    rr_depth=5, counts=counts)
         assert sums.uniform_for == "" and sums.samples == counts.sum() and sums.density == 8
         total = sums.data if total is None else total + sums.data
@@ -61,7 +61,7 @@ def test_render_sums__step_unweighted__leans_to_the_dense_side(cornell):
     # the same samples as two uniform renders of weight 1 (what a map without its weights
     # would be): the weight steps 10x within the filter's reach (the bias the weights remove)
     total = SumsAccumulator(WIDTH, HEIGHT)
-    for i, (r, n) in enumerate(((Rect(0, 0, 16, HEIGHT), 4), (Rect(16, 0, 16, HEIGHT), 40))):
+    for i, (r, n) in enumerate(((Rectangle(0, 0, 16, HEIGHT), 4), (Rectangle(16, 0, 16, HEIGHT), 40))):
         sums = cornell.render_sums([r], spp=n, seed=70 + i, max_depth=6, rr_depth=5)
         total.add(sums.region, sums.data)
     steep = _columns(total.data, W)
@@ -75,13 +75,13 @@ def test_render_sums__map__same_image_as_uniform_within_noise(cornell, reference
     counts = _step(4, 40)
     ratios, uniform, errors = [], [], []
     for seed in range(8):
-        sums = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=200 + seed,
+        sums = cornell.render_sums([Rectangle(0, 0, WIDTH, HEIGHT)], spp=22, seed=200 + seed,
                                    max_depth=6, rr_depth=5, counts=counts)
         image = sums.image()
         ratios.append([image[:, :16].mean() / reference[:, :16].mean(),
                        image[:, 16:].mean() / reference[:, 16:].mean()])
         errors.append((estimated_relmse(sums.data), relmse(reference, image)))
-        plain = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=400 + seed,
+        plain = cornell.render_sums([Rectangle(0, 0, WIDTH, HEIGHT)], spp=22, seed=400 + seed,
                                     max_depth=6, rr_depth=5).image()
         uniform.append([plain[:, :16].mean() / reference[:, :16].mean(),
                         plain[:, 16:].mean() / reference[:, 16:].mean()])
@@ -98,11 +98,11 @@ def test_render_sums__maps_of_any_counts__no_new_kernel(cornell):
     # the first render of a depth compiles; maps of other counts, sizes and seeds reuse it
     kernel_history_on()
     count_kernels()
-    cornell.render_sums([Rect(0, 0, 2, 2)], spp=1, seed=0, max_depth=4, rr_depth=3)
+    cornell.render_sums([Rectangle(0, 0, 2, 2)], spp=1, seed=0, max_depth=4, rr_depth=3)
     count_kernels()
     rng = np.random.default_rng(1)
-    for i, r in enumerate([Rect(3, 4, 7, 5), Rect(0, 0, WIDTH, HEIGHT), Rect(20, 1, 12, 23)]):
-        counts = rng.integers(2, 30, r.area)
+    for i, r in enumerate([Rectangle(3, 4, 7, 5), Rectangle(0, 0, WIDTH, HEIGHT), Rectangle(20, 1, 12, 23)]):
+        counts = rng.integers(2, 30, r.size)
         cornell.render_sums([r], spp=8, seed=10 + i, max_depth=4, rr_depth=3, counts=counts)
         again = count_kernels()
         assert again.compiled == 0 and again.launched >= 1, (r, again)
@@ -111,9 +111,9 @@ def test_render_sums__maps_of_any_counts__no_new_kernel(cornell):
 def test_render_sums__map_split_over_launches__same_weights_and_samples(cornell):
     # a lane budget forcing several launches: each pixel's samples numbered on across them
     counts = _step(4, 40)
-    split = render_sums(cornell, [Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=5, max_depth=6,
+    split = render_sums(cornell, [Rectangle(0, 0, WIDTH, HEIGHT)], spp=22, seed=5, max_depth=6,
                         rr_depth=5, counts=counts, lanes=4000)
-    whole = cornell.render_sums([Rect(0, 0, WIDTH, HEIGHT)], spp=22, seed=6, max_depth=6,
+    whole = cornell.render_sums([Rectangle(0, 0, WIDTH, HEIGHT)], spp=22, seed=6, max_depth=6,
                                 rr_depth=5, counts=counts)
     for channel in (W, W1):
         assert split.data[..., channel].sum() == pytest.approx(whole.data[..., channel].sum(),
@@ -121,7 +121,7 @@ def test_render_sums__map_split_over_launches__same_weights_and_samples(cornell)
 
 
 def test_render_sums__bad_map__clear_error(cornell):
-    rect = Rect(0, 0, 4, 4)
+    rect = Rectangle(0, 0, 4, 4)
     with pytest.raises(ValueError, match="16 pixels"):
         cornell.render_sums([rect], spp=4, seed=0, max_depth=6, rr_depth=5, counts=np.full(3, 4))
     with pytest.raises(ValueError, match=r"\[2, "):
@@ -147,8 +147,8 @@ def test_render_sums__map_on_a_stratified_sampler__its_mean_uniformly_same_densi
     path = tmp_path / "stratified.xml"
     path.write_text(STRATIFIED)
     scene = load_scene(path)
-    rect = Rect(0, 0, 16, 12)
-    counts = np.where(np.arange(rect.area) % 16 < 8, 4, 12)
+    rect = Rectangle(0, 0, 16, 12)
+    counts = np.where(np.arange(rect.size) % 16 < 8, 4, 12)
     sums = scene.render_sums([rect], spp=4, seed=1, max_depth=4, rr_depth=5, weight=2.0,
                              counts=counts)
     plain = scene.render_sums([rect], spp=8, seed=1, max_depth=4, rr_depth=5, weight=1.0)

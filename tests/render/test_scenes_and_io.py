@@ -7,7 +7,7 @@ from magarro.render.image_io import read_exr, to_srgb8, write_exr, write_png
 from magarro.render.importance import importance_map
 from magarro.render.interpolation_band import compose
 from magarro.render.partition import partition
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.scene import load_scene
 from magarro.render.tile import TileResult, TileSettings
 from magarro.scenes import PAPER, baseline, builder
@@ -77,7 +77,7 @@ def test_compose__firefly_near_float32_max__stays_finite():
     image = np.full((h, w, 3), 0.5)
     image[1, 4] = 3e38
     tiles = []
-    for i, rect in enumerate([Rect(0, 0, 4, h), Rect(4, 0, 4, h)]):
+    for i, rect in enumerate([Rectangle(0, 0, 4, h), Rectangle(4, 0, 4, h)]):
         grown = rect.grown(2, w, h)
         tiles.append(TileResult(task_id=i, rect=rect, grown=grown, pixels=image[grown.slices].astype(np.float32),
                                 seconds=0, settings=TileSettings(spp=1, max_depth=1, band=2), scene_digest="d",

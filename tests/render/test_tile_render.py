@@ -7,14 +7,14 @@ import pytest
 
 from magarro.render.interpolation_band import compose
 from magarro.render.metrics import error_report, relmse
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.reference import reference_image
 from magarro.render.scene import SceneError, load_scene
 from magarro.render.tile import TileSettings, render_tile, task_seed
 from magarro.scenes import Baseline
 
 W = H = 32
-COLUMNS = [Rect(0, 0, 16, H), Rect(16, 0, 16, H)]
+COLUMNS = [Rectangle(0, 0, 16, H), Rectangle(16, 0, 16, H)]
 
 
 def _compose(scene, rects, settings_of):
@@ -61,7 +61,7 @@ def test_tiles__different_depth_without_band__seam_is_measured(cornell32, refere
 
 
 def test_tile__crop_margin__border_pixels_as_noisy_as_interior(cornell32):
-    tile = render_tile(cornell32, Rect(8, 8, 16, 16), TileSettings(spp=64, max_depth=6, seed=3))
+    tile = render_tile(cornell32, Rectangle(8, 8, 16, 16), TileSettings(spp=64, max_depth=6, seed=3))
     full = cornell32.render(spp=64, max_depth=6, seed=4)[8:24, 8:24]
     assert abs(tile.pixels.mean() - full.mean()) < 0.1 * full.mean()
     assert tile.pixels.shape == (16, 16, 3) and tile.pixels.dtype == np.float32
@@ -80,7 +80,7 @@ def test_tile__two_threads__both_tiles_correct(cornell32):
 
 
 def test_tile__record__carries_what_reproduces_it(cornell32):
-    tile = render_tile(cornell32, Rect(0, 0, 8, 8), TileSettings(spp=2, max_depth=3, band=2, seed=9), task_id=4)
+    tile = render_tile(cornell32, Rectangle(0, 0, 8, 8), TileSettings(spp=2, max_depth=3, band=2, seed=9), task_id=4)
     record = tile.record()
     assert record["scene_digest"] == cornell32.digest and record["variant"] == cornell32.variant
     assert record["grown"] == [0, 0, 10, 10] and record["seed"] == 9 and record["max_depth"] == 3
@@ -104,14 +104,14 @@ def test_emitter_a_million_times_brighter__no_nan_and_finite_error():
 @pytest.mark.parametrize("w, h", [(1, 1), (1, 9), (40, 2)])
 def test_tiny_and_thin_images__render_and_compose(w, h):
     scene = load_scene("cornell", width=w, height=h, baseline=Baseline(spp=2, max_depth=3))
-    rects = [Rect(0, 0, w, h)] if w < 2 else [Rect(0, 0, w // 2, h), Rect(w // 2, 0, w - w // 2, h)]
+    rects = [Rectangle(0, 0, w, h)] if w < 2 else [Rectangle(0, 0, w // 2, h), Rectangle(w // 2, 0, w - w // 2, h)]
     out = _compose(scene, rects, lambda i: TileSettings(spp=2, max_depth=3, band=5, seed=i + 1))
     assert out.complete and out.image.shape == (h, w, 3) and np.all(np.isfinite(out.image))
 
 
 def test_render__rectangle_outside_image__scene_error(cornell32):
     with pytest.raises(SceneError, match="outside"):
-        cornell32.render(Rect(30, 0, 8, 8), spp=1, max_depth=2)
+        cornell32.render(Rectangle(30, 0, 8, 8), spp=1, max_depth=2)
 
 
 def test_load_scene__missing_file__error_names_file(tmp_path):

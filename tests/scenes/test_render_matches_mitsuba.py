@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from magarro.render.rect import Rect
+from magarro.render.rect import Rectangle
 from magarro.render.scene import load_scene
 from tests.scenes.conftest import plain_mitsuba, scene_path, trimmed_relmse
 
@@ -27,8 +27,8 @@ def tiled(scene, *, spp: int, seed: int, cols: int = 2, rows: int = 1) -> np.nda
     ys = np.linspace(0, scene.height, rows + 1).astype(int)
     for j in range(rows):
         for i in range(cols):
-            rect = Rect(int(xs[i]), int(ys[j]), int(xs[i + 1] - xs[i]), int(ys[j + 1] - ys[j]))
-            image[rect.y:rect.y + rect.h, rect.x:rect.x + rect.w] = scene.render(
+            rect = Rectangle(int(xs[i]), int(ys[j]), int(xs[i + 1] - xs[i]), int(ys[j + 1] - ys[j]))
+            image[rect.y:rect.y + rect.height, rect.x:rect.x + rect.width] = scene.render(
                 rect, spp=spp, max_depth=scene.baseline.max_depth, seed=seed * 97 + j * cols + i)
     return image
 
