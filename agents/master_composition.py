@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from magarro.agents.blob_store import BlobClient, BlobError
-from magarro.ontology.rendering import Analysis, BlobRef, Rectangle, TileResult
+from magarro.ontology.rendering import Analysis, BlobRef, TileResult
+from magarro.render.rect import Rectangle
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,22 +69,14 @@ async def fetch_tile(blobs: BlobClient, tile: TileResult) -> tuple[np.ndarray | 
     return await fetch_sums(blobs, tile.tile, region, f"tile {tile.task_id}")
 
 
-def _band_tile(tile: TileResult, sums: np.ndarray):
+def _band_pixels(tile: TileResult, sums: np.ndarray) -> np.ndarray:
+    """The task's image over `spec.tile` (its rectangle grown by its band), resolved from its
+    sums over `sums_region`."""
     from magarro.render.sample_sums import resolve
-    from magarro.render.tile import TileResult as Tile, TileSettings
 
-    spec, region = tile.spec, tile.sums_region
-    grown = spec.tile
-    image = resolve(sums)
+    region, grown = tile.sums_region, tile.spec.tile
     top, left = grown.y - region.y, grown.x - region.x
-    pixels = np.ascontiguousarray(image[top:top + grown.height, left:left + grown.width])
-    return Tile(task_id=int(tile.task_id) if tile.task_id.isdigit() else hash(tile.task_id),
-                rect=spec.rect, grown=grown, pixels=pixels, seconds=tile.t_real,
-                settings=TileSettings(spp=spec.spp, max_depth=max(1, spec.max_depth)
-                                      if spec.max_depth != -1 else -1, band=spec.band,
-                                      seed=spec.seed),
-                scene_digest=spec.scene_sha256, variant=spec.variant,
-                width=spec.image_width, height=spec.image_height)
+    return np.ascontiguousarray(resolve(sums)[top:top + grown.height, left:left + grown.width])
 
 
 @dataclass(frozen=True)
@@ -142,7 +135,7 @@ def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height:
 
     if any(t.spec.band > 0 for t, _ in tiles):
         started = time.perf_counter()
-        composition = compose([_band_tile(t, s) for t, s in tiles], width, height)
+        composition = compose([(t, _band_pixels(t, s)) for t, s in tiles], width, height)
         return Composed(image=composition.image, mode="bands",
                         uncovered_pixels=composition.uncovered_pixels,
                         rejected=composition.rejected, band_seconds=time.perf_counter() - started)

@@ -20,10 +20,12 @@ Modules (import them directly; nothing is imported here, so `import magarro.rend
   `pixel_error` / `estimated_relmse` (from the even and odd halves), `.npy` codec.
 - pilot: `pilot_pass(scene, work_id, tasks, spp=, ...)` -> `Pilot` (times less the fixed pass cost,
   the pilot's sums, kernels built).
+- rect: `Rectangle(x, y, width, height)`, the one rectangle of the core and of the ontology.
 - tile: `TileSettings(spp, max_depth, band, seed)`, `render_tile(scene, rect, settings,
-  task_id=)` -> `TileResult` (pixels float32 linear, grown rect, seconds, `record()`),
-  `task_seed`, `pixels_to_npy` / `pixels_from_npy`.
-- interpolation_band: `compose(tiles, width, height)` -> `Composition` (image, rejected tiles,
+  task_id=)` -> `RenderedTile` (its `tile-spec`, pixels float32 linear over `spec.tile`, seconds,
+  `record()`), `task_seed`, `pixels_to_npy` / `pixels_from_npy`.
+- interpolation_band: `compose([(tile, pixels)], width, height)`, a tile being anything with a
+  `task_id` and a `spec` (`Banded`) -> `Composition` (image, rejected tiles,
   uncovered pixels).
 - metrics: `relmse`, `rmse`, `flip`, `error_report`. reference: `reference_image` (cached).
 - image_io: `write_exr` / `read_exr` (drjit threads raised), `write_png` (sRGB).

@@ -6,22 +6,39 @@ tiles overlap, weights are normalised, so two neighbours with one band sum to 1 
 rendered with different samples fade into each other instead of meeting at a seam. Every pixel
 of a task's own rectangle keeps a weight above 1/4 from its own tile, so the normalisation never
 divides by zero. Tiles with NaN or Inf are rejected and reported, never blended in.
+
+`compose` takes (tile, pixels) pairs where a tile is anything with a `task_id` and a `spec` (the
+ontology's `tile-spec`: rectangle, band, image size, seed): the render core's `RenderedTile` and
+an agent's `tile-result` both are, so neither is rebuilt into the other.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 
+from magarro.render.finite import nonfinite_pixels
 from magarro.render.rect import Rectangle
-from magarro.render.tile import TileResult
+
+if TYPE_CHECKING:
+    from magarro.ontology.rendering import TileSpec
+
+
+class Banded(Protocol):
+    """What composition reads of a tile besides its pixels."""
+
+    @property
+    def task_id(self) -> int | str: ...
+
+    @property
+    def spec(self) -> TileSpec: ...
 
 
 @dataclass(frozen=True)
 class RejectedTile:
-    task_id: int
+    task_id: int | str
     reason: str
 
 
@@ -38,20 +55,23 @@ class Composition:
         return not self.rejected and self.uncovered_pixels == 0
 
 
-def compose(tiles: Sequence[TileResult], width: int, height: int) -> Composition:
-    """Blend `tiles` (task rectangles must cover the image exactly once) into one image."""
-    _check_cover([t.rect for t in tiles], width, height)
+def compose(tiles: Sequence[tuple[Banded, np.ndarray]], width: int, height: int) -> Composition:
+    """Blend `tiles`, (tile, its pixels over `spec.tile`) pairs whose task rectangles cover the
+    image exactly once, into one image."""
+    _check_cover([t.spec.rect for t, _ in tiles], width, height)
     total = np.zeros((height, width, 3), dtype=np.float64)
     weights = np.zeros((height, width), dtype=np.float64)
     rejected = []
-    for tile in tiles:
-        problem = _problem(tile, width, height)
+    for tile, pixels in tiles:
+        problem = _problem(tile.spec, pixels, width, height)
         if problem:
             rejected.append(RejectedTile(tile.task_id, problem))
             continue
-        w = band_weights(tile.rect, tile.grown, tile.settings.band, width, height)
-        total[tile.grown.slices] += w[..., None] * tile.pixels
-        weights[tile.grown.slices] += w
+        spec = tile.spec
+        grown = spec.tile
+        w = band_weights(spec.rect, grown, spec.band, width, height)
+        total[grown.slices] += w[..., None] * pixels
+        weights[grown.slices] += w
     covered = weights > 0
     image = np.zeros((height, width, 3), dtype=np.float32)
     image[covered] = (total[covered] / weights[covered][:, None]).astype(np.float32)
@@ -77,16 +97,15 @@ def _ramp(start: int, end: int, g0: int, g1: int, band: int, size: int) -> np.nd
     return ramp
 
 
-def _problem(tile: TileResult, width: int, height: int) -> str:
-    if (tile.width, tile.height) != (width, height):
-        return f"rendered for a {tile.width}x{tile.height} image, not {width}x{height}"
-    if tile.grown != tile.rect.grown(tile.settings.band, width, height):
-        return f"grown rectangle {tile.grown} does not match task {tile.rect} with band {tile.settings.band}"
-    if tile.pixels.shape != (tile.grown.height, tile.grown.width, 3):
-        return f"pixels of shape {tile.pixels.shape} for a {tile.grown.width}x{tile.grown.height} tile"
-    bad = tile.nonfinite
+def _problem(spec: TileSpec, pixels: np.ndarray, width: int, height: int) -> str:
+    if (spec.image_width, spec.image_height) != (width, height):
+        return f"rendered for a {spec.image_width}x{spec.image_height} image, not {width}x{height}"
+    grown = spec.tile
+    if pixels.shape != (grown.height, grown.width, 3):
+        return f"pixels of shape {pixels.shape} for a {grown.width}x{grown.height} tile"
+    bad = nonfinite_pixels(pixels)
     if bad:
-        return f"{bad} pixels with NaN or Inf (task {tile.rect}, seed {tile.settings.seed})"
+        return f"{bad} pixels with NaN or Inf (task {spec.rect.describe()}, seed {spec.seed})"
     return ""
 
 

@@ -17,7 +17,7 @@ from magarro.render.interpolation_band import Composition, compose
 from magarro.render.metrics import ErrorReport, error_report
 from magarro.render.partition import Partition, partition
 from magarro.render.scene import LoadedScene
-from magarro.render.tile import TileResult, TileSettings, render_tile, task_seed
+from magarro.render.tile import RenderedTile, TileSettings, render_tile, task_seed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -38,7 +38,7 @@ class LocalOptions:
 class LocalResult:
     importance: ImportanceMap
     partition: Partition
-    tiles: tuple[TileResult, ...]
+    tiles: tuple[RenderedTile, ...]
     composition: Composition
     phases: dict[str, float]
     error: ErrorReport | None
@@ -68,7 +68,7 @@ def render_local(scene: LoadedScene, options: LocalOptions = LocalOptions(), *,
         for task in parts.tasks)
     phases["tiles"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    composition = compose(tiles, scene.width, scene.height)
+    composition = compose([(t, t.pixels) for t in tiles], scene.width, scene.height)
     phases["composition"] = time.perf_counter() - t0
     error = None
     if reference is not None:
@@ -94,6 +94,6 @@ def report(result: LocalResult, loaded: LoadedScene, **extra) -> dict:
         "uncovered_pixels": result.composition.uncovered_pixels,
         "error": result.error.as_dict() if result.error else None,
         "per_task": [dict(tile.record(), predicted_seconds=result.importance.predicted_seconds(
-            tile.grown, spp=tile.settings.spp)) for tile in result.tiles],
+            tile.spec.tile, spp=tile.spec.spp)) for tile in result.tiles],
         **extra,
     }

@@ -1,8 +1,9 @@
 """One task rendered as a film crop of a loaded scene, grown by its interpolation band.
 
-A `TileResult` carries everything needed to redo it: scene digest, variant, the task's
-rectangle and the grown one, samples, depth, band and seed. Tiles travel as raw `.npy` arrays
-(EXR I/O deadlocks with one drjit thread, docs/measured-facts.md#mitsuba-391-and-drjit-150).
+A `RenderedTile` is the pixels of one task with its `tile-spec` (`magarro.ontology.rendering.
+TileSpec`, the same spec an agent's `tile-result` carries): everything needed to redo it, scene
+digest, variant, the task's rectangle, band, samples, depth and seed. Tiles travel as raw `.npy`
+arrays (EXR I/O deadlocks with one drjit thread, docs/measured-facts.md#mitsuba-391-and-drjit-150).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from magarro.ontology.rendering import TileSpec
 from magarro.render.finite import nonfinite_pixels
 from magarro.render.rect import Rectangle
 from magarro.render.scene import MAX_SEED, LoadedScene
@@ -47,19 +49,14 @@ def task_seed(base: int, task_id: int) -> int:
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class TileResult:
-    """The linear float32 pixels (grown.height, grown.width, 3) of one task grown by its band."""
+class RenderedTile:
+    """The linear float32 pixels (spec.tile.height, spec.tile.width, 3) of one task grown by its
+    band (`spec.tile`), rendered in `seconds`."""
 
-    task_id: int
-    rect: Rectangle
-    grown: Rectangle
+    task_id: int | str
+    spec: TileSpec
     pixels: np.ndarray
     seconds: float
-    settings: TileSettings
-    scene_digest: str
-    variant: str
-    width: int
-    height: int
 
     @property
     def nonfinite(self) -> int:
@@ -68,35 +65,25 @@ class TileResult:
 
     def record(self) -> dict:
         """Everything but the pixels, as JSON-friendly values (to redo or to ship beside them)."""
-        s = self.settings
-        return {"task_id": self.task_id, "rect": list(self.rect.as_tuple()), "grown": list(self.grown.as_tuple()),
-                "seconds": self.seconds, "spp": s.spp, "max_depth": s.max_depth, "band": s.band, "seed": s.seed,
-                "rr_depth": s.rr_depth, "scene_digest": self.scene_digest, "variant": self.variant,
-                "width": self.width, "height": self.height}
-
-    @classmethod
-    def from_record(cls, record: dict, pixels: np.ndarray) -> "TileResult":
-        grown = Rectangle(*record["grown"])
-        if pixels.shape != (grown.height, grown.width, 3):
-            raise ValueError(f"tile {record['task_id']}: pixels have shape {pixels.shape}, "
-                             f"the grown rectangle needs {(grown.height, grown.width, 3)}")
-        settings = TileSettings(spp=record["spp"], max_depth=record["max_depth"], band=record["band"],
-                                seed=record["seed"], rr_depth=record.get("rr_depth", 5))
-        return cls(task_id=record["task_id"], rect=Rectangle(*record["rect"]), grown=grown, pixels=pixels,
-                   seconds=float(record["seconds"]), settings=settings, scene_digest=record["scene_digest"],
-                   variant=record["variant"], width=record["width"], height=record["height"])
+        s = self.spec
+        return {"task_id": self.task_id, "rect": list(s.rect.as_tuple()),
+                "grown": list(s.tile.as_tuple()), "seconds": self.seconds, "spp": s.spp,
+                "max_depth": s.max_depth, "band": s.band, "seed": s.seed, "rr_depth": s.rr_depth,
+                "scene_digest": s.scene_sha256, "variant": s.variant, "width": s.image_width,
+                "height": s.image_height}
 
 
-def render_tile(scene: LoadedScene, rect: Rectangle, settings: TileSettings, *, task_id: int = 0) -> TileResult:
+def render_tile(scene: LoadedScene, rect: Rectangle, settings: TileSettings, *,
+                task_id: int | str = 0) -> RenderedTile:
     """Render `rect` grown by `settings.band` (clipped to the image). Thread-safe per scene."""
-    grown = rect.grown(settings.band, scene.width, scene.height)
+    spec = TileSpec(scene_sha256=scene.digest, image_width=scene.width, image_height=scene.height,
+                    rect=rect, band=settings.band, spp=settings.spp, max_depth=settings.max_depth,
+                    seed=settings.seed, variant=scene.variant, rr_depth=settings.rr_depth)
     started = time.perf_counter()
-    pixels = scene.render(grown, spp=settings.spp, max_depth=settings.max_depth, seed=settings.seed,
-                          rr_depth=settings.rr_depth)
-    seconds = time.perf_counter() - started
-    return TileResult(task_id=task_id, rect=rect, grown=grown, pixels=pixels, seconds=seconds,
-                      settings=settings, scene_digest=scene.digest, variant=scene.variant,
-                      width=scene.width, height=scene.height)
+    pixels = scene.render(spec.tile, spp=settings.spp, max_depth=settings.max_depth,
+                          seed=settings.seed, rr_depth=settings.rr_depth)
+    return RenderedTile(task_id=task_id, spec=spec, pixels=pixels,
+                        seconds=time.perf_counter() - started)
 
 
 def pixels_to_npy(pixels: np.ndarray) -> bytes:

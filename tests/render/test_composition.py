@@ -5,14 +5,24 @@ import pytest
 
 from magarro.render.interpolation_band import band_weights, compose
 from magarro.render.rect import Rectangle
-from magarro.render.tile import TileResult, TileSettings, pixels_from_npy, pixels_to_npy
+from magarro.ontology.rendering import TileSpec
+from magarro.render.tile import pixels_from_npy, pixels_to_npy
+
+SHA = "d" * 64
 
 
 def _tile(task_id, rect, band, image, w, h, *, spp=4):
-    grown = rect.grown(band, w, h)
-    return TileResult(task_id=task_id, rect=rect, grown=grown, pixels=image[grown.slices].astype(np.float32),
-                      seconds=0.0, settings=TileSettings(spp=spp, max_depth=4, band=band), scene_digest="d",
-                      variant="test", width=w, height=h)
+    """(the tile, its pixels): a tile-spec as an agent's tile-result carries it."""
+    spec = TileSpec(scene_sha256=SHA, image_width=w, image_height=h, rect=rect, band=band,
+                    spp=spp, max_depth=4, seed=0, variant="llvm_ad_rgb")
+    return _Tile(task_id, spec), image[spec.tile.slices].astype(np.float32)
+
+
+class _Tile:
+    """Any object with a task id and a spec is a tile to compose."""
+
+    def __init__(self, task_id, spec):
+        self.task_id, self.spec = task_id, spec
 
 
 def _grid(w, h, n):

@@ -9,7 +9,8 @@ from magarro.render.interpolation_band import compose
 from magarro.render.partition import partition
 from magarro.render.rect import Rectangle
 from magarro.render.scene import load_scene
-from magarro.render.tile import TileResult, TileSettings
+from magarro.ontology.rendering import TileSpec
+from magarro.render.tile import RenderedTile
 from magarro.scenes import PAPER, baseline, builder
 from magarro.scenes.ply import bumpy_sphere
 
@@ -78,10 +79,10 @@ def test_compose__firefly_near_float32_max__stays_finite():
     image[1, 4] = 3e38
     tiles = []
     for i, rect in enumerate([Rectangle(0, 0, 4, h), Rectangle(4, 0, 4, h)]):
-        grown = rect.grown(2, w, h)
-        tiles.append(TileResult(task_id=i, rect=rect, grown=grown, pixels=image[grown.slices].astype(np.float32),
-                                seconds=0, settings=TileSettings(spp=1, max_depth=1, band=2), scene_digest="d",
-                                variant="t", width=w, height=h))
-    out = compose(tiles, w, h)
+        spec = TileSpec(scene_sha256="d" * 64, image_width=w, image_height=h, rect=rect, band=2,
+                        spp=1, max_depth=1, seed=0, variant="llvm_ad_rgb")
+        tiles.append(RenderedTile(task_id=i, spec=spec, seconds=0.0,
+                                  pixels=image[spec.tile.slices].astype(np.float32)))
+    out = compose([(t, t.pixels) for t in tiles], w, h)
     assert np.all(np.isfinite(out.image)) and out.image.max() > 1e38
     assert to_srgb8(out.image).max() == 255

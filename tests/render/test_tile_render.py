@@ -19,7 +19,7 @@ COLUMNS = [Rectangle(0, 0, 16, H), Rectangle(16, 0, 16, H)]
 
 def _compose(scene, rects, settings_of):
     tiles = [render_tile(scene, r, settings_of(i), task_id=i) for i, r in enumerate(rects)]
-    return compose(tiles, scene.width, scene.height)
+    return compose([(t, t.pixels) for t in tiles], scene.width, scene.height)
 
 
 def _seam(error, column):
