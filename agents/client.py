@@ -60,7 +60,7 @@ class ConnectionLost(PlatformError):
 
 
 @dataclass(frozen=True)
-class WorkStatus:
+class Progress:
     """Where a work stands, as its Blackboard rows show it (see `phase_of`)."""
 
     phase: str
@@ -303,7 +303,7 @@ class RenderClient:
         return eligibility_waiting_for(await self.render_agents(), work.requires)
 
     async def _watch(self, work: WorkRequest, on_progress, lease: float = 24 * 3600.0) -> None:
-        """Calls `on_progress(WorkStatus)` on every change of the work's Blackboard counts (a
+        """Calls `on_progress(Progress)` on every change of the work's Blackboard counts (a
         fipa-subscribe, `bb-watch`: the Blackboard informs after each write) and, for a work
         with a requirement, of the render agents at the DF (a DF subscription: phase "waiting"
         while none meets it); between changes once every `CLOCK_S` for the progress line's
@@ -338,7 +338,7 @@ class RenderClient:
                 now = time.monotonic()
                 if current != phase:
                     phase, since = current, now
-                on_progress(WorkStatus(phase=phase, done=latest.done, total=latest.total,
+                on_progress(Progress(phase=phase, done=latest.done, total=latest.total,
                                        elapsed=now - started, phase_elapsed=now - since,
                                        waiting_for=waiting))
                 changed.clear()

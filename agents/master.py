@@ -74,7 +74,7 @@ from magarro.ontology.blackboard import (
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS, pass_row_id, split_row_id
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BlobRef, CallForBids, Capabilities,
-    PrepareScene, ProfileReport, RenderTask, RuleSet, TaskFailed, TileResult,
+    PrepareScene, ProfileReport, RenderTask, Rules, TaskFailed, TileResult,
     WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
@@ -159,7 +159,7 @@ class _Run:
 
     @property
     def by_samples(self) -> bool:
-        return self.work.rules is RuleSet.SAMPLES
+        return self.work.rules is Rules.SAMPLES
 
     @property
     def baseline(self) -> Baseline:
@@ -360,7 +360,7 @@ class MasterAgent(FipaAgent):
             agents = eligibility.offered(  # only those its tasks may go to
                 {a: self.capabilities.get(a) for a in await self.render_agents()}, work.requires,
                 cut_off=self.failures.cut_off(work.work_id), isolated=self.failures.isolated())
-            parts = len(agents) if work.rules is RuleSet.SAMPLES else 0
+            parts = len(agents) if work.rules is Rules.SAMPLES else 0
 
             async def one(index: int, agent: str) -> ProfileReport | None:
                 timeline.begin(agent, "prepare")

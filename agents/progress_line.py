@@ -21,7 +21,7 @@ class ProgressLine:
         self._show(name, f"{name:<20} {time.perf_counter() - self.started:6.1f}s")
 
     def work(self, status) -> None:
-        """`status`: a `magarro.agents.client.WorkStatus`."""
+        """`status`: a `magarro.agents.client.Progress`."""
         self._show(status.phase, progress_text(status, time.perf_counter() - self.started))
 
     def end(self) -> None:
@@ -40,7 +40,7 @@ class ProgressLine:
 
 def progress_text(status, wall: float) -> str:
     """One line: the phase and its elapsed time, the tasks done, the wall time, an ETA once
-    tiles come back (`status` is a `magarro.agents.client.WorkStatus`)."""
+    tiles come back (`status` is a `magarro.agents.client.Progress`)."""
     width = 20
     done, total = status.done, status.total
     filled = int(width * done / total) if total else 0

@@ -93,7 +93,9 @@ class RenderFailure(Exception):
 
 
 @dataclass
-class WorkState:
+class TakenWork:
+    """A work this agent was announced and profiled: what it knows of each task."""
+
     announcement: WorkAnnouncement
     costs: dict[str, float] = field(default_factory=dict)   # own profiled costs (reference s)
     bids: dict[str, float] = field(default_factory=dict)    # T_est this agent bid, by task
@@ -144,7 +146,7 @@ class RenderAgent(FipaAgent):
         self.membership: Membership | None = None
         self.directory: ServiceDirectory | None = None   # the platform's services, once joined
         self.kernels: dict[str, int] = {}      # kernels built by prepare-scene, not yet reported
-        self.works: OrderedDict[str, WorkState] = OrderedDict()
+        self.works: OrderedDict[str, TakenWork] = OrderedDict()
         self.rendering: tuple[str, str] | None = None           # (work, task) being rendered
         self.pending_until = 0.0                                 # monotonic end of a proposal
         # Mitsuba calls one at a time: with works of the queue running at once, a scene loading
@@ -292,7 +294,7 @@ class RenderAgent(FipaAgent):
         except RenderFailure as error:
             self.log.warning("work %s: %s", announcement.work_id, error)
             return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
-        work = WorkState(announcement)
+        work = TakenWork(announcement)
         self.works[announcement.work_id] = work
         while len(self.works) > MAX_WORKS:
             self.works.popitem(last=False)
@@ -496,7 +498,7 @@ class RenderAgent(FipaAgent):
                           task.work_id, task.task_id, t_est, t_real, before, self.vcp)
         return inform(result)
 
-    def _estimate(self, task: RenderTask, work: WorkState | None, plan: TilePlan,
+    def _estimate(self, task: RenderTask, work: TakenWork | None, plan: TilePlan,
                   tile_px: int) -> float | None:
         bid = work.bids.get(task.task_id) if work else None
         if bid is None and work is not None:

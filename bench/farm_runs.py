@@ -116,7 +116,7 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
                      warmup: bool = True) -> list[dict]:
     from magarro.agents.farm import RenderFarm
     from magarro.agents.scene_package import pack_scene
-    from magarro.ontology.rendering import Level, RuleSet, WorkRequest, WorkResult
+    from magarro.ontology.rendering import Level, Rules, WorkRequest, WorkResult
     from magarro.render.image_io import read_exr
     from magarro.render.metrics import error_report
     from magarro.scenes import Baseline
@@ -136,7 +136,7 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
         for repeat, config in plan:
             work = WorkRequest(work_id=f"bench-{uuid.uuid4().hex[:12]}", scene=blob, scene_name=scene,
                                level=config.level, tasks=tasks, optimisation=Level(config.opt), spp=spp,
-                               max_depth=max_depth, rules=RuleSet(config.rules))
+                               max_depth=max_depth, rules=Rules(config.rules))
             t0 = time.perf_counter()
             outcome = await client.render(work, timeout=900)
             seconds = time.perf_counter() - t0

@@ -58,11 +58,12 @@ Text = Annotated[str, Meta(max_length=4096)]
 MAX_TASKS = 256  # a work of 256 tasks announces in about 46 KB, under the 64 KiB ACL limit
 
 
-class RuleSet(StrEnum):
-    """Who decides the render settings. `samples`: the Master allocates samples per task from
-    the pilot (error-minimal for the budget), depth and roulette stay the scene's (unbiased);
-    `paper`: each agent's fuzzy rules lower samples and depth and choose bands (the paper's,
-    biased)."""
+class Rules(StrEnum):
+    """Which rules decide the render settings (a work-request's `rules`; the fuzzy rule file
+    that `paper` evaluates is `magarro.rules.rule_file.RuleSet`). `samples`: the Master
+    allocates samples per task from the pilot (error-minimal for the budget), depth and roulette
+    stay the scene's (unbiased); `paper`: each agent's fuzzy rules lower samples and depth and
+    choose bands (the paper's, biased)."""
 
     SAMPLES = "samples"
     PAPER = "paper"
@@ -211,7 +212,7 @@ class WorkRequest(_Value, tag="work-request", kw_only=True):
     max_depth: Depth | None = None
     reference: BlobRef | None = None     # an image to report the error against
     variant: Variant | None = None       # None: each agent's default
-    rules: RuleSet = RuleSet.SAMPLES
+    rules: Rules = Rules.SAMPLES
     time_budget: Seconds | None = None   # wall seconds from the request to the image
     target_error: Annotated[float, Meta(gt=0, le=1e3)] | None = None  # estimated relMSE to reach
     requires: Requirement | None = None   # None: any render agent

@@ -10,7 +10,7 @@ reasons travel as comments; FCL rule numbers are the rules' positions in the fil
 
 from __future__ import annotations
 
-from magarro.rules.rule_file import Clause, RuleSet, Term, Variable
+from magarro.rules.rule_file import Clause, FuzzyTerm, RuleSet, Variable
 
 
 def to_fcl(rule_set: RuleSet) -> str:
@@ -45,7 +45,7 @@ def _terms(variable: Variable) -> list[str]:
     return [f"    TERM {term.label} := {_points(term)};" for term in variable.terms]
 
 
-def _points(term: Term) -> str:
+def _points(term: FuzzyTerm) -> str:
     a, b, c, d = term.shape.points
     corners = [(a, 0.0 if a < b else 1.0), (b, 1.0), (c, 1.0), (d, 0.0 if c < d else 1.0)]
     kept: list[tuple[float, float]] = []

@@ -81,7 +81,9 @@ class Trapezoid:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Term:
+class FuzzyTerm:
+    """One label of a linguistic variable and its trapezoid (not an ontology term)."""
+
     label: str
     shape: Trapezoid
     line: int
@@ -95,7 +97,7 @@ class Variable:
     kind: str  # "input" or "output"
     low: float
     high: float
-    terms: tuple[Term, ...]
+    terms: tuple[FuzzyTerm, ...]
     description: str
     line: int
     default: str | None = None  # outputs only: the label used when no rule fires
@@ -104,7 +106,7 @@ class Variable:
     def labels(self) -> tuple[str, ...]:
         return tuple(term.label for term in self.terms)
 
-    def term(self, label: str) -> Term:
+    def term(self, label: str) -> FuzzyTerm:
         for term in self.terms:
             if term.label == label:
                 return term
@@ -263,7 +265,7 @@ def parse_rule_set(text: str, *, source: str = "<text>", name: str = "rules") ->
             label, *numbers = match.groups()
             points = _numbers(numbers, number, problems)
             if points is not None:
-                block["terms"].append(Term(label=label, shape=Trapezoid(
+                block["terms"].append(FuzzyTerm(label=label, shape=Trapezoid(
                     a=points[0], b=points[1], c=points[2], d=points[3]), line=number))
         else:
             problems.append(f"line {number}: under {block['kind']} {block['name']}, expected "

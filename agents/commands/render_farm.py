@@ -69,7 +69,7 @@ async def render_through_agents(args) -> int:
     from magarro.agents.blob_store import BlobError
     from magarro.agents.client import RenderClient
     from magarro.agents.farm import RenderFarm
-    from magarro.ontology.rendering import Level, RuleSet, WorkFailed, WorkRequest, WorkResult
+    from magarro.ontology.rendering import Level, Rules, WorkFailed, WorkRequest, WorkResult
     from magarro.agents.commands.farm_connection import farm_endpoint
     from magarro.platform.credentials import SecretsError
     from magarro.platform.launcher import PlatformError, new_run_dir
@@ -113,7 +113,7 @@ async def render_through_agents(args) -> int:
         work = WorkRequest(work_id=work_id_of(ref.sha256, args), scene=ref,
                            scene_name=str(args.scene)[:4096], level=args.level, tasks=args.tasks,
                            optimisation=Level(args.opt), spp=args.spp, max_depth=args.max_depth,
-                           variant=args.variant, rules=RuleSet(args.rule_set),
+                           variant=args.variant, rules=Rules(args.rule_set),
                            time_budget=args.time_budget, target_error=args.target_error,
                            requires=requirement_of(args))
         progress.end()

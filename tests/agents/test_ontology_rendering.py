@@ -14,7 +14,7 @@ from magarro.ontology.language import ContentError, ontology_named
 from magarro.ontology.rendering import (
     MAX_TASKS, RENDERING, Bid, BidChoice, BidRejected, BlobKind, BlobRef, BlobStored, CallForBids,
     FailureKind, Level, OpenTask, PrepareScene, ProfileReport, Rectangle, RenderTask,
-    RepositoryInfo, RepositoryQuery, RuleSet, TaskCost,
+    RepositoryInfo, RepositoryQuery, Rules, TaskCost,
     TaskFailed, TaskOutline, TileResult, TileSpec, WorkAnnouncement, WorkFailed, WorkRequest,
     WorkResult, check,
 )
@@ -53,7 +53,7 @@ RENDERING_TERMS = [
     RepositoryInfo(base_url="http://127.0.0.1:41234", max_blob_bytes=1 << 30),
     # the render path's terms and fields: rule set and budgets, prepare-scene, the pilot's sums,
     # allocated samples, sums over a region
-    WorkRequest(work_id="w2", scene=REF, rules=RuleSet.PAPER, time_budget=60.0, target_error=0.002),
+    WorkRequest(work_id="w2", scene=REF, rules=Rules.PAPER, time_budget=60.0, target_error=0.002),
     PrepareScene(work_id="w1", scene=REF, max_depth=8),
     ProfileReport(work_id="w1", costs=(TaskCost(task_id="t1", cost=2.0, profile_seconds=0.04,
                                                  profile_spp=5),), pilot=REF, pilot_region=RECT,

@@ -11,7 +11,7 @@ from event_helpers import Traffic, until
 
 from magarro.agents.blackboard import BlackboardAgent
 from magarro.agents.blackboard_watches import TooMany, Watch, Watches
-from magarro.agents.client import RenderClient, WorkStatus
+from magarro.agents.client import Progress, RenderClient
 from magarro.ontology.blackboard import (
     BbAssign, BbCreateWork, BbError, BbErrorReason, BbProgress, BbTask, BbWatch, BbWriteReal,
 )
@@ -69,7 +69,7 @@ async def test_client_progress__writes__statuses_follow_without_polling(board, s
     client.agent = await started(FipaAgent, "user")
     client.jids = {"blackboard": bb.address}
     traffic = Traffic(client.agent, bb.address)
-    statuses: list[tuple[float, WorkStatus]] = []
+    statuses: list[tuple[float, Progress]] = []
     work = WorkRequest(work_id="w2", scene=BlobRef(sha256="0" * 64, size=1, url="http://x/0"))
     watcher = asyncio.ensure_future(client._watch(
         work, lambda s: statuses.append((time.monotonic(), s)), lease=60))

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from magarro.ontology.blackboard import TaskState
-from magarro.ontology.rendering import RuleSet, WorkFailed, WorkResult
+from magarro.ontology.rendering import Rules, WorkFailed, WorkResult
 from tests.master.conftest import TASKS
 from tests.master.scripted_agents import (
     BAD_TILE, FAIL, LATE, MALFORMED, REFUSE, SILENT, TILE, Script,
@@ -44,7 +44,7 @@ async def test_master__two_agents_bid_for_all__most_complex_first_and_image_is_t
     # t2 and t0 as they come free; the image's pixels are the colour of the agent of each task
     scripts = {"a": Script(colour=RED, seconds=0.05), "b": Script(colour=GREEN, seconds=0.08)}
     async with farm.agents(**scripts) as agents:
-        outcome = await farm.render(farm.work(tag="order", rules=RuleSet.PAPER))
+        outcome = await farm.render(farm.work(tag="order", rules=Rules.PAPER))
     assert outcome.ok and isinstance(outcome.content, WorkResult), outcome
     a, b = scripts["a"], scripts["b"]
     assert ("work-announcement", outcome.content.work_id) in a.log
@@ -77,7 +77,7 @@ async def test_master__task_failed__awarded_again_to_another_agent_and_failer_lo
     scripts = {"a": Script(colour=RED, accept=(FAIL, TILE), seconds=0.05),
                "b": Script(colour=GREEN, seconds=0.08)}
     async with farm.agents(**scripts) as agents:
-        outcome = await farm.render(farm.work(tag="refail", rules=RuleSet.PAPER))
+        outcome = await farm.render(farm.work(tag="refail", rules=Rules.PAPER))
     assert outcome.ok, outcome
     a, b = agents["a"].address, agents["b"].address
     assert _accepted(scripts["a"])[0] == "t1" and "t1" in _accepted(scripts["b"])
@@ -99,7 +99,7 @@ async def test_master__refusal_malformed_and_late_bids__only_the_good_agent_rend
     scripts = {"r": Script(colour=RED, cfp=(REFUSE,)), "m": Script(colour=RED, cfp=(MALFORMED,)),
                "l": Script(colour=RED, cfp=(LATE,)), "g": Script(colour=BLUE)}
     async with farm.agents(**scripts):
-        outcome = await farm.render(farm.work(tag="replies", rules=RuleSet.PAPER))
+        outcome = await farm.render(farm.work(tag="replies", rules=Rules.PAPER))
     assert outcome.ok, outcome
     for name in "rml":
         assert _accepted(scripts[name]) == [] and any(p == "cfp" for p, _ in scripts[name].log)
@@ -114,7 +114,7 @@ async def test_master__tile_with_wrong_shape__counted_failed_and_rendered_again(
     scripts = {"a": Script(colour=RED, accept=(BAD_TILE, TILE)),
                "b": Script(colour=GREEN, seconds=0.08)}
     async with farm.agents(**scripts) as agents:
-        outcome = await farm.render(farm.work(tag="badtile", rules=RuleSet.PAPER))
+        outcome = await farm.render(farm.work(tag="badtile", rules=Rules.PAPER))
     assert outcome.ok, outcome
     report = await farm.report(outcome)
     assert report["credits"][agents["a"].address]["failed"] == 1
@@ -129,7 +129,7 @@ async def test_master__three_agents_fail_one_task__work_failed_names_it(farm):
     # --> failure(work-failed naming it and them); the Blackboard marks that task failed
     scripts = {name: Script(colour=GREY, accept=(FAIL,)) for name in "abc"}
     async with farm.agents(**scripts) as agents:
-        work = farm.work(tag="giveup", rules=RuleSet.PAPER)
+        work = farm.work(tag="giveup", rules=Rules.PAPER)
         outcome = await farm.render(work)
     assert not outcome.ok and isinstance(outcome.content, WorkFailed), outcome
     task, reason = outcome.content.task_id, outcome.content.reason
@@ -145,7 +145,7 @@ async def test_master__agent_joins_during_rendering__announced_and_given_tasks(f
     scripts = {"a": Script(colour=RED, seconds=0.05, delay=1.5)}
     joiner = Script(colour=GREEN, seconds=0.05)
     async with farm.agents(**scripts):
-        rendering = asyncio.ensure_future(farm.render(farm.work(tag="joins", rules=RuleSet.PAPER)))
+        rendering = asyncio.ensure_future(farm.render(farm.work(tag="joins", rules=Rules.PAPER)))
         while not _accepted(scripts["a"]):
             await asyncio.sleep(0.05)
         async with farm.agents(j=joiner):
@@ -179,7 +179,7 @@ async def test_master__agent_silent_at_announcement__left_out_after_agree_timeou
     monkeypatch.setattr(farm.master, "agree_timeout", 1.0)
     scripts = {"s": Script(colour=RED, announce=SILENT), "g": Script(colour=BLUE)}
     async with farm.agents(**scripts) as agents:
-        outcome = await farm.render(farm.work(tag="silent", rules=RuleSet.PAPER))
+        outcome = await farm.render(farm.work(tag="silent", rules=Rules.PAPER))
     assert outcome.ok, outcome
     assert [p for p, _ in scripts["s"].log] == ["prepare-scene", "work-announcement"]
     assert sorted(_accepted(scripts["g"])) == sorted(BY_COMPLEXITY)
@@ -193,7 +193,7 @@ async def test_master__same_work_requested_again__finished_tasks_come_from_the_b
     # done rows: no announcement, no cfp; the image composed again from the stored sums
     scripts = {"a": Script(colour=RED), "b": Script(colour=GREEN, seconds=0.08)}
     async with farm.agents(**scripts):
-        work = farm.work(tag="again", rules=RuleSet.PAPER)
+        work = farm.work(tag="again", rules=Rules.PAPER)
         first = await farm.render(work)
         assert first.ok, first
         sent = {name: len(script.log) for name, script in scripts.items()}
@@ -216,7 +216,7 @@ async def test_client__stores_the_scene_renders_and_reports_progress(farm):
     async with farm.agents(**scripts):
         async with RenderClient(farm.endpoint, ams=farm.ams) as client:
             scene = await client.store(b"the client's scene, never opened")
-            work = farm.work(tag="client", rules=RuleSet.PAPER, scene=scene)
+            work = farm.work(tag="client", rules=Rules.PAPER, scene=scene)
             outcome = await client.render(work, timeout=60, on_progress=statuses.append)
             image_png = await client.fetch(outcome.content.image_png)
     assert outcome.ok and isinstance(outcome.content, WorkResult), outcome
@@ -247,7 +247,7 @@ async def test_master_with_the_real_analyst__its_partition_rendered_and_composed
     try:
         async with farm.agents(a=Script(colour=GREEN)):
             outcome = await farm.render(farm.work(tag="analyst", scene=scene, tasks=6, level=3,
-                                                  rules=RuleSet.PAPER))
+                                                  rules=Rules.PAPER))
     finally:
         await analyst.stop()
     assert outcome.ok, outcome

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from magarro.agents.client import WorkStatus, phase_of
+from magarro.agents.client import Progress, phase_of
 from magarro.agents.progress_line import progress_text
 from magarro.agents.render_summary import baseline_report, summary_text
 from magarro.agents.work_settings import scene_baseline
@@ -71,14 +71,14 @@ def test_phase_of__blackboard_rows__the_works_phase(rows, phase):
 
 
 def test_progress_text__rendering__phase_time_tasks_wall_and_eta():
-    line = progress_text(WorkStatus(phase="rendering", done=4, total=16, elapsed=30.0,
+    line = progress_text(Progress(phase="rendering", done=4, total=16, elapsed=30.0,
                                     phase_elapsed=8.0), wall=41.0)
     assert line.startswith("rendering    8.0s [#####")
     assert "4/16 tasks" in line and "wall  41.0s" in line and "ETA   24s" in line
 
 
 def test_progress_text__analysis__no_eta():
-    line = progress_text(WorkStatus(phase="analysis", done=0, total=0, elapsed=3.0,
+    line = progress_text(Progress(phase="analysis", done=0, total=0, elapsed=3.0,
                                     phase_elapsed=3.0), wall=9.5)
     assert line.startswith("analysis     3.0s") and "ETA" not in line
 
@@ -103,7 +103,7 @@ def test_progress_line__not_a_terminal__one_line_per_phase():
     line = ProgressLine(0.0, stream)
     line.phase("loading the scene")
     for done in (0, 1, 2):
-        line.work(WorkStatus(phase="rendering", done=done, total=4, elapsed=1.0,
+        line.work(Progress(phase="rendering", done=done, total=4, elapsed=1.0,
                              phase_elapsed=1.0))
     line.end()
     shown = stream.getvalue().splitlines()
