@@ -444,18 +444,16 @@ class RenderAgent(FipaAgent):
             else:
                 plan = plan_tile(task, outline, self.expert, scene_sha256=task.scene.sha256,
                                  variant=scene.variant, scene_has_delta=scene_has_delta)
-            rect = task.rect
-            grown = rect.grown(plan.settings.band, scene.width, scene.height)
-            s = plan.settings
+            s = plan.spec
+            grown = s.tile
 
-            by_pixel = ({"counts": _pixel_counts(task.sample_map, grown)}
-                        if plan.spec.sample_map else {})
+            by_pixel = {"counts": _pixel_counts(s.sample_map, grown)} if s.sample_map else {}
 
             def render():
                 with kernels_built() as built:
                     sums = scene.render_sums([grown], spp=s.spp, seed=s.seed,
                                              max_depth=s.max_depth, rr_depth=s.rr_depth,
-                                             weight=plan.spec.sample_weight, **by_pixel)
+                                             weight=s.sample_weight, **by_pixel)
                 return sums, built.compiled
 
             try:
@@ -480,7 +478,7 @@ class RenderAgent(FipaAgent):
         if tile.split_by_samples:
             left_out = (f"split by samples: the integrator splats to the whole film, so this task "
                         f"is {tile.split_by_samples} spp of the whole image (mi.render), not "
-                        f"{plan.settings.spp} spp of its rectangle",) + tuple(plan.left_out)
+                        f"{plan.spec.spp} spp of its rectangle",) + tuple(plan.left_out)
             plan = dataclasses.replace(plan, left_out=left_out)
         t_real = max(tile.seconds, 1e-6)
         t_est = self._estimate(task, work, plan, grown.size)
@@ -506,7 +504,7 @@ class RenderAgent(FipaAgent):
             bid = cost / self.vcp if cost else None
         if bid is None:
             return None
-        seconds = expected_seconds(bid, baseline_spp=task.baseline.spp, spp=plan.settings.spp,
+        seconds = expected_seconds(bid, baseline_spp=task.baseline.spp, spp=plan.spec.spp,
                                    rect_px=task.rect.size, tile_px=tile_px)
         return min(max(seconds, 1e-9), 1e7)
 

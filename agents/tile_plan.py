@@ -2,8 +2,9 @@
 does not need. Pure (the rule set's evaluation is pure computation); no SPADE, no Mitsuba.
 
     plan = plan_tile(task, outline, expert, scene_sha256=..., variant=...)
-    plan.settings  -> magarro.render.tile.TileSettings (spp, max_depth, band, seed, rr_depth)
-    plan.spec      -> the tile-spec that lets anyone render the tile again
+    plan.spec      -> the tile-spec: what the agent renders (spp, max_depth, band, seed, rr_depth,
+                      sample weight over its rectangle grown by the band), and what lets anyone
+                      render the tile again
     plan.left_out  -> what was left out, in words, for the report
 
 The rules read C = the task's complexity, Nd = its neighbour difference, S = its size in pixels
@@ -32,7 +33,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from magarro.ontology.rendering import Level, RenderTask, TaskOutline, TileSpec
-from magarro.render.tile import TileSettings
 from magarro.rules.expert import Expert, TaskSituation
 
 MAX_BAND_FRACTION = 0.1
@@ -42,7 +42,6 @@ DEFAULT_VARIANT = "llvm_ad_rgb"
 
 @dataclass(frozen=True, kw_only=True)
 class TilePlan:
-    settings: TileSettings
     spec: TileSpec
     rl: Level | None
     ls: Level | None
@@ -60,7 +59,7 @@ def _level(label: str) -> Level | None:
 
 def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
               scene_sha256: str, variant: str, scene_has_delta: bool = True) -> TilePlan:
-    """The settings and spec of `task` (see module docstring). `scene_has_delta`: some task of
+    """The spec of `task` (see module docstring). `scene_has_delta`: some task of
     the work sees a mirror or glass (unknown counts as yes). ValueError for a task the rules
     cannot read (the engine refuses non-finite inputs)."""
     baseline = task.baseline
@@ -86,13 +85,12 @@ def plan_tile(task: RenderTask, outline: TaskOutline | None, expert: Expert, *,
                         "task's shorter side")
         band = widest
     rr = min(baseline.rr_depth, depth) if depth > 0 else baseline.rr_depth
-    settings = TileSettings(spp=chosen.spp, max_depth=depth, band=band, seed=task.seed,
-                            rr_depth=rr)
     spec = TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
                     image_height=task.image_height, rect=task.rect, band=band, spp=chosen.spp,
-                    max_depth=depth, seed=task.seed, variant=variant or DEFAULT_VARIANT)
+                    max_depth=depth, seed=task.seed, variant=variant or DEFAULT_VARIANT,
+                    rr_depth=rr)
     labels = dict(chosen.evaluation.labels)
-    return TilePlan(settings=settings, spec=spec, rl=_level(labels.get("Rl", "")),
+    return TilePlan(spec=spec, rl=_level(labels.get("Rl", "")),
                     ls=_level(labels.get("Ls", "")), ibs=_level(labels.get("Ibs", "")),
                     fired_rules=chosen.fired_rules, left_out=tuple(left_out))
 
@@ -115,10 +113,9 @@ def plan_samples(task: RenderTask, outline: TaskOutline | None, *, scene_sha256:
         raise ValueError(f"task {task.task_id}: no allocated samples (rules samples need them)")
     depth, left_out = task.baseline.max_depth, []
     rr = task.baseline.rr_depth
-    settings = TileSettings(spp=task.spp, max_depth=depth, band=0, seed=task.seed, rr_depth=rr)
     spec = TileSpec(scene_sha256=scene_sha256, image_width=task.image_width,
                     image_height=task.image_height, rect=task.rect, band=0, spp=task.spp,
                     max_depth=depth, seed=task.seed, variant=variant or DEFAULT_VARIANT,
                     rr_depth=rr, sample_weight=task.sample_weight, sample_map=task.sample_map)
-    return TilePlan(settings=settings, spec=spec, rl=None, ls=None, ibs=None, fired_rules=(),
+    return TilePlan(spec=spec, rl=None, ls=None, ibs=None, fired_rules=(),
                     left_out=tuple(left_out))

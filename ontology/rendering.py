@@ -144,6 +144,8 @@ class TileSpec(_Value, tag="tile-spec", kw_only=True):
     def __post_init__(self) -> None:
         _check_fits(self.rect, self.image_width, self.image_height, "rectangle")
         _check_map(self.sample_map, self.rect, "tile spec")
+        if self.max_depth == 0:
+            raise ValueError("a tile's max_depth must be >= 1 (or -1, unbounded), got 0")
 
     @property
     def tile(self) -> Rectangle:

@@ -21,9 +21,9 @@ Modules (import them directly; nothing is imported here, so `import magarro.rend
 - pilot: `pilot_pass(scene, work_id, tasks, spp=, ...)` -> `Pilot` (times less the fixed pass cost,
   the pilot's sums, kernels built).
 - rect: `Rectangle(x, y, width, height)`, the one rectangle of the core and of the ontology.
-- tile: `TileSettings(spp, max_depth, band, seed)`, `render_tile(scene, rect, settings,
-  task_id=)` -> `RenderedTile` (its `tile-spec`, pixels float32 linear over `spec.tile`, seconds,
-  `record()`), `task_seed`, `pixels_to_npy` / `pixels_from_npy`.
+- tile: `render_tile(scene, rect, spp=, max_depth=, band=, seed=, rr_depth=, task_id=)` ->
+  `RenderedTile` (its `tile-spec`, the one record of a tile's settings, pixels float32 linear
+  over `spec.tile`, seconds, `record()`), `task_seed`, `pixels_to_npy` / `pixels_from_npy`.
 - interpolation_band: `compose([(tile, pixels)], width, height)`, a tile being anything with a
   `task_id` and a `spec` (`Banded`) -> `Composition` (image, rejected tiles,
   uncovered pixels).

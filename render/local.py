@@ -17,7 +17,7 @@ from magarro.render.interpolation_band import Composition, compose
 from magarro.render.metrics import ErrorReport, error_report
 from magarro.render.partition import Partition, partition
 from magarro.render.scene import LoadedScene
-from magarro.render.tile import RenderedTile, TileSettings, render_tile, task_seed
+from magarro.render.tile import RenderedTile, render_tile, task_seed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,10 +61,9 @@ def render_local(scene: LoadedScene, options: LocalOptions = LocalOptions(), *,
     t0 = time.perf_counter()
     baseline = scene.baseline.overridden(spp=options.spp or None, max_depth=options.max_depth or None)
     tiles = tuple(
-        render_tile(scene, task.rect, TileSettings(spp=baseline.spp, max_depth=baseline.max_depth,
-                                                   band=options.band,
-                                                   seed=task_seed(options.seed, task.id),
-                                                   rr_depth=baseline.rr_depth), task_id=task.id)
+        render_tile(scene, task.rect, spp=baseline.spp, max_depth=baseline.max_depth,
+                    band=options.band, seed=task_seed(options.seed, task.id),
+                    rr_depth=baseline.rr_depth, task_id=task.id)
         for task in parts.tasks)
     phases["tiles"] = time.perf_counter() - t0
     t0 = time.perf_counter()

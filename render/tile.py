@@ -14,33 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from magarro.ontology.rendering import TileSpec
+from magarro.ontology.rendering import TileSpec, check
 from magarro.render.finite import nonfinite_pixels
 from magarro.render.rect import Rectangle
 from magarro.render.scene import MAX_SEED, LoadedScene
-
-
-@dataclass(frozen=True, kw_only=True)
-class TileSettings:
-    """Per-task render settings: Ls (spp), Rl (max_depth), Ibs (band, pixels) and a seed."""
-
-    spp: int
-    max_depth: int
-    band: int = 0
-    seed: int = 0
-    rr_depth: int = 5
-
-    def __post_init__(self) -> None:
-        if self.spp < 1:
-            raise ValueError(f"spp must be >= 1, got {self.spp}")
-        if self.max_depth < 1 and self.max_depth != -1:
-            raise ValueError(f"max_depth must be >= 1 (or -1), got {self.max_depth}")
-        if self.band < 0:
-            raise ValueError(f"band must be >= 0, got {self.band}")
-        if not 0 <= self.seed <= MAX_SEED:
-            raise ValueError(f"seed must lie in [0, 2^32), got {self.seed}")
-        if self.rr_depth < 1:
-            raise ValueError(f"rr_depth must be >= 1, got {self.rr_depth}")
 
 
 def task_seed(base: int, task_id: int) -> int:
@@ -73,15 +50,18 @@ class RenderedTile:
                 "height": s.image_height}
 
 
-def render_tile(scene: LoadedScene, rect: Rectangle, settings: TileSettings, *,
+def render_tile(scene: LoadedScene, rect: Rectangle, *, spp: int, max_depth: int, band: int = 0,
+                seed: int = 0, rr_depth: int | None = None,
                 task_id: int | str = 0) -> RenderedTile:
-    """Render `rect` grown by `settings.band` (clipped to the image). Thread-safe per scene."""
-    spec = TileSpec(scene_sha256=scene.digest, image_width=scene.width, image_height=scene.height,
-                    rect=rect, band=settings.band, spp=settings.spp, max_depth=settings.max_depth,
-                    seed=settings.seed, variant=scene.variant, rr_depth=settings.rr_depth)
+    """Render `rect` grown by `band` (clipped to the image) with these settings (`rr_depth`
+    None: the scene's); a setting out of range is a ValueError naming it. Thread-safe per scene."""
+    spec = check(TileSpec(
+        scene_sha256=scene.digest, image_width=scene.width, image_height=scene.height, rect=rect,
+        band=band, spp=spp, max_depth=max_depth, seed=seed, variant=scene.variant,
+        rr_depth=scene.baseline.rr_depth if rr_depth is None else rr_depth))
     started = time.perf_counter()
-    pixels = scene.render(spec.tile, spp=settings.spp, max_depth=settings.max_depth,
-                          seed=settings.seed, rr_depth=settings.rr_depth)
+    pixels = scene.render(spec.tile, spp=spec.spp, max_depth=spec.max_depth, seed=spec.seed,
+                          rr_depth=spec.rr_depth)
     return RenderedTile(task_id=task_id, spec=spec, pixels=pixels,
                         seconds=time.perf_counter() - started)
 

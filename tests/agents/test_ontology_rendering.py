@@ -5,7 +5,6 @@ import hashlib
 import msgspec
 import pytest
 
-from magarro.scenes.baseline import Baseline
 from magarro.ontology.blackboard import (
     BLACKBOARD, BbAssign, BbCreateWork, BbError, BbErrorReason, BbQuery, BbRelease, BbRow, BbRows,
     BbTask, BbWriteEstimate, BbWriteReal, Order, TaskState,
@@ -19,6 +18,7 @@ from magarro.ontology.rendering import (
     WorkResult, check,
 )
 from magarro.platform.acl import MAX_CONTENT_BYTES
+from magarro.scenes.baseline import Baseline
 
 SHA = hashlib.sha256(b"scene").hexdigest()
 REF = BlobRef(url=f"http://127.0.0.1:41234/blobs/{SHA}", sha256=SHA, size=5)

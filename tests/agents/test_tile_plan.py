@@ -3,11 +3,11 @@ need (pure: the shipped rule set, no Mitsuba)."""
 
 import pytest
 
-from magarro.scenes.baseline import Baseline
 from magarro.agents.render_agent import expected_seconds
 from magarro.agents.tile_plan import DIFFUSE_DEPTH, plan_tile
 from magarro.ontology.rendering import Level, Rectangle, RenderTask, TaskOutline, check
 from magarro.rules.expert import Expert
+from magarro.scenes.baseline import Baseline
 
 SHA = "ab" * 32
 
@@ -37,25 +37,25 @@ def _outline(**kw):
 def test_plan_tile__level_vs__baseline_kept_and_spec_reproducible(expert):
     task = _task(op=Level.VS)
     plan = plan_tile(task, _outline(), expert, scene_sha256=SHA, variant="llvm_ad_rgb")
-    assert (plan.settings.spp, plan.settings.max_depth) == (64, 8)
+    assert (plan.spec.spp, plan.spec.max_depth) == (64, 8)
     spec = check(plan.spec)
-    assert (spec.spp, spec.max_depth, spec.seed, spec.band, spec.rect) == (
-        64, 8, 7, plan.settings.band, task.rect)
+    assert (spec.spp, spec.max_depth, spec.seed, spec.rect, spec.rr_depth) == (
+        64, 8, 7, task.rect, 5)   # the roulette it was rendered with, as the spec says
     assert plan.rl is not None and plan.ls is not None and plan.ibs is not None
 
 
 def test_plan_tile__level_vb__fewer_samples_never_more_than_baseline(expert):
     plan = plan_tile(_task(op=Level.VB, c=0.9, nd=0.9), _outline(), expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
-    assert 1 <= plan.settings.spp < 64 and 1 <= plan.settings.max_depth <= 8
+    assert 1 <= plan.spec.spp < 64 and 1 <= plan.spec.max_depth <= 8
 
 
 def test_plan_tile__background_only__depth_one_at_every_level(expert):
     for op in Level:
         plan = plan_tile(_task(op=op), _outline(background_only=True), expert,
                          scene_sha256=SHA, variant="llvm_ad_rgb")
-        assert plan.settings.max_depth == 1 and plan.spec.max_depth == 1
-        assert plan.settings.rr_depth == 1
+        assert plan.spec.max_depth == 1
+        assert plan.spec.rr_depth == 1
         assert any("only background" in line for line in plan.left_out)
 
 
@@ -63,10 +63,10 @@ def test_plan_tile__no_specular_in_the_scene_above_vs__depth_capped(expert):
     task = _task(op=Level.S, depth=32)
     plan = plan_tile(task, _outline(specular_fraction=0.0), expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb", scene_has_delta=False)
-    assert plan.settings.max_depth <= DIFFUSE_DEPTH
+    assert plan.spec.max_depth <= DIFFUSE_DEPTH
     vs = plan_tile(_task(op=Level.VS, depth=32), _outline(specular_fraction=0.0), expert,
                    scene_sha256=SHA, variant="llvm_ad_rgb", scene_has_delta=False)
-    assert vs.settings.max_depth == 32 and vs.left_out == ()
+    assert vs.spec.max_depth == 32 and vs.left_out == ()
 
 
 def test_plan_tile__diffuse_task_in_a_scene_with_glass__keeps_its_depth(expert):
@@ -75,39 +75,39 @@ def test_plan_tile__diffuse_task_in_a_scene_with_glass__keeps_its_depth(expert):
     plan = plan_tile(task, _outline(specular_fraction=0.0), expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb", scene_has_delta=True)
     unoptimised_depth = plan_tile(task, None, expert, scene_sha256=SHA,
-                                  variant="llvm_ad_rgb").settings.max_depth
-    assert plan.settings.max_depth == unoptimised_depth > DIFFUSE_DEPTH
+                                  variant="llvm_ad_rgb").spec.max_depth
+    assert plan.spec.max_depth == unoptimised_depth > DIFFUSE_DEPTH
     assert not any("mirror or glass" in line for line in plan.left_out)
 
 
 def test_plan_tile__neighbours_agree__no_band(expert):
     plan = plan_tile(_task(op=Level.VB, nd=0.0), None, expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
-    assert plan.settings.band == 0 and plan.spec.band == 0
+    assert plan.spec.band == 0 and plan.spec.band == 0
 
 
 def test_plan_tile__neighbours_differ__band_from_rules(expert):
     plan = plan_tile(_task(op=Level.VB, nd=1.0), None, expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
-    assert plan.settings.band > 0 and plan.spec.tile.width > 16
+    assert plan.spec.band > 0 and plan.spec.tile.width > 16
 
 
 def test_plan_tile__wide_band_on_a_small_task__capped_to_a_tenth_of_its_side(expert):
     # rules: Nd VB -> Ibs VB (up to 16 px); a 40x50 task keeps at most 4 px
     plan = plan_tile(_task(op=Level.N, nd=1.0, w=40, h=50), None, expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
-    assert plan.settings.band == plan.spec.band == 4
+    assert plan.spec.band == 4
     assert any("shorter side" in line for line in plan.left_out)
     tiny = plan_tile(_task(op=Level.N, nd=1.0, w=3, h=30), None, expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
-    assert tiny.settings.band == 1
+    assert tiny.spec.band == 1
 
 
 def test_plan_tile__unbounded_baseline_depth__kept_unbounded_at_vs(expert):
     plan = plan_tile(_task(op=Level.VS, depth=-1), _outline(), expert, scene_sha256=SHA,
                      variant="llvm_ad_rgb")
-    assert plan.settings.max_depth == -1 and plan.spec.max_depth == -1
-    assert plan.settings.rr_depth == 5
+    assert plan.spec.max_depth == -1 and plan.spec.max_depth == -1
+    assert plan.spec.rr_depth == 5
 
 
 def test_expected_seconds__scaled_by_samples_and_band_pixels():
@@ -125,7 +125,7 @@ def test_plan_samples__allocated__baseline_depth_no_band_roulette_of_the_scene()
 
     task = msgspec.structs.replace(_task(op=Level.VB, c=0.9, nd=0.9, rr=4), spp=300)
     plan = plan_samples(task, _outline(), scene_sha256=SHA, variant="llvm_ad_rgb")
-    s = plan.settings
+    s = plan.spec
     assert (s.spp, s.max_depth, s.band, s.rr_depth, s.seed) == (300, 8, 0, 4, 7)
     assert check(plan.spec).rr_depth == 4 and plan.left_out == ()
 
@@ -138,7 +138,7 @@ def test_plan_samples__background_only__depth_kept_one_kernel():
 
     task = msgspec.structs.replace(_task(), spp=10)
     plan = plan_samples(task, _outline(background_only=True), scene_sha256=SHA, variant="")
-    assert plan.settings.max_depth == 8 and plan.left_out == ()
+    assert plan.spec.max_depth == 8 and plan.left_out == ()
 
 
 def test_plan_samples__no_allocation__clear_error():

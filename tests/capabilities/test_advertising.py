@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 import pytest_asyncio
 
-from magarro.scenes.baseline import Baseline
 from magarro.agents.eligibility import advertised
 from magarro.agents.master import MasterAgent, Services, _Run
 from magarro.agents.render_agent import RenderAgent
@@ -23,6 +22,7 @@ from magarro.platform.agent import FipaAgent
 from magarro.platform.ams import AmsAgent
 from magarro.platform.df import DfAgent
 from magarro.platform.membership import search_df
+from magarro.scenes.baseline import Baseline
 
 pytestmark = pytest.mark.timeout(60)
 

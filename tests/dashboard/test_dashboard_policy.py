@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from magarro.scenes.baseline import Baseline
 from magarro.agents.dashboard import check_access, is_loopback, scene_refusal
 from magarro.agents.dashboard_client import SceneSubmission
 from magarro.agents.master_composition import PREVIEW_MAX_SIDE, PreviewClock, preview_png
 from magarro.agents.work_progress import Finished
 from magarro.ontology.rendering import Analysis, BlobRef, Rectangle, TileResult, TileSpec
 from magarro.render.sample_sums import B, CHANNELS, G, R, W
+from magarro.scenes.baseline import Baseline
 
 TOKEN = "t0ken-of-the-farm"
 

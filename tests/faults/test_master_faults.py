@@ -14,7 +14,6 @@ from types import SimpleNamespace
 
 import pytest
 
-from magarro.scenes.baseline import Baseline
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.master import MasterAgent, Services, WorkError, _keep_first_analysis, _Run
 from magarro.agents.master_report import work_report
@@ -28,6 +27,7 @@ from magarro.ontology.rendering import (
 from magarro.platform.acl import AclMessage, Performative as P
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Outcome
+from magarro.scenes.baseline import Baseline
 
 SCENE = BlobRef(url="http://127.0.0.1:1/blobs/" + "a" * 64, sha256="a" * 64, size=10)
 

@@ -10,7 +10,7 @@ from magarro.render.metrics import error_report, relmse
 from magarro.render.rect import Rectangle
 from magarro.render.reference import reference_image
 from magarro.render.scene import SceneError, load_scene
-from magarro.render.tile import TileSettings, render_tile, task_seed
+from magarro.render.tile import render_tile, task_seed
 from magarro.scenes import Baseline
 
 W = H = 32
@@ -18,7 +18,7 @@ COLUMNS = [Rectangle(0, 0, 16, H), Rectangle(16, 0, 16, H)]
 
 
 def _compose(scene, rects, settings_of):
-    tiles = [render_tile(scene, r, settings_of(i), task_id=i) for i, r in enumerate(rects)]
+    tiles = [render_tile(scene, r, task_id=i, **settings_of(i)) for i, r in enumerate(rects)]
     return compose([(t, t.pixels) for t in tiles], scene.width, scene.height)
 
 
@@ -42,7 +42,7 @@ def reference(cornell32):
 def test_tiles__equal_settings__compose_to_a_full_render_within_noise(cornell32, reference):
     # tiles at 16 spp, band 2 -> relMSE vs reference like a full 16 spp render's, no seam
     full = cornell32.render(spp=16, max_depth=6, seed=5)
-    out = _compose(cornell32, COLUMNS, lambda i: TileSettings(spp=16, max_depth=6, band=2, seed=task_seed(5, i)))
+    out = _compose(cornell32, COLUMNS, lambda i: dict(spp=16, max_depth=6, band=2, seed=task_seed(5, i)))
     assert out.complete
     full_error, tiled_error = relmse(reference, full), relmse(reference, out.image)
     assert tiled_error < 1.5 * full_error + 1e-4
@@ -50,18 +50,18 @@ def test_tiles__equal_settings__compose_to_a_full_render_within_noise(cornell32,
 
 
 def test_tiles__very_different_spp_with_band__no_seam(cornell32, reference):
-    out = _compose(cornell32, COLUMNS, lambda i: TileSettings(spp=(4, 128)[i], max_depth=6, band=4, seed=i + 1))
+    out = _compose(cornell32, COLUMNS, lambda i: dict(spp=(4, 128)[i], max_depth=6, band=4, seed=i + 1))
     assert _seam(out.image - reference, 16) < 3.5
 
 
 def test_tiles__different_depth_without_band__seam_is_measured(cornell32, reference):
     # depth 1 (emitters seen directly only) next to depth 6: the measure must see the step
-    out = _compose(cornell32, COLUMNS, lambda i: TileSettings(spp=64, max_depth=(1, 6)[i], band=0, seed=i + 1))
+    out = _compose(cornell32, COLUMNS, lambda i: dict(spp=64, max_depth=(1, 6)[i], band=0, seed=i + 1))
     assert _seam(out.image - reference, 16) > 3.5
 
 
 def test_tile__crop_margin__border_pixels_as_noisy_as_interior(cornell32):
-    tile = render_tile(cornell32, Rectangle(8, 8, 16, 16), TileSettings(spp=64, max_depth=6, seed=3))
+    tile = render_tile(cornell32, Rectangle(8, 8, 16, 16), spp=64, max_depth=6, seed=3)
     full = cornell32.render(spp=64, max_depth=6, seed=4)[8:24, 8:24]
     assert abs(tile.pixels.mean() - full.mean()) < 0.1 * full.mean()
     assert tile.pixels.shape == (16, 16, 3) and tile.pixels.dtype == np.float32
@@ -71,7 +71,7 @@ def test_tile__two_threads__both_tiles_correct(cornell32):
     results = {}
 
     def work(i):
-        results[i] = render_tile(cornell32, COLUMNS[i], TileSettings(spp=8, max_depth=6, seed=i + 1), task_id=i)
+        results[i] = render_tile(cornell32, COLUMNS[i], spp=8, max_depth=6, seed=i + 1, task_id=i)
 
     threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
     [t.start() for t in threads]
@@ -80,7 +80,7 @@ def test_tile__two_threads__both_tiles_correct(cornell32):
 
 
 def test_tile__record__carries_what_reproduces_it(cornell32):
-    tile = render_tile(cornell32, Rectangle(0, 0, 8, 8), TileSettings(spp=2, max_depth=3, band=2, seed=9), task_id=4)
+    tile = render_tile(cornell32, Rectangle(0, 0, 8, 8), spp=2, max_depth=3, band=2, seed=9, task_id=4)
     record = tile.record()
     assert record["scene_digest"] == cornell32.digest and record["variant"] == cornell32.variant
     assert record["grown"] == [0, 0, 10, 10] and record["seed"] == 9 and record["max_depth"] == 3
@@ -105,7 +105,7 @@ def test_emitter_a_million_times_brighter__no_nan_and_finite_error():
 def test_tiny_and_thin_images__render_and_compose(w, h):
     scene = load_scene("cornell", width=w, height=h, baseline=Baseline(spp=2, max_depth=3))
     rects = [Rectangle(0, 0, w, h)] if w < 2 else [Rectangle(0, 0, w // 2, h), Rectangle(w // 2, 0, w - w // 2, h)]
-    out = _compose(scene, rects, lambda i: TileSettings(spp=2, max_depth=3, band=5, seed=i + 1))
+    out = _compose(scene, rects, lambda i: dict(spp=2, max_depth=3, band=5, seed=i + 1))
     assert out.complete and out.image.shape == (h, w, 3) and np.all(np.isfinite(out.image))
 
 
@@ -137,8 +137,10 @@ def test_load_scene__user_xml__loads_with_its_own_baseline(tmp_path):
     assert scene.render(spp=2, max_depth=2).shape == (4, 6, 3)
 
 
-def test_settings__bad_values__value_error():
-    for bad in (dict(spp=0, max_depth=2), dict(spp=1, max_depth=0), dict(spp=1, max_depth=2, band=-1),
-                dict(spp=1, max_depth=2, seed=-1)):
-        with pytest.raises(ValueError):
-            TileSettings(**bad)
+@pytest.mark.parametrize("bad, field", [(dict(spp=0, max_depth=2), "spp"),
+                                        (dict(spp=1, max_depth=0), "max_depth"),
+                                        (dict(spp=1, max_depth=2, band=-1), "band"),
+                                        (dict(spp=1, max_depth=2, seed=-1), "seed")])
+def test_settings__bad_values__value_error_names_the_setting(cornell32, bad, field):
+    with pytest.raises(ValueError, match=field.replace("_", "[-_]")):
+        render_tile(cornell32, Rectangle(0, 0, 4, 4), **bad)
