@@ -19,23 +19,12 @@ import time
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.scene_cache import SceneCache, SceneUnavailable
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME, AnalyseScene, Analysis, TaskOutline,
+    ONTOLOGY_NAME, AnalyseScene, Analysis,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
 
 SCENES_KEPT = 2
-
-
-def outlines(partition) -> tuple[TaskOutline, ...]:
-    """The tasks of a `magarro.render.partition.Partition` as ontology terms."""
-    return tuple(
-        TaskOutline(task_id=str(t.id), rect=t.rect,
-                    complexity=min(1.0, t.complexity),
-                    neighbour_difference=min(1.0, max(0.0, t.neighbour_difference)),
-                    cost=max(0.0, t.cost), background_only=t.background_only,
-                    specular_fraction=min(1.0, max(0.0, t.specular_fraction)), uniform=t.uniform)
-        for t in partition.tasks)
 
 
 class AnalystAgent(FipaAgent):
@@ -72,7 +61,7 @@ class AnalystAgent(FipaAgent):
         return inform(Analysis(
             work_id=job.work_id, image_width=scene.width, image_height=scene.height,
             baseline=scene.baseline,
-            tasks=outlines(parts), left_out=tuple(parts.left_out)[:64],
+            tasks=parts.tasks, left_out=tuple(parts.left_out)[:64],
             seconds=time.perf_counter() - started))
 
     @staticmethod

@@ -243,13 +243,13 @@ def main() -> int:
         f"before calibration: median {median(raw_check):.2f}; calibrated by x{scale:.3f}: median "
         f"{median(model_check):.2f}, range {min(model_check):.2f}-{max(model_check):.2f} "
         f"({len(model_check)} tiles)")
-    task_sets = {f"level {lv}, {len(p.tasks)} tasks": [SimTask(id=str(t.id), cost=c, estimate=t.cost)
+    task_sets = {f"level {lv}, {len(p.tasks)} tasks": [SimTask(id=t.task_id, cost=c, estimate=t.cost)
                                                       for t, c in zip(p.tasks, direct[lv])]
                  for lv, p in parts.items()}
     by_count = {}
     for count in sorted({args.tasks, 64, 256}):
         p3 = partition(imap, level=3, tasks=count, min_size=4)
-        by_count[len(p3.tasks)] = [SimTask(id=str(t.id), cost=costmap.seconds(t.rect), estimate=t.cost)
+        by_count[len(p3.tasks)] = [SimTask(id=t.task_id, cost=costmap.seconds(t.rect), estimate=t.cost)
                                    for t in p3.tasks]
     for count, tasks in by_count.items():
         if count != len(parts[3].tasks):

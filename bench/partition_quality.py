@@ -90,7 +90,7 @@ def main() -> None:
         cells = []
         for level in (1, 2, 3):
             p = partition(imap, level=level, tasks=tasks, min_size=4)
-            times = [timed(scene, t.rect, args.spp, args.depth, 100 + t.id) for t in p.tasks]
+            times = [timed(scene, t.rect, args.spp, args.depth, 100 + int(t.task_id)) for t in p.tasks]
             cells.append(f"{max(times) / (sum(times) / len(times)):5.2f} ({p.imbalance:4.2f}) n={len(p.tasks):<3d}")
         print(f"{tasks:5d}  " + "  ".join(cells))
 

@@ -10,9 +10,9 @@ Modules (import them directly; nothing is imported here, so `import magarro.rend
   reads, integrator tree); cache: the one cache folder and its cleaning policy.
 - importance: `importance_map(scene)` -> `ImportanceMap` (cost per pixel, background and
   specular masks, `predicted_seconds(rect, spp=)`, `grey()`); `map_from_cost` for synthetic maps.
-- partition: `partition(imap, level=1|2|3, tasks=, min_size=)` -> `Partition` of `Task`s (size,
-  cost in seconds, complexity as a ratio in [0, 1), neighbour_difference, background_only, specular_fraction,
-  uniform) and `left_out` notes.
+- partition: `partition(imap, level=1|2|3, tasks=, min_size=)` -> `Partition` of the
+  ontology's `TaskOutline`s (rect, cost in seconds, complexity as a ratio in [0, 1),
+  neighbour_difference, background_only, specular_fraction, uniform) and `left_out` notes.
 - pixel_kernel: `render_sums(scene, rects, spp=, seed=, max_depth=, rr_depth=)` -> `SampleSums`
   (also `LoadedScene.render_sums`): one compiled kernel per (scene, max_depth, rr_depth), pixel
   indices as data, the scene's own integrator; `count_kernels` (drjit's kernel history).

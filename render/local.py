@@ -62,8 +62,8 @@ def render_local(scene: LoadedScene, options: LocalOptions = LocalOptions(), *,
     baseline = scene.baseline.overridden(spp=options.spp or None, max_depth=options.max_depth or None)
     tiles = tuple(
         render_tile(scene, task.rect, spp=baseline.spp, max_depth=baseline.max_depth,
-                    band=options.band, seed=task_seed(options.seed, task.id),
-                    rr_depth=baseline.rr_depth, task_id=task.id)
+                    band=options.band, seed=task_seed(options.seed, int(task.task_id)),
+                    rr_depth=baseline.rr_depth, task_id=task.task_id)
         for task in parts.tasks)
     phases["tiles"] = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from magarro.ontology.rendering import TaskOutline
 from magarro.render.importance import ImportanceMap
 from magarro.render.rect import Rectangle
 
@@ -35,32 +36,6 @@ def squash(ratio: float) -> float:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Task:
-    """One rectangle of the image to render, with what the fuzzy rules and the Blackboard read.
-
-    rect: the task's pixels (its Size, the paper's, is `rect.size`).
-    cost: predicted seconds at the baseline samples (importance map).
-    complexity: cost/size over the image's mean, squashed to [0, 1) (`squash`; 0.5 = average).
-    neighbour_difference: max over neighbours of |r_i - r_j| / max(r_i, r_j) with r the cost/size
-    ratios, 0 (same) to 1.
-    background_only: every camera ray misses the scene (one bounce and few samples suffice).
-    specular_fraction: share of pixels whose camera ray hits a mirror or glass (0 in every task:
-    the scene needs no depth for delta paths).
-    uniform: the predicted cost is the same (within 5%) over the whole task.
-    """
-
-    id: int
-    rect: Rectangle
-    cost: float
-    complexity: float
-    neighbour_difference: float
-    neighbours: tuple[int, ...]
-    background_only: bool
-    specular_fraction: float
-    uniform: bool
-
-
-@dataclass(frozen=True, kw_only=True)
 class Partition:
     """The tasks of one image at one level, with what the partitioning left out, in words."""
 
@@ -69,7 +44,7 @@ class Partition:
     height: int
     max_cost: float
     min_size: int
-    tasks: tuple[Task, ...]
+    tasks: tuple[TaskOutline, ...]
     left_out: tuple[str, ...]
 
     @property
@@ -233,7 +208,14 @@ def _quantile_halves(zone: Rectangle, costs: _Costs, fraction: float, min_size: 
     return None
 
 
-def _tasks(zones: list[Rectangle], costs: _Costs, importance: ImportanceMap) -> tuple[Task, ...]:
+def _tasks(zones: list[Rectangle], costs: _Costs,
+           importance: ImportanceMap) -> tuple[TaskOutline, ...]:
+    """The zones as tasks, ids "0", "1", ... in reading order: the `task-outline` terms the
+    Analyst sends. Per task: cost, predicted seconds at the baseline samples; complexity, its
+    cost/size ratio over the image's mean, squashed (`squash`); neighbour_difference, the largest
+    |r_i - r_j| / max(r_i, r_j) over its neighbours' ratios, 0 (same) to 1; background_only,
+    every camera ray misses the scene; specular_fraction, the share of its pixels whose camera
+    ray hits a mirror or glass; uniform, the cost is the same within 5% over the whole task."""
     zones = sorted(zones, key=lambda r: (r.y, r.x))
     whole = sum(costs.sum(z) for z in zones)
     mean_ratio = whole / sum(z.size for z in zones)
@@ -248,10 +230,10 @@ def _tasks(zones: list[Rectangle], costs: _Costs, importance: ImportanceMap) -> 
                 difference = max(difference, abs(ratios[i] - ratios[j]) / top)
         block = importance.cost[zone.slices]
         low, high = float(block.min()), float(block.max())
-        result.append(Task(
-            id=i, rect=zone, cost=costs.sum(zone),
+        result.append(TaskOutline(
+            task_id=str(i), rect=zone, cost=costs.sum(zone),
             complexity=squash(ratios[i] / mean_ratio if mean_ratio > 0 else 1.0),
-            neighbour_difference=difference, neighbours=neighbours,
+            neighbour_difference=difference,
             background_only=bool(importance.background[zone.slices].all()),
             specular_fraction=float(importance.delta[zone.slices].mean()),
             uniform=high <= low * (1 + UNIFORM_TOLERANCE) or high == 0.0,
@@ -259,17 +241,19 @@ def _tasks(zones: list[Rectangle], costs: _Costs, importance: ImportanceMap) -> 
     return tuple(result)
 
 
-def _left_out(tasks: tuple[Task, ...]) -> list[str]:
+def _left_out(tasks: tuple[TaskOutline, ...]) -> list[str]:
     notes = []
-    background = [t.id for t in tasks if t.background_only]
+    background = [t.task_id for t in tasks if t.background_only]
     if background:
-        notes.append(f"{len(background)} background-only tasks need 1 bounce and few samples: {background}")
-    plain = [t.id for t in tasks if t.specular_fraction == 0 and not t.background_only]
+        notes.append(f"{len(background)} background-only tasks need 1 bounce and few samples: "
+                     f"{', '.join(background)}")
+    plain = [t.task_id for t in tasks if t.specular_fraction == 0 and not t.background_only]
     if plain and len(plain) + len(background) == len(tasks):
         # Only when nothing in view is a mirror or glass: a diffuse task's light may still come
         # through glass elsewhere (caustics), and cutting its depth would darken it.
         notes.append("no task sees a mirror or glass: no depth beyond diffuse bounces needed")
-    calm = [t.id for t in tasks if t.neighbour_difference < 0.1]
+    calm = [t.task_id for t in tasks if t.neighbour_difference < 0.1]
     if calm:
-        notes.append(f"{len(calm)} tasks agree with all neighbours (difference < 0.1): band can be 0: {calm}")
+        notes.append(f"{len(calm)} tasks agree with all neighbours (difference < 0.1): band can be "
+                     f"0: {', '.join(calm)}")
     return notes

@@ -48,6 +48,7 @@ def test_no_class_name__defined_in_two_modules():
     ("TileResult", "ontology/rendering.py"),
     ("TileSpec", "ontology/rendering.py"),
     ("RenderedTile", "render/tile.py"),
+    ("TaskOutline", "ontology/rendering.py"),
     ("Proposal", "platform/interaction.py"),
     ("Outcome", "platform/interaction.py"),
     ("TaskEnd", "agents/credits.py"),
@@ -57,12 +58,11 @@ def test_merged_concept__one_home(name, home):
     assert _classes()[name] == [home]
 
 
-@pytest.mark.parametrize("gone", ["Rect", "Proposal", "OpenTask", "Outcome", "Baseline"])
-def test_twin_names__not_back_beside_their_one_home(gone):
-    # Rect was the render core's rectangle, auction.Proposal / auction.OpenTask the auction's
-    # copies of the bid and open-task terms, credits.Outcome the ledger's enum, and
-    # rules.render_settings.Baseline the rules' copy of the scene's baseline.
-    assert len(_classes().get(gone, [])) <= 1
+@pytest.mark.parametrize("copy", ["Rect", "TileSettings", "Task"])
+def test_copies_merged_away__not_back(copy):
+    # Rect was the render core's rectangle, TileSettings a tile-spec without its identity,
+    # partition.Task a task-outline the Analyst converted field by field
+    assert copy not in _classes()
 
 
 def test_wire_terms__are_the_render_core_classes():
@@ -133,13 +133,14 @@ def test_compose__takes_an_agents_tile_result_as_it_is():
 def test_cost_is_seconds__complexity_a_ratio():
     from magarro.ontology.rendering import TaskOutline
     from magarro.render.importance import map_from_cost
-    from magarro.render.partition import Task, partition
+    from magarro.render.partition import partition
 
-    fields = set(inspect.signature(Task).parameters)
+    fields = set(inspect.signature(TaskOutline).parameters)
     assert {"cost", "complexity"} <= fields and not fields & {"relative_complexity", "w", "h"}
     cost = np.ones((16, 32))
     cost[:, 16:] = 3.0
     parts = partition(map_from_cost(cost), level=1, max_cost=800, min_size=4)   # two halves
+    assert all(type(t) is TaskOutline for t in parts.tasks)   # the Analyst sends them as they are
     cheap, dear = sorted(parts.tasks, key=lambda t: t.cost)
     assert cheap.cost == pytest.approx(16 * 16) and dear.cost == pytest.approx(3 * 16 * 16)
     assert cheap.complexity == pytest.approx(0.5 / 1.5) and dear.complexity == pytest.approx(0.6)
