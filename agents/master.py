@@ -78,7 +78,7 @@ from magarro.ontology.rendering import (
     WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 from magarro.ontology.farm import (
     ONTOLOGY_NAME as FARM, ControlWork, Done, QueueQuery, SubmitWork, WorkQueued,
 )

@@ -27,7 +27,7 @@ import numpy as np
 
 from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.ontology.rendering import Analysis, BlobRef, TileResult
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 
 
 @dataclass(frozen=True, eq=False)

@@ -59,7 +59,7 @@ def _cpu_seconds(pids) -> float:
 
 
 def _reference(name, width, height, spp, max_depth, cache: Path):
-    from magarro.render.rect import Rectangle
+    from magarro.ontology.rectangle import Rectangle
     from magarro.render.sample_sums import estimated_relmse, resolve
     from magarro.render.scene import load_scene
     from magarro.scenes import Baseline

@@ -20,7 +20,7 @@ from scipy.stats import spearmanr
 
 from magarro.render.importance import importance_map
 from magarro.render.partition import partition
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.scene import load_scene
 from magarro.scenes import Baseline
 

@@ -56,7 +56,7 @@ def main() -> None:
 
 
 def _reference(scene, name, args):
-    from magarro.render.rect import Rectangle
+    from magarro.ontology.rectangle import Rectangle
     from magarro.render.sample_sums import estimated_relmse, resolve
 
     spp = 4 * args.spp
@@ -77,7 +77,7 @@ def _scene(name, args) -> None:
     from magarro.render.importance import analysis_map
     from magarro.render.metrics import relmse
     from magarro.render.partition import partition
-    from magarro.render.rect import Rectangle
+    from magarro.ontology.rectangle import Rectangle
     from magarro.render import sample_map
     from magarro.render.sample_map import block_size, expand, pooled
     from magarro.render.sample_sums import SumsAccumulator, estimated_relmse

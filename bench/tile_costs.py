@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -19,8 +19,9 @@ Large payloads (scenes, tiles, images, reports) never travel in ACL: a `blob-ref
 URL, SHA-256 and size, and the receiver checks the digest of what it fetched.
 
 A scene's baseline (samples, depth, roulette) travels as one `baseline` term
-(`magarro.scenes.baseline.Baseline`) and every rectangle as one `rectangle` term
-(`magarro.render.rect.Rectangle`): the classes of the render core, registered here. Every
+(`magarro.ontology.baseline`) and every rectangle as one `rectangle` term
+(`magarro.ontology.rectangle`). These terms, `tile-spec` and `task-outline` are also the model of
+the render core and the rules, which import them from here (one class per concept). Every
 `tile-result` and `task-failed` carries a `tile-spec`: everything needed to render that
 tile again (scene digest, image size, rectangle, band, samples, depth, seed, variant).
 
@@ -36,8 +37,8 @@ from typing import Annotated
 from msgspec import Meta
 
 from magarro.ontology.language import Ontology, Term, register_ontology
-from magarro.render.rect import Extent, Pixels, Rectangle
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.rectangle import Extent, Pixels, Rectangle
+from magarro.ontology.baseline import Baseline
 
 ONTOLOGY_NAME = "magarro-rendering"
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.scene import LoadedScene
 
 COMPILE_SUSPECT_SECONDS = 0.05

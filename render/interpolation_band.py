@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.finite import nonfinite_pixels
-from magarro.render.rect import Rectangle
 
 if TYPE_CHECKING:
     from magarro.ontology.rendering import TileSpec

@@ -23,7 +23,7 @@ import numpy as np
 
 from magarro.ontology.rendering import TaskOutline
 from magarro.render.importance import ImportanceMap
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 
 UNIFORM_TOLERANCE = 0.05
 

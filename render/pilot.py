@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import CHANNELS, array_to_npy
 
 

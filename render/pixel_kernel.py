@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import CHANNELS, SampleSums
 
 MAX_LANES = 1 << 24    # lanes per pass: bounded memory, any pass count reuses the kernel

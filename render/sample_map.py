@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 
 MAX_BLOCKS = 1024          # numbers per map at most: the block grows for a large task
 MIN_BLOCK = 8              # pixels: a block's pilot variance pools 64 pixels at least

@@ -26,7 +26,7 @@ import numpy as np
 
 from magarro.render.finite import nonfinite_pixels
 from magarro.render.metrics import RELMSE_EPSILON
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 
 CHANNELS = 8          # R, G, B, W of all samples, then R, G, B, W of the odd samples
 R, G, B, W, R1, G1, B1, W1 = range(CHANNELS)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.scene_xml import (
     IntegratorNode, XmlSceneError, depths_of, integrator_tree_of, integrator_with_depth, parse_xml,
 )

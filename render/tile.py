@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from magarro.ontology.rectangle import Rectangle
 from magarro.ontology.rendering import TileSpec, check
 from magarro.render.finite import nonfinite_pixels
-from magarro.render.rect import Rectangle
 from magarro.render.scene import MAX_SEED, LoadedScene
 
 

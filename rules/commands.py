@@ -76,7 +76,7 @@ def _export(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     from magarro.rules.engine import FuzzyEngine, InputError
     from magarro.rules.render_settings import task_settings
-    from magarro.scenes.baseline import Baseline
+    from magarro.ontology.baseline import Baseline
 
     rule_set = _load(args.file)
     if rule_set is None:

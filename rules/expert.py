@@ -21,7 +21,7 @@ from pathlib import Path
 
 from magarro.rules.engine import FuzzyEngine
 from magarro.rules.render_settings import TaskSettings, task_settings
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 PATHTRACING_RULES = Path(__file__).with_name("pathtracing.rules")
 OPTIMISATION_LEVELS = ("VS", "S", "N", "B", "VB")

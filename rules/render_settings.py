@@ -4,7 +4,7 @@ Each output is first turned into a position t in [0, 1] through its labels: the 
 i-th of n terms (file order, smallest first) maps to i / (n - 1), linearly between, clamped
 outside. So an output that is exactly one label gives that label's position (VS -> 0, N -> 0.5,
 VB -> 1 with five labels), whatever the trapezoids' shapes. Then, with D, P the baseline's
-max_depth and samples per pixel (`magarro.scenes.baseline.Baseline`, the scene's unoptimised
+max_depth and samples per pixel (`magarro.ontology.baseline.Baseline`, the scene's unoptimised
 settings, the paper's 8 bounces and 1024 samples) and the `Latitude` the rules have:
 
     max_depth = round(d0 + (D - d0) * t_Rl)          d0 = min(min_depth, D); range [d0, D]
@@ -30,7 +30,7 @@ import numpy as np
 
 from magarro.rules.engine import Clipped, Evaluation
 from magarro.rules.rule_file import RuleSet
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 REQUIRED_OUTPUTS = ("Rl", "Ls", "Ibs")
 

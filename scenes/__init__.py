@@ -7,7 +7,9 @@ Built-in scenes are addressed by name (`BUILTINS`); each has its baseline settin
 
 from __future__ import annotations
 
-from magarro.scenes.baseline import PAPER, Baseline
+from magarro.ontology.baseline import Baseline   # the rendering ontology's, used by every layer
+
+PAPER = Baseline(spp=1024, max_depth=8)   # the paper's: 8 bounces, 1024 samples
 
 BUILTINS = ("cornell", "hetero")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 
 def cornell(*, width: int = 64, height: int = 64, spp: int = 16, max_depth: int = 8,

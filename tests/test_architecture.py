@@ -16,14 +16,17 @@ sys.path.insert(0, str(ROOT / "docs"))
 
 import make_sequence_diagram as diagram  # noqa: E402  (docs/ is no package)
 
+# The rendering ontology's terms that are also the render core's model (one class per concept).
+MODEL = ("magarro.ontology.rendering", "magarro.ontology.rectangle", "magarro.ontology.baseline",
+         "magarro.ontology.language")
 # Of `magarro.*`, what each layer may import (prefixes of module names); agents/ may import all.
 ALLOWED = {
     "platform": ("magarro.platform", "magarro.ontology.language",
                  "magarro.ontology.agent_management", "magarro.ontology.errors"),
     "ontology": ("magarro.ontology",),
-    "render": ("magarro.render", "magarro.scenes"),
-    "scenes": ("magarro.scenes", "magarro.render"),
-    "rules": ("magarro.rules",),
+    "render": ("magarro.render", "magarro.scenes") + MODEL,
+    "scenes": ("magarro.scenes", "magarro.render") + MODEL,
+    "rules": ("magarro.rules", "magarro.ontology.baseline"),
 }
 # Third-party cores and the layers that may import them.
 CONFINED = {"spade": {"platform"}, "skfuzzy": {"rules"},

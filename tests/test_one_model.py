@@ -41,8 +41,8 @@ def test_no_class_name__defined_in_two_modules():
 
 
 @pytest.mark.parametrize("name, home", [
-    ("Rectangle", "render/rect.py"),
-    ("Baseline", "scenes/baseline.py"),
+    ("Rectangle", "ontology/rectangle.py"),
+    ("Baseline", "ontology/baseline.py"),
     ("OpenTask", "ontology/rendering.py"),
     ("Bid", "ontology/rendering.py"),
     ("TileResult", "ontology/rendering.py"),
@@ -67,8 +67,8 @@ def test_copies_merged_away__not_back(copy):
 
 def test_wire_terms__are_the_render_core_classes():
     from magarro.ontology.rendering import RENDERING
-    from magarro.render.rect import Rectangle
-    from magarro.scenes.baseline import Baseline
+    from magarro.ontology.rectangle import Rectangle
+    from magarro.ontology.baseline import Baseline
 
     assert RENDERING.tags["rectangle"] is Rectangle
     assert RENDERING.tags["baseline"] is Baseline
@@ -77,9 +77,9 @@ def test_wire_terms__are_the_render_core_classes():
 def test_terms__decoded_from_the_wire__are_what_the_core_and_the_rules_take():
     # a render-task as an agent decodes it: its rectangle feeds the core, its baseline the rules
     from magarro.ontology.rendering import RENDERING, BlobRef, Level, RenderTask
-    from magarro.render.rect import Rectangle
+    from magarro.ontology.rectangle import Rectangle
     from magarro.rules.expert import Expert, TaskSituation
-    from magarro.scenes.baseline import Baseline
+    from magarro.ontology.baseline import Baseline
 
     sha = "a" * 64
     task = RenderTask(work_id="w", task_id="t", image_width=64, image_height=32,
@@ -113,7 +113,7 @@ def test_compose__takes_an_agents_tile_result_as_it_is():
     # render-core tile between them
     from magarro.ontology.rendering import BlobRef, TileResult, TileSpec
     from magarro.render.interpolation_band import compose
-    from magarro.render.rect import Rectangle
+    from magarro.ontology.rectangle import Rectangle
 
     sha = "b" * 64
     ref = BlobRef(url=f"http://127.0.0.1:1/blobs/{sha}", sha256=sha, size=1)

@@ -18,7 +18,7 @@ from magarro.ontology.rendering import (
     WorkResult, check,
 )
 from magarro.platform.acl import MAX_CONTENT_BYTES
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 SHA = hashlib.sha256(b"scene").hexdigest()
 REF = BlobRef(url=f"http://127.0.0.1:41234/blobs/{SHA}", sha256=SHA, size=5)

@@ -6,7 +6,7 @@ import pytest
 
 from magarro.agents.master_composition import PassFigures, compose_sums, pass_scales
 from magarro.ontology.rendering import BlobRef, SampleMap, TileResult, TileSpec
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_map import expand
 from magarro.render.sample_sums import W, SumsAccumulator, resolve
 from magarro.render.scene import load_scene

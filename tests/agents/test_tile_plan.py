@@ -7,7 +7,7 @@ from magarro.agents.render_agent import expected_seconds
 from magarro.agents.tile_plan import DIFFUSE_DEPTH, plan_tile
 from magarro.ontology.rendering import Level, Rectangle, RenderTask, TaskOutline, check
 from magarro.rules.expert import Expert
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 SHA = "ab" * 32
 

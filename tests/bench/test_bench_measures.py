@@ -9,7 +9,7 @@ from farm_runs import trace_overheads
 from plain_curve import CurvePoint, error_at_time, time_at_error
 from tile_costs import CostMap, equal_strips, equal_tiles
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 
 
 def point(spp, seconds, relmse):

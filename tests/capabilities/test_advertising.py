@@ -22,7 +22,7 @@ from magarro.platform.agent import FipaAgent
 from magarro.platform.ams import AmsAgent
 from magarro.platform.df import DfAgent
 from magarro.platform.membership import search_df
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 pytestmark = pytest.mark.timeout(60)
 

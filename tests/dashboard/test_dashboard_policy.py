@@ -14,7 +14,7 @@ from magarro.agents.master_composition import PREVIEW_MAX_SIDE, PreviewClock, pr
 from magarro.agents.work_progress import Finished
 from magarro.ontology.rendering import Analysis, BlobRef, Rectangle, TileResult, TileSpec
 from magarro.render.sample_sums import B, CHANNELS, G, R, W
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 TOKEN = "t0ken-of-the-farm"
 

@@ -27,7 +27,7 @@ from magarro.ontology.rendering import (
 from magarro.platform.acl import AclMessage, Performative as P
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Outcome
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 SCENE = BlobRef(url="http://127.0.0.1:1/blobs/" + "a" * 64, sha256="a" * 64, size=10)
 

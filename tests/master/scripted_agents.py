@@ -28,6 +28,7 @@ import msgspec
 import numpy as np
 
 from magarro.agents.blob_store import BlobClient
+from magarro.ontology.baseline import Baseline
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BidChoice, CallForBids,
@@ -93,8 +94,9 @@ class ScriptedAnalyst(FipaAgent):
             return refuse(error_content("not an analyse-scene"), ontology=ERROR_ONTOLOGY)
         self.requests.append(incoming.content)
         return inform(Analysis(work_id=incoming.content.work_id, image_width=self.width,
-                               image_height=self.height, baseline_spp=self.baseline_spp,
-                               baseline_max_depth=8, tasks=self.tasks, seconds=0.01))
+                               image_height=self.height,
+                               baseline=Baseline(spp=self.baseline_spp, max_depth=8),
+                               tasks=self.tasks, seconds=0.01))
 
 
 @dataclass
@@ -209,7 +211,7 @@ class ScriptedRenderAgent(FipaAgent):
                            ontology=ERROR_ONTOLOGY)
         spec = TileSpec(scene_sha256=task.scene.sha256, image_width=task.image_width,
                         image_height=task.image_height, rect=task.rect,
-                        spp=task.spp or task.baseline_spp, max_depth=task.baseline_max_depth,
+                        spp=task.spp or task.baseline.spp, max_depth=task.baseline.max_depth,
                         seed=task.seed, variant=VARIANT, sample_weight=task.sample_weight)
         if step == FAIL:
             return failure(TaskFailed(work_id=task.work_id, task_id=task.task_id, spec=spec,

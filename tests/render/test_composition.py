@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from magarro.render.interpolation_band import band_weights, compose
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.ontology.rendering import TileSpec
 from magarro.render.tile import pixels_from_npy, pixels_to_npy
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from magarro.render.importance import importance_map
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.scene import load_scene
 from magarro.scenes import Baseline
 

@@ -7,7 +7,7 @@ from magarro.render.metrics import relmse
 from magarro.render.pixel_kernel import (
     count_kernels, kernel_history_on, pass_seed, pixel_table, reach,
 )
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import (
     CHANNELS, W, W1, SumsAccumulator, estimated_relmse, halves, resolve,
 )

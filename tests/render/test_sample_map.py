@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from magarro.render.pixel_kernel import pixel_table
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_map import MAX_BLOCKS, block_size, expand, grid, pooled
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from magarro.render.metrics import relmse
 from magarro.render.pixel_kernel import count_kernels, kernel_history_on, pixel_table, render_sums
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import (
     W, W1, SumsAccumulator, estimated_relmse, pixel_error, resolve,
 )

@@ -7,7 +7,7 @@ from magarro.render.image_io import read_exr, to_srgb8, write_exr, write_png
 from magarro.render.importance import importance_map
 from magarro.render.interpolation_band import compose
 from magarro.render.partition import partition
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.scene import load_scene
 from magarro.ontology.rendering import TileSpec
 from magarro.render.tile import RenderedTile

@@ -7,7 +7,7 @@ import pytest
 
 from magarro.render.interpolation_band import compose
 from magarro.render.metrics import error_report, relmse
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.reference import reference_image
 from magarro.render.scene import SceneError, load_scene
 from magarro.render.tile import render_tile, task_seed

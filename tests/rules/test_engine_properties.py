@@ -6,7 +6,7 @@ import threading
 from hypothesis import given, settings, strategies as st
 
 from magarro.rules.render_settings import task_settings
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 anything = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e12, max_value=1e12)
 inside = {"C": st.floats(0, 1), "Nd": st.floats(0, 1), "S": st.floats(1, 16777216),

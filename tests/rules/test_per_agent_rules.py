@@ -3,7 +3,7 @@
 import pytest
 
 from magarro.rules.expert import Expert, TaskSituation
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 PAPER = Baseline(max_depth=8, spp=1024)
 GLASS_AT_VB = TaskSituation(complexity=0.9, neighbour_difference=0.02, size_px=16384,

@@ -8,7 +8,7 @@ import pytest
 from magarro.rules.engine import Evaluation
 from magarro.rules.expert import TaskSituation
 from magarro.rules.render_settings import LATITUDE, Latitude, level_position, task_settings
-from magarro.scenes.baseline import Baseline
+from magarro.ontology.baseline import Baseline
 
 PAPER = Baseline(max_depth=8, spp=1024)  # the paper's unoptimised settings
 

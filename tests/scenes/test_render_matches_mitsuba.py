@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from magarro.render.rect import Rectangle
+from magarro.ontology.rectangle import Rectangle
 from magarro.render.scene import load_scene
 from tests.scenes.conftest import plain_mitsuba, scene_path, trimmed_relmse
 

@@ -1,9 +1,10 @@
 """Pixel rectangles: one type from the partition to the composition, on the wire and in the core.
 
 A task's area, a tile grown by its band, the region of a blob of sample sums: all `Rectangle`s.
-It is the `rectangle` term of the `magarro-rendering` ontology (registered there), so the
-rectangle an agent receives is the one the render core takes, with no conversion between.
-Unlike the other terms it takes positional arguments, always in the order x, y, width, height.
+It is the `rectangle` term of the `magarro-rendering` ontology (registered there) and the render
+core's rectangle, so the rectangle an agent receives is the one the core takes, with no
+conversion between. Unlike the other terms it takes positional arguments, always in the order
+x, y, width, height.
 """
 
 from __future__ import annotations

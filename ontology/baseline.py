@@ -3,8 +3,9 @@
 One struct from the scene file to the fuzzy rules: the scene loader makes it, the Analyst sends it
 in its `analysis`, the Master applies the user's `--spp` / `--max-depth` once (`overridden`) and
 sends the result in the `work-announcement` and every `render-task`, and the rules
-(`magarro.rules.render_settings`) read it as it is, -1 (unbounded depth) included. It is a term of
-the `magarro-rendering` ontology (`"@type": "baseline"`), so its ranges are checked on decode.
+(`magarro.rules.render_settings`) read it as it is, -1 (unbounded depth) included. It is the
+`baseline` term of the `magarro-rendering` ontology (its ranges checked on decode); the render
+core, the scenes and the rules import it from here, the shared model below them.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ UNBOUNDED = -1   # Mitsuba's max_depth for "no limit"
 class Baseline(Term, tag="baseline", frozen=True, kw_only=True):
     """Samples per pixel and path depth a scene is rendered with when nothing is optimised.
 
-    The paper's baseline is 8 bounces and 1024 samples (`PAPER`); tests use much smaller ones.
+    The paper's baseline is 8 bounces and 1024 samples (`magarro.scenes.PAPER`); tests use much
+    smaller ones.
     `max_depth` is Mitsuba's: -1 is unbounded. `rr_depth` is the depth where Russian roulette
     starts (Mitsuba's path tracer default: 5).
     """
@@ -55,6 +57,3 @@ class Baseline(Term, tag="baseline", frozen=True, kw_only=True):
             return self
         return msgspec.structs.replace(self, spp=self.spp if spp is None else spp,
                                        max_depth=self.max_depth if max_depth is None else max_depth)
-
-
-PAPER = Baseline(spp=1024, max_depth=8)
