@@ -8,6 +8,7 @@ no test imports.
 from __future__ import annotations
 
 import ast
+import functools
 import inspect
 import typing
 from pathlib import Path
@@ -23,6 +24,7 @@ PACKAGES = ("agents", "ontology", "platform", "render", "rules", "scenes")
 SAME_NAME_ON_PURPOSE = {"Done", "_Value"}
 
 
+@functools.cache
 def _classes() -> dict[str, list[str]]:
     found: dict[str, list[str]] = {}
     for package in PACKAGES:
