@@ -313,6 +313,11 @@ def _render_sums_scalar(scene, rects, *, spp, seed, max_depth, rr_depth, weight=
                       seconds=time.perf_counter() - started)
 
 
+def _half_gap(filter_radius: float) -> int:
+    """Rows between the two halves' images in one block: no splat of one reaches the other."""
+    return 2 * reach(filter_radius) + 2
+
+
 def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray, seed: int,
           total_spp: int, region: Rectangle):
     """One kernel launch of `launch`: lane i renders a sample of pixel `slot[i]`, weighted
@@ -329,18 +334,22 @@ def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray,
     lanes = int(per_lane.sum())
     starts = np.concatenate(([0], np.cumsum(per_lane)[:-1]))
     slots = np.repeat(np.arange(len(per_lane), dtype=np.uint32), per_lane)
-    # A lane's sample index in its pixel is lane - start + first: only its parity is used, so
-    # one gather brings the pixel and, in the top bit, the parity of start - first; a second
-    # brings the pixel's (even, odd) weights. (Five gathers a lane cost about 3% of a pass.)
-    flip = ((starts - launch.first) & 1).astype(np.uint32)
-    packed = launch.pixels.astype(np.uint32) | (flip << np.uint32(31))
+    # A pixel's samples numbered first..first+p-1 over its launches: those of odd number are
+    # the odd half. Within a launch the pixel's even-half lanes come first and its odd-half
+    # lanes after them (the same counts as by parity), so neighbouring lanes splat into the
+    # same half and the block's coalesced writes stay together. One gather brings the pixel
+    # and the lane where its odd half starts, a second the pixel's (even, odd) weights.
+    # (Five gathers a lane cost about 3% of a pass.)
+    first, p = launch.first, per_lane
+    odd_count = (first + p) // 2 - first // 2
+    packed = np.stack([launch.pixels.astype(np.int64), starts + p - odd_count], axis=1).astype(np.uint32)
     weights = np.stack([even, odd], axis=1).astype(np.float32).ravel()
     sampler = sensor.sampler().fork()
     sampler.set_sample_count(launch.sampler_count)
     sampler.seed(dr.opaque(mi.UInt32, seed), lanes)
     slot = mi.UInt32(_aligned(slots))
-    entry = dr.gather(mi.UInt32, mi.UInt32(_aligned(packed)), slot)
-    pixel = entry & 0x7FFFFFFF
+    entry = dr.gather(mi.Point2u, mi.UInt32(_aligned(packed.ravel())), slot)
+    pixel = entry.x
     row = pixel // dr.opaque(mi.UInt32, width)
     column = pixel - row * dr.opaque(mi.UInt32, width)
     position = mi.Vector2f(mi.Float(column), mi.Float(row)) + sampler.next_2d()
@@ -359,23 +368,32 @@ def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray,
         rgb = mi.xyz_to_srgb(mi.spectrum_to_srgb(weight * radiance, ray.wavelengths))
     good = dr.isfinite(rgb.x) & dr.isfinite(rgb.y) & dr.isfinite(rgb.z)
     rgb = dr.select(good, rgb, 0.0)
-    # The sample's half: its index among all samples of its pixel is odd. Any fixed split gives
-    # independent halves; this one makes them equal in size.
+    # The sample's half (above): any fixed split gives independent halves; this one makes them
+    # equal in size (within one sample). The odd half is splatted into a
+    # second copy of the image below the first (a gap of rows wider than the filter between
+    # them), so every sample is one 4-channel splat: an 8-channel block (all samples, then the
+    # odd ones again) cost 15-19% more CPU a sample than plain Mitsuba's film, this 3%.
     lane = dr.arange(mi.UInt32, lanes)
-    is_odd = ((lane ^ (entry >> 31)) & 1) == 1
+    is_odd = lane >= entry.y
     pair = dr.gather(mi.Point2f, mi.Float(_aligned(weights)), slot)
     k = dr.select(is_odd, pair.y, pair.x)
-    half = dr.select(is_odd, k, 0.0)
-    block = mi.ImageBlock(size=mi.ScalarVector2u(width, height), offset=mi.ScalarPoint2i(0, 0),
-                          channel_count=CHANNELS, rfilter=film.rfilter(), border=False)
+    gap = _half_gap(film.rfilter().radius())
+    below = dr.select(is_odd, dr.opaque(mi.Float, height + gap), 0.0)
+    block = mi.ImageBlock(size=mi.ScalarVector2u(width, 2 * height + gap),
+                          offset=mi.ScalarPoint2i(0, 0), channel_count=4, rfilter=film.rfilter(),
+                          border=False)
     rgb = rgb * k
-    block.put(position, [rgb.x, rgb.y, rgb.z, k, dr.select(is_odd, rgb.x, 0.0),
-                         dr.select(is_odd, rgb.y, 0.0), dr.select(is_odd, rgb.z, 0.0), half])
+    block.put(mi.Point2f(position.x, position.y + below), [rgb.x, rgb.y, rgb.z, k])
     tensor = block.tensor()
     bad = dr.count(~good)
     dr.eval(tensor, bad)
     # Only the region is read back (the block is the whole image, the same for every task, so
     # its size and offset stay out of the kernel): a full-size copy cost 95 ms a pass at 640x480.
-    full = np.asarray(tensor).reshape(height, width, CHANNELS)
-    data = np.array(full[region.slices], dtype=np.float64)
+    full = np.asarray(tensor).reshape(2 * height + gap, width, 4)
+    even = full[:height][region.slices]
+    odd = full[height + gap:][region.slices]
+    data = np.empty((region.height, region.width, CHANNELS), dtype=np.float64)
+    data[..., :4] = even
+    data[..., :4] += odd
+    data[..., 4:] = odd
     return data, int(bad[0]) if hasattr(bad, "__len__") else int(bad)
