@@ -13,8 +13,6 @@ travels in, is docs/ontology-rendering.md. In brief:
 | Master <-> render agents, fipa-contract-net | cfp: `call-for-bids`; propose: `bid`; accept-proposal: `render-task`; reject-proposal: the `bid` back; inform: `tile-result`; failure: `task-failed` |
 | anyone -> Model Repository, fipa-query | query-ref: `repository-query`; inform: `repository-info` |
 
-`bid-rejected` and `blob-stored` are defined and sent by no agent (docs/ontology-rendering.md).
-
 Large payloads (scenes, tiles, images, reports) never travel in ACL: a `blob-ref` names them by
 URL, SHA-256 and size, and the receiver checks the digest of what it fetched.
 
@@ -383,11 +381,6 @@ class RenderTask(_Value, tag="render-task", kw_only=True):
         return pass_row_id(self.task_id, self.pass_index)
 
 
-class BidRejected(_Value, tag="bid-rejected", kw_only=True):
-    work_id: Id
-    reason: Text                         # outbid, excluded, failed-before, no-open-task
-
-
 class TileResult(_Value, tag="tile-result", kw_only=True):
     """A rendered task (inform): its exact sample sums over `region`, stored as a blob (float32
     `.npy`, (region.height, region.width, 8): filter-weighted R, G, B and weight of all samples,
@@ -488,30 +481,13 @@ class RepositoryInfo(_Value, tag="repository-info", kw_only=True):
     max_blob_bytes: Bytes
 
 
-class BlobKind(StrEnum):
-    SCENE = "scene"
-    TILE = "tile"
-    IMAGE = "image"
-    REPORT = "report"
-    OTHER = "other"
-
-
-class BlobStored(_Value, tag="blob-stored", kw_only=True):
-    """A blob now held by the Repository (inform; also sent by the uploader as a claim)."""
-
-    ref: BlobRef
-    kind: BlobKind = BlobKind.OTHER
-    work_id: Id | None = None
-
-
-Content = (WorkRequest | PrepareScene | WorkAnnouncement | ProfileReport | AnalyseScene | Analysis | CallForBids | Bid | RenderTask | BidRejected
-           | TileResult | TaskFailed | WorkResult | WorkFailed | RepositoryQuery | RepositoryInfo
-           | BlobStored)
+Content = (WorkRequest | PrepareScene | WorkAnnouncement | ProfileReport | AnalyseScene | Analysis | CallForBids | Bid | RenderTask
+           | TileResult | TaskFailed | WorkResult | WorkFailed | RepositoryQuery | RepositoryInfo)
 
 RENDERING = register_ontology(Ontology(
     ONTOLOGY_NAME, WorkRequest, PrepareScene, WorkAnnouncement, ProfileReport, TaskCost, AnalyseScene, Analysis,
-    CallForBids, Bid, RenderTask, BidRejected,
-    TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo, BlobStored,
+    CallForBids, Bid, RenderTask,
+    TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo,
     BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice, Requirement, Capabilities,
     Baseline))
 

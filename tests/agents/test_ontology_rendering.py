@@ -11,7 +11,7 @@ from magarro.ontology.blackboard import (
 )
 from magarro.ontology.language import ContentError, ontology_named
 from magarro.ontology.rendering import (
-    MAX_TASKS, RENDERING, Bid, BidChoice, BidRejected, BlobKind, BlobRef, BlobStored, CallForBids,
+    MAX_TASKS, RENDERING, Bid, BidChoice, BlobRef, CallForBids,
     FailureKind, Level, OpenTask, PrepareScene, ProfileReport, Rectangle, RenderTask,
     RepositoryInfo, RepositoryQuery, Rules, TaskCost,
     TaskFailed, TaskOutline, TileResult, TileSpec, WorkAnnouncement, WorkFailed, WorkRequest,
@@ -43,7 +43,6 @@ RENDERING_TERMS = [
     RenderTask(work_id="w1", task_id="t1", scene=REF, image_width=64, image_height=32, rect=RECT,
                complexity=0.5, baseline=Baseline(spp=64, max_depth=8), optimisation=Level.N,
                seed=2**32 - 1, variant="scalar_rgb"),
-    BidRejected(work_id="w1", reason="outbid"),
     RESULT,
     FAILED,
     WorkResult(work_id="w1", image_exr=REF, image_png=REF, report=REF, seconds=12.5),
@@ -63,7 +62,6 @@ RENDERING_TERMS = [
                seed=3, spp=300),
     TileResult(work_id="w1", task_id="t1", spec=SPEC, tile=REF, t_real=0.5,
                region=Rectangle(x=9, y=0, width=30, height=15), kernels=0),
-    BlobStored(ref=REF, kind=BlobKind.TILE, work_id="w1"),
 ]
 
 BLACKBOARD_TERMS = [
@@ -94,8 +92,8 @@ def test_blackboard__each_term__round_trips(term):
 
 
 def test_terms__tags_and_fields__kebab_case_on_the_wire():
-    assert RENDERING.encode(BidRejected(work_id="w1", reason="outbid")) == \
-        '{"@type":"bid-rejected","work-id":"w1","reason":"outbid"}'
+    assert RENDERING.encode(RepositoryInfo(base_url="http://h:1", max_blob_bytes=2)) == \
+        '{"@type":"repository-info","base-url":"http://h:1","max-blob-bytes":2}'
     assert set(RENDERING.tags) >= {"render-task", "work-request", "tile-result", "bid",
                                    "blob-ref", "task-failed"}
     assert set(BLACKBOARD.tags) >= {"bb-query", "bb-rows", "bb-write-estimate", "bb-write-real"}
