@@ -321,8 +321,9 @@ def _half_gap(filter_radius: float) -> int:
 def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray, seed: int,
           total_spp: int, region: Rectangle):
     """One kernel launch of `launch`: lane i renders a sample of pixel `slot[i]`, weighted
-    `even` or `odd` (per pixel) by the parity of its index among its pixel's samples. Pixels,
-    slots and weights are data, so any layout of samples reuses the one kernel.
+    `even` or `odd` (per pixel) by the half it falls in (its pixel's odd-numbered samples are
+    the odd half). Pixels, slots and weights are data, so any layout of samples reuses the one
+    kernel.
     (sums over `region`, dropped)."""
     import drjit as dr
     import mitsuba as mi
