@@ -26,8 +26,14 @@ import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
+from magarro.ontology.rendering import pass_row_id, split_row_id
+
 TASK_ID = re.compile(r'"task-id":"([^"]+)"')
 WORK_ID = re.compile(r'"work-id":"([^"]+)"')
+PASS_INDEX = re.compile(r'"pass-index":(\d+)')
+# The report's figures of the render path kept per run (agents/master_report._render_path).
+RENDER_PATH = ("rules", "biased", "composition", "band_seconds", "estimated_relmse", "pilot",
+               "allocation", "kernels", "top_up_passes", "rendered_samples", "split_by_samples")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,10 +47,21 @@ class Config:
         return f"L{self.level}-{self.opt}" + ("" if self.rules == "paper" else f"-{self.rules}")
 
 
+def row_of(content: str) -> str | None:
+    """The task row (task id, or `TASK:pK` for a top-up pass) a message's content is about."""
+    task = TASK_ID.search(content)
+    if not task:
+        return None
+    base, pass_index = split_row_id(task[1])
+    given = PASS_INDEX.search(content)
+    return pass_row_id(base, int(given[1]) if given else pass_index)
+
+
 def trace_overheads(records: list[dict], report: dict) -> dict:
     """Message counts and per-task auction/agent overheads of one work (see module doc)."""
     work_id = report["work_id"]
-    t_real = {t["task"]: t["t_real"] for t in report["per_task"] if not t.get("reused")}
+    t_real = {pass_row_id(t["task"], t.get("pass", 0)): t["t_real"] for t in report["per_task"]
+              if not t.get("reused")}
     sends = [r for r in records if r.get("event") == "send"]
     mine = [r for r in records if (WORK_ID.search(r.get("content", "")) or [None, None])[1] == work_id]
     cfps = sorted(r["t"] for r in mine if r["event"] == "send" and r["performative"] == "cfp")
@@ -53,13 +70,13 @@ def trace_overheads(records: list[dict], report: dict) -> dict:
     for r in mine:
         if r.get("protocol") != "fipa-contract-net":
             continue
-        task = TASK_ID.search(r.get("content", ""))
-        if not task:
+        task = row_of(r.get("content", ""))
+        if task is None:
             continue
         if r["event"] == "recv" and r["performative"] == "accept-proposal":
-            accepts.setdefault(r["agent"], []).append((r["t"], task[1]))
+            accepts.setdefault(r["agent"], []).append((r["t"], task))
         elif r["event"] == "send" and r["performative"] == "inform":
-            results.setdefault(r["agent"], []).append((r["t"], task[1]))
+            results.setdefault(r["agent"], []).append((r["t"], task))
     gaps, extra = [], []
     for agent, acc in accepts.items():
         acc.sort()
@@ -161,8 +178,11 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
             row = {"agents": agents, "config": config.key, "level": config.level, "opt": config.opt,
                    "repeat": repeat, "seconds": seconds, "master_seconds": report["total_seconds"],
                    "phases": report["phases_seconds"], "error": error, "farm_startup_s": startup,
-                   "per_task": [{k: t[k] for k in ("task", "agent", "t_est", "t_real", "spp", "max_depth",
-                                                   "band", "rect", "C")} for t in report["per_task"]],
+                   "rules": config.rules,
+                   "per_task": [{k: t.get(k, 0) for k in ("task", "pass", "agent", "t_est", "t_real", "spp",
+                                                          "max_depth", "band", "rect", "C")}
+                                for t in report["per_task"]],
+                   "render_path": {k: report.get(k) for k in RENDER_PATH},
                    "auction_rounds": report["auction_rounds"], "trace": trace_overheads(records, report),
                    "cold_seconds": next((c["seconds"] for c in cold if c["config"] == config.key), None)}
             out.append(row)

@@ -4,8 +4,13 @@ scheduling baselines, overhead breakdown and simulated scaling, measured side by
     .venv/bin/python bench/paper_tables.py                 # the full sweep (about 10-15 min here)
     .venv/bin/python bench/paper_tables.py --quick         # a smoke run (tiny image, 1 repeat)
 
-Writes bench/results/paper_tables.json (every number, every run) and docs/bench-*.png, prints the
-tables. Real runs use `RenderFarm` (render agents in their own OS processes over the embedded
+Writes bench/results/paper_tables-issue10.json (every number, every run) and
+docs/bench-paper-*.png, prints the tables. Every configuration runs under the paper's fuzzy
+rules (`--rules paper`: the agents lower samples and depth and choose bands) and, beside it,
+under the default rules (`samples`: the Master allocates samples per task and block from the
+pilot within `--opt`'s share of the baseline's cost, at the scene's depth and roulette:
+unbiased); `--rules` picks. bench/results/paper_tables.json is the run before issue 10 (the
+tile path, the paper's rules only), kept for the "before" figures. Real runs use `RenderFarm` (render agents in their own OS processes over the embedded
 XMPP server) with 1 and 2 agents; more agents do not fit this 2-core machine, so columns beyond
 2 agents are simulated (`bench/scaling_sim.py`) and labelled so. Times are medians of the
 repeats; everything else in a column was measured in the same run. The machine is shared:
@@ -44,13 +49,25 @@ def median(values):
 
 
 def rendered_area(row: dict, width: int, height: int) -> float:
-    """Pixels rendered (tiles grown by their bands, clipped) over the image's pixels."""
+    """Pixels rendered (tiles grown by their bands, clipped) over the image's pixels; a task's
+    top-up passes cover its pixels again and are counted in its samples, not here."""
     total = 0
     for t in row["per_task"]:
+        if t.get("pass", 0):
+            continue
         x, y, w, h = t["rect"]
         b = t["band"]
         total += (min(width, x + w + b) - max(0, x - b)) * (min(height, y + h + b) - max(0, y - b))
     return total / (width * height)
+
+
+def spp_mean(row: dict, width: int, height: int) -> float:
+    """Samples rendered per pixel of the image: the report's count (the pilot, per-block maps and
+    top-ups included) where it gives one, else each task's spp over its rect."""
+    rendered = row.get("render_path", {}).get("rendered_samples")
+    if rendered is None:
+        rendered = sum(t["spp"] * t["rect"][2] * t["rect"][3] for t in row["per_task"])
+    return rendered / (width * height)
 
 
 def cells(rows: list[dict], width: int, height: int) -> dict:
@@ -70,8 +87,12 @@ def cells(rows: list[dict], width: int, height: int) -> dict:
             "relmse": median(r["error"]["relmse"] for r in group if r["error"]),
             "flip": median(r["error"]["flip"] for r in group if r["error"]),
             "rendered_area": median(rendered_area(r, width, height) for r in group),
-            "spp_mean": median(sum(t["spp"] * t["rect"][2] * t["rect"][3] for t in r["per_task"]) /
-                               (width * height) for r in group),
+            "spp_mean": median(spp_mean(r, width, height) for r in group),
+            "depths": sorted({t["max_depth"] for r in group for t in r["per_task"]}, reverse=True),
+            "rules": group[0].get("rules", "paper"),
+            "biased": sorted({n for r in group for n in r.get("render_path", {}).get("biased") or ()}),
+            "kernels_per_agent": median(max((r.get("render_path", {}).get("kernels") or {0: 0}).values())
+                                        for r in group),
             "cold_seconds": median(r.get("cold_seconds") for r in group),
             "sum_t_real": median(sum(t["t_real"] for t in r["per_task"]) for r in group),
         }
@@ -162,8 +183,16 @@ def main() -> int:
     parser.add_argument("--long-height", type=int, default=240)
     parser.add_argument("--sim-spp", type=int, default=1024,
                         help="samples the simulated schedules assume (measured costs scaled: t = a + b spp)")
-    parser.add_argument("--out", type=Path, default=HERE / "results" / "paper_tables.json")
+    parser.add_argument("--rules", default="paper,samples",
+                        help="rule sets to run every configuration under, comma-separated (paper, samples)")
+    parser.add_argument("--cost-path", default="kernel", choices=("kernel", "crop"),
+                        help="what the cost map times: the pixel kernel (agents now) or mi.render crops")
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "paper_tables-issue10.json")
     parser.add_argument("--plots", type=Path, default=ROOT / "docs")
+    parser.add_argument("--before", type=Path, default=HERE / "results" / "paper_tables.json",
+                        help="a run before issue 10 to print beside this one (same scene, size and spp)")
+    parser.add_argument("--plot-prefix", default="bench-paper-",
+                        help="plot file names' prefix (bench-: the run before issue 10's names)")
     args = parser.parse_args()
     if args.quick:
         args.width, args.height, args.spp, args.reference_spp = 64, 48, 16, 128
@@ -195,8 +224,12 @@ def main() -> int:
     samples = measure_samples(scene, reference, spps=spps, max_depth=args.max_depth, repeats=args.plain_repeats)
 
     # 2. real runs through the agents
-    configs = [Config(level=lv, opt="N") for lv in (1, 2, 3)] + \
-              [Config(level=3, opt=o) for o in OPTS if o != "N"]
+    rule_sets = [r.strip() for r in args.rules.split(",") if r.strip()]
+    unknown = sorted(set(rule_sets) - {"paper", "samples"})
+    if unknown or not rule_sets:
+        parser.error(f"--rules: unknown rule sets {unknown} (paper, samples)")
+    configs = [Config(level=lv, opt=o, rules=rules) for rules in rule_sets
+               for lv, o in [(1, "N"), (2, "N"), (3, "N")] + [(3, o) for o in OPTS if o != "N"]]
     runs_root = Path("/tmp") / "magarro-bench-runs"
     common = dict(scene=args.scene, width=args.width, height=args.height, max_depth=args.max_depth,
                   tasks=args.tasks, runs_root=runs_root, log=log)
@@ -216,17 +249,19 @@ def main() -> int:
         log(f"long run for the overhead breakdown: 2 agents, L3-N, {args.long_width}x{args.long_height}, "
             f"{args.long_spp} spp, no warm-up work")
         same = (args.long_width, args.long_height) == (scene.width, scene.height)
-        long_rows = run_sweep((2,), [Config(level=3, opt="N")], spp=args.long_spp, repeats=1,
+        long_rows = run_sweep((2,), [Config(level=3, opt="N", rules=r) for r in rule_sets],
+                              spp=args.long_spp, repeats=1,
                               reference=reference if same else None, warmup=False,
                               **{**common, "width": args.long_width, "height": args.long_height})
 
     # 3. measured per-tile costs on one thread (one render agent's share) and the cost model
     dr.set_thread_count(1)
     t0 = time.perf_counter()
-    costmap = measure_cost_map(scene, spp=args.spp, max_depth=args.max_depth, block=8)
+    costmap = measure_cost_map(scene, spp=args.spp, max_depth=args.max_depth, block=8, path=args.cost_path)
     imap = importance_map(scene)
     parts = {lv: partition(imap, level=lv, tasks=args.tasks) for lv in (1, 2, 3)}
-    direct = {lv: measure_tiles(scene, [t.rect for t in p.tasks], spp=args.spp, max_depth=args.max_depth)
+    direct = {lv: measure_tiles(scene, [t.rect for t in p.tasks], spp=args.spp, max_depth=args.max_depth,
+                                path=args.cost_path)
               for lv, p in parts.items()}
     pairs = [(costmap.seconds(task.rect), measured) for lv, p in parts.items()
              for task, measured in zip(p.tasks, direct[lv])]
@@ -238,7 +273,7 @@ def main() -> int:
                       block=costmap.block)
     model_check = [costmap.seconds(task.rect) / measured for lv, p in parts.items()
                    for task, measured in zip(p.tasks, direct[lv])]
-    log(f"cost map ({costmap.block}px blocks, 1 thread) in {time.perf_counter() - t0:.1f}s: fixed "
+    log(f"cost map ({costmap.block}px blocks, 1 thread, {args.cost_path} path) in {time.perf_counter() - t0:.1f}s: fixed "
         f"{1000 * costmap.fixed:.1f} ms/call, whole image {costmap.total():.2f}s; model/measured per tile "
         f"before calibration: median {median(raw_check):.2f}; calibrated by x{scale:.3f}: median "
         f"{median(model_check):.2f}, range {min(model_check):.2f}-{max(model_check):.2f} "
@@ -289,6 +324,7 @@ def main() -> int:
         "scene": {"name": args.scene, "width": scene.width, "height": scene.height, "spp": args.spp,
                   "max_depth": args.max_depth, "tasks": args.tasks, "variant": scene.variant,
                   "reference_spp": args.reference_spp},
+        "rule_sets": rule_sets, "cost_path": args.cost_path,
         "plain_curve": [p.as_dict() for p in curve], "plain_samples": samples, "sim_spp": args.sim_spp, "plain_baseline_seconds": plain.seconds,
         "cells": table, "runs": rows, "long_runs": long_rows,
         "overheads_model": {"dispatch_s": overheads.dispatch_s, "report_s": overheads.report_s},
@@ -299,14 +335,25 @@ def main() -> int:
         "task_sets_at_sim_spp": {key: [[t.id, t.cost, t.estimate] for t in tasks] for key, tasks in task_sets.items()},
         "seconds": time.perf_counter() - started,
     }
-    from report_tables import equal_time_rows, overhead_breakdown, plot_all, print_all
+    from report_tables import (before_cells, equal_time_rows, long_run_comparison, overhead_breakdown,
+                               plot_all, print_all)
 
-    results["equal_time"] = equal_time_rows(table, curve, error_at_time, time_at_error)
+    if args.before and args.before.is_file() and args.before.resolve() != args.out.resolve():
+        old = json.loads(args.before.read_text())
+        same = {k: old["scene"].get(k) for k in ("name", "width", "height", "spp", "max_depth")} == \
+            {"name": args.scene, "width": scene.width, "height": scene.height, "spp": args.spp,
+             "max_depth": args.max_depth}
+        if same:
+            results["before"] = {"file": str(args.before.relative_to(ROOT)) if args.before.is_relative_to(ROOT)
+                                 else str(args.before), **before_cells(old)}
+
+    results["equal_time"] = equal_time_rows(table, curve, error_at_time, time_at_error, tuple(rule_sets))
+    results["long_comparison"] = long_run_comparison(results)
     results["overhead"] = [overhead_breakdown(r) for r in (long_rows or rows[-1:])]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=1, default=float))
     print_all(results, log)
-    plot_all(results, args.plots, suffix="-quick" if args.quick else "")
+    plot_all(results, args.plots, suffix="-quick" if args.quick else "", prefix=args.plot_prefix)
     log(f"wrote {args.out} and plots in {args.plots} ({time.perf_counter() - started:.0f}s in all)")
     return 0
 

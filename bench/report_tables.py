@@ -15,6 +15,16 @@ from scaling_sim import Overheads, SimAgent, SimTask, simulate
 
 OPTS = ("VS", "S", "N", "B", "VB")
 SIM_AGENTS = (4, 8)
+RULE_LABEL = {"paper": "paper rules (--rules paper)", "samples": "default rules (samples)"}
+
+
+def config_key(level: int, opt: str, rules: str) -> str:
+    """farm_runs.Config.key without the class (the paper's rules carry no suffix)."""
+    return f"L{level}-{opt}" + ("" if rules == "paper" else f"-{rules}")
+
+
+def rule_sets(results: dict) -> list[str]:
+    return list(results.get("rule_sets") or ["paper"])
 
 
 def _fmt(value, spec=".3g"):
@@ -38,17 +48,20 @@ def simulated_seconds(results: dict, config: str, agents: int) -> float | None:
 
 def paper_table(results: dict, configs: list[str], label: str) -> list[str]:
     cells = results["cells"]
-    head = f"{label:<8}" + "".join(f"| {n} agent{'s' if n > 1 else ''} (real)          " for n in (1, 2)) + \
-        "".join(f"| {n} agents (sim) " for n in SIM_AGENTS)
-    lines = [head, f"{'':<8}" + "| time s  relMSE   FLIP   " * 2 + "| time s         " * len(SIM_AGENTS)]
+    head = f"{label:<15}" + "".join(f"| {n} agent{'s' if n > 1 else ''} (real)          " for n in (1, 2)) + \
+        "".join(f"| {n} agents (sim) " for n in SIM_AGENTS) + "| mean spp / depths (2 agents)"
+    lines = [head, f"{'':<15}" + "| time s  relMSE   FLIP   " * 2 + "| time s         " * len(SIM_AGENTS)]
     for key in configs:
-        line = f"{key:<8}"
+        line = f"{key:<15}"
         for n in (1, 2):
             c = cells.get(f"{n}:{key}")
             line += "| -                       " if c is None else \
                 f"| {_fmt(c['seconds'], '6.2f')}  {_fmt(c['relmse'], '.4f')}  {_fmt(c['flip'], '.4f')} "
         for n in SIM_AGENTS:
             line += f"| {_fmt(simulated_seconds(results, key, n), '6.2f')}         "
+        c = cells.get(f"2:{key}") or cells.get(f"1:{key}")
+        if c is not None and c.get("spp_mean") is not None:
+            line += f"| {c['spp_mean']:.0f} / {', '.join(str(d) for d in c.get('depths') or [])}"
         lines.append(line)
     p = next(c for c in results["plain_curve"] if c["spp"] == results["scene"]["spp"])
     lines.append(f"plain Mitsuba, unoptimised ({p['spp']} spp, full image, one process, all threads): "
@@ -56,15 +69,23 @@ def paper_table(results: dict, configs: list[str], label: str) -> list[str]:
     return lines
 
 
-def equal_time_rows(table: dict, curve, error_at_time, time_at_error) -> list[dict]:
+def equal_time_rows(table: dict, curve, error_at_time, time_at_error,
+                    rules: tuple[str, ...] = ("paper", "samples")) -> list[dict]:
+    rows = []
+    for rule_set in rules:
+        rows += _equal_time_rows(table, curve, error_at_time, time_at_error, rule_set)
+    return rows
+
+
+def _equal_time_rows(table: dict, curve, error_at_time, time_at_error, rules: str) -> list[dict]:
     rows = []
     for agents in (1, 2):
         for opt in OPTS:
-            c = table.get(f"{agents}:L3-{opt}")
+            c = table.get(f"{agents}:{config_key(3, opt, rules)}")
             if c is None or c["relmse"] is None:
                 continue
-            row = {"agents": agents, "opt": opt, "seconds": c["seconds"], "rendering": c["rendering"],
-                   "relmse": c["relmse"], "flip": c["flip"]}
+            row = {"agents": agents, "opt": opt, "rules": rules, "seconds": c["seconds"],
+                   "rendering": c["rendering"], "relmse": c["relmse"], "flip": c["flip"]}
             for basis in ("seconds", "rendering"):
                 t = c[basis]
                 row[f"plain_relmse_at_{basis}"] = error_at_time(curve, t, metric="relmse") if t else None
@@ -126,26 +147,73 @@ def overhead_breakdown(row: dict) -> dict:
             "farm_startup_s": row["farm_startup_s"]}
 
 
+def before_cells(before: dict) -> dict:
+    """What a run before issue 10 (its results file, read) keeps for the side-by-side table."""
+    keep = ("seconds", "relmse", "flip", "spp_mean")
+    plain = next((p for p in before["plain_curve"] if p["spp"] == before["scene"]["spp"]), None)
+    return {"date": before.get("date"), "scene": before.get("scene"),
+            "cells": {k: {f: c.get(f) for f in keep} for k, c in before["cells"].items()},
+            "plain_baseline": None if plain is None else
+            {f: plain[f] for f in ("spp", "seconds", "relmse", "flip")}}
+
+
+def before_after_lines(results: dict) -> list[str]:
+    """2 agents, each configuration: the tile path before issue 10 (paper rules, its own run),
+    the paper rules and the default rules now (this run). Times are from different runs on a
+    shared machine: compare each one with its own run's plain Mitsuba (last line)."""
+    before = results.get("before")
+    if not before:
+        return []
+    lines = [f"Before and now, 2 agents (time s / relMSE / FLIP / mean spp); before: tile path, "
+             f"{before['date']}"]
+    lines.append(f"{'config':<8}| {'before (tile path, paper)':<30}| {'now, paper rules':<30}"
+                 f"| {'now, default rules (samples)':<30}")
+
+    def cell(c):
+        if not c or c.get("seconds") is None:
+            return f"{'-':<30}"
+        return f"{c['seconds']:.2f} / {_fmt(c['relmse'], '.4f')} / {_fmt(c['flip'], '.4f')} / " \
+               f"{_fmt(c.get('spp_mean'), '.0f'):<6}"
+
+    cells = results["cells"]
+    for level, opt in [(1, "N"), (2, "N"), (3, "N")] + [(3, o) for o in OPTS if o != "N"]:
+        key = config_key(level, opt, "paper")
+        lines.append(f"{key:<8}| {cell(before['cells'].get('2:' + key))}| {cell(cells.get('2:' + key))}"
+                     f"| {cell(cells.get('2:' + config_key(level, opt, 'samples')))}")
+    now = next((p for p in results["plain_curve"] if p["spp"] == results["scene"]["spp"]), None)
+    b = before.get("plain_baseline")
+    if b and now:
+        lines.append(f"plain Mitsuba {b['spp']} spp: before {b['seconds']:.2f} / {b['relmse']:.4f} / "
+                     f"{b['flip']:.4f}; now {now['seconds']:.2f} / {now['relmse']:.4f} / {now['flip']:.4f}")
+    return lines
+
+
 def print_all(results: dict, log) -> None:
     s = results["scene"]
     log("")
     log(f"== {s['name']} {s['width']}x{s['height']}, baseline {s['spp']} spp depth {s['max_depth']}, "
         f"{s['tasks']} tasks; {results['machine']}; load {results['load_average']}")
-    log("Table 1: agents x partitioning level at --opt N (time: Master's wall, median)")
     for key, c in sorted(results["cells"].items()):
         if c.get("rendered_area") is not None:
             log(f"  {key}: mean spp {c['spp_mean']:.0f} of {s['spp']}, pixels rendered (bands included) "
-                f"{c['rendered_area']:.2f}x the image, cold first run {_fmt(c.get('cold_seconds'), '.2f')}s")
-    for line in paper_table(results, ["L1-N", "L2-N", "L3-N"], "level"):
-        log(line)
-    log("Table 2: agents x optimisation level at partitioning level 3")
-    for line in paper_table(results, [f"L3-{o}" for o in OPTS], "opt"):
+                f"{c['rendered_area']:.2f}x the image, cold first run {_fmt(c.get('cold_seconds'), '.2f')}s, "
+                f"kernels per agent {_fmt(c.get('kernels_per_agent'))}, biased: "
+                f"{'; '.join(c.get('biased') or []) or 'no'}")
+    for rules in rule_sets(results):
+        log(f"Table 1, {RULE_LABEL.get(rules, rules)}: agents x partitioning level at --opt N "
+            "(time: Master's wall, median)")
+        for line in paper_table(results, [config_key(lv, "N", rules) for lv in (1, 2, 3)], "level"):
+            log(line)
+        log(f"Table 2, {RULE_LABEL.get(rules, rules)}: agents x optimisation level at partitioning level 3")
+        for line in paper_table(results, [config_key(3, o, rules) for o in OPTS], "opt"):
+            log(line)
+    for line in before_after_lines(results):
         log(line)
     log("Equal time (plain Mitsuba interpolated on its curve, log-log; '-': outside the measured range)")
-    log("agents opt  time s  relMSE  | plain relMSE at same time | plain s to same relMSE | FLIP  plain FLIP "
-        "same time | rendering phase s, plain relMSE in that time")
+    log("agents opt rules    time s  relMSE  | plain relMSE at same time | plain s to same relMSE | FLIP  plain "
+        "FLIP same time | rendering phase s, plain relMSE in that time")
     for r in results["equal_time"]:
-        log(f"{r['agents']:>6} {r['opt']:<3} {r['seconds']:6.2f}  {r['relmse']:.4f}  | "
+        log(f"{r['agents']:>6} {r['opt']:<3} {r.get('rules', 'paper'):<8} {r['seconds']:6.2f}  {r['relmse']:.4f}  | "
             f"{_fmt(r['plain_relmse_at_seconds'], '.4f'):>25} | {_fmt(r['plain_seconds_to_relmse'], '.2f'):>22} | "
             f"{r['flip']:.4f} {_fmt(r['plain_flip_at_seconds'], '.4f'):>6}          | "
             f"{_fmt(r['rendering'], '.2f')} {_fmt(r['plain_relmse_at_rendering'], '.4f')}")
@@ -192,7 +260,7 @@ def print_all(results: dict, log) -> None:
             log(f"  {k:<55} {o['seconds'][k]:7.2f}s {v:6.1%}")
 
 
-def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
+def plot_all(results: dict, folder: Path, *, suffix: str = "", prefix: str = "bench-") -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -207,17 +275,18 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
         ax.plot([p["seconds"] for p in curve], [p[metric] for p in curve], "k-o", label="plain Mitsuba (uniform spp)")
         for p in curve:
             ax.annotate(f"{p['spp']}", (p["seconds"], p[metric]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        colour = {"paper": "C3", "samples": "C0"}
         for agents, marker in ((1, "s"), (2, "^")):
             for c in results["cells"].values():
                 if c["agents"] == agents and c[metric] is not None:
-                    ax.plot(c["seconds"], c[metric], marker, color="C0" if "N" == c["config"][-1] else "C1",
-                            markersize=6)
-                    ax.annotate(c["config"], (c["seconds"], c[metric]), fontsize=6, xytext=(3, -8),
-                                textcoords="offset points")
+                    rules = c.get("rules", "paper")
+                    ax.plot(c["seconds"], c[metric], marker, color=colour.get(rules, "C1"), markersize=6)
+                    ax.annotate(c["config"].removesuffix("-samples"), (c["seconds"], c[metric]), fontsize=6,
+                                xytext=(3, -8), textcoords="offset points")
         ax.plot([], [], "s", color="grey", label="MAgarRO, 1 agent (real)")
         ax.plot([], [], "^", color="grey", label="MAgarRO, 2 agents (real)")
-        ax.plot([], [], "o", color="C0", label="--opt N, levels 1-3 (Table 1)")
-        ax.plot([], [], "o", color="C1", label="level 3, --opt VS..VB (Table 2)")
+        for rules in rule_sets(results):
+            ax.plot([], [], "o", color=colour.get(rules, "C1"), label=RULE_LABEL.get(rules, rules))
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
@@ -229,7 +298,7 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
     s = results["scene"]
     fig.suptitle(f"Error against run time: {s['name']} {s['width']}x{s['height']}, baseline {s['spp']} spp "
                  f"({results['date']})")
-    path = folder / f"bench-error-vs-time{suffix}.png"
+    path = folder / f"{prefix}error-vs-time{suffix}.png"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -271,7 +340,7 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "") -> list[Path]:
     bx.grid(True, which="both", alpha=0.3)
     bx.legend(fontsize=8)
     bx.set_title("Validation against real runs (1 and 2 agents)")
-    path = folder / f"bench-scaling{suffix}.png"
+    path = folder / f"{prefix}scaling{suffix}.png"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -289,13 +358,15 @@ def main() -> int:
     path = Path(sys.argv[1])
     results = json.loads(path.read_text())
     curve = [CurvePoint(**{**p, "seconds_all": tuple(p["seconds_all"])}) for p in results["plain_curve"]]
-    results["equal_time"] = equal_time_rows(results["cells"], curve, error_at_time, time_at_error)
+    results["equal_time"] = equal_time_rows(results["cells"], curve, error_at_time, time_at_error,
+                                            tuple(rule_sets(results)))
     results["overhead"] = [overhead_breakdown(r) for r in (results["long_runs"] or results["runs"][-1:])]
     results["long_comparison"] = long_run_comparison(results)
     path.write_text(json.dumps(results, indent=1, default=float))
     print_all(results, print)
     folder = Path(sys.argv[2]) if len(sys.argv) > 2 else Path(__file__).resolve().parent.parent / "docs"
-    for path in plot_all(results, folder):
+    prefix = "bench-" if "before" not in results else "bench-paper-"
+    for path in plot_all(results, folder, prefix=prefix):
         print("wrote", path)
     return 0
 
