@@ -121,3 +121,103 @@ def test_overhead_breakdown__shares_of_wall_and_rendering_work():
     assert o["overhead_share"] == pytest.approx(0.3)
     assert o["seconds"]["auction and messages (per agent)"] == pytest.approx(0.2)
     assert o["seconds"]["idle at the end (imbalance)"] == pytest.approx(7.5 - 7.0 - 0.2 - 0.1)
+
+
+def test_trace_overheads__top_up_pass__matched_to_its_own_row():
+    # task 0's first pass (T_real 1.0) then its top-up pass 1 (T_real 0.5) on the same agent: the
+    # pass's accept and result carry pass-index 1 and are matched with the pass's own T_real
+    w = {"work-id": "w1"}
+    records = [rec(0.0, "send", "m", "cfp", w),
+               rec(0.1, "recv", "r", "accept-proposal", {**w, "task-id": "0"}),
+               rec(1.2, "send", "r", "inform", {**w, "task-id": "0"}),
+               rec(1.3, "recv", "r", "accept-proposal", {**w, "task-id": "0", "pass-index": 1}),
+               rec(1.9, "send", "r", "inform", {**w, "task-id": "0", "pass-index": 1})]
+    report = {"work_id": "w1", "per_task": [{"task": "0", "pass": 0, "t_real": 1.0},
+                                            {"task": "0", "pass": 1, "t_real": 0.5}]}
+    o = trace_overheads(records, report)
+    assert o["auction_gap_s"]["n"] == 2
+    assert o["auction_gap_total_s"] == pytest.approx(0.2)
+    assert o["agent_extra_s"]["n"] == 2
+    assert o["agent_extra_total_s"] == pytest.approx(0.1 + 0.1)
+
+
+def test_row_of__row_id_or_pass_index__same_row():
+    from farm_runs import row_of
+
+    assert row_of('{"task-id":"3"}') == "3"
+    assert row_of('{"task-id":"3","pass-index":2}') == "3:p2"
+    assert row_of('{"task-id":"3:p2"}') == "3:p2"
+    assert row_of('{"work-id":"w"}') is None
+
+
+def test_rendered_area__top_up_passes_cover_no_new_pixels():
+    from paper_tables import rendered_area
+
+    row = {"per_task": [{"rect": [0, 0, 10, 10], "band": 0, "pass": 0},
+                        {"rect": [0, 0, 10, 10], "band": 0, "pass": 1}]}
+    assert rendered_area(row, 10, 10) == pytest.approx(1.0)
+
+
+def test_spp_mean__report_count_first_else_tasks():
+    from paper_tables import spp_mean
+
+    tasks = [{"rect": [0, 0, 5, 10], "spp": 10}, {"rect": [5, 0, 5, 10], "spp": 30}]
+    assert spp_mean({"per_task": tasks}, 10, 10) == pytest.approx(20.0)
+    # a per-block map and the pilot make the report's count differ from spp x area
+    assert spp_mean({"per_task": tasks, "render_path": {"rendered_samples": 2500}}, 10, 10) == \
+        pytest.approx(25.0)
+
+
+def _cell(seconds, relmse, flip=0.1, spp=100):
+    return {"seconds": seconds, "rendering": seconds / 2, "relmse": relmse, "flip": flip, "spp_mean": spp}
+
+
+def test_equal_time_rows__both_rule_sets__own_rows():
+    from report_tables import equal_time_rows
+
+    curve = [CurvePoint(spp=s, seconds=t, seconds_all=(t,), relmse=e, flip=f)
+             for s, t, e, f in [(16, 0.1, 0.04, 0.1), (64, 0.4, 0.01, 0.05), (256, 1.6, 0.0025, 0.025)]]
+    table = {"2:L3-N": _cell(0.4, 0.02), "2:L3-N-samples": _cell(0.4, 0.008)}
+    rows = equal_time_rows(table, curve, error_at_time, time_at_error)
+    assert [(r["rules"], r["opt"]) for r in rows] == [("paper", "N"), ("samples", "N")]
+    assert rows[0]["plain_relmse_at_seconds"] == pytest.approx(0.01)
+    assert rows[1]["relmse"] == 0.008
+    assert equal_time_rows(table, curve, error_at_time, time_at_error, ("samples",))[0]["rules"] == "samples"
+
+
+def test_before_after_lines__old_run_beside_both_rule_sets():
+    from report_tables import before_after_lines, before_cells
+
+    old = {"date": "then", "scene": {"spp": 256}, "cells": {"2:L3-N": _cell(1.68, 0.0139, spp=75)},
+           "plain_curve": [{"spp": 256, "seconds": 1.75, "relmse": 0.0018, "flip": 0.0279}]}
+    results = {"before": before_cells(old), "scene": {"spp": 256},
+               "cells": {"2:L3-N": _cell(1.2, 0.0130, spp=80), "2:L3-N-samples": _cell(1.1, 0.0030, spp=170)},
+               "plain_curve": [{"spp": 256, "seconds": 1.5, "relmse": 0.0017, "flip": 0.027}]}
+    lines = before_after_lines(results)
+    row = next(line for line in lines if line.startswith("L3-N "))
+    assert "1.68 / 0.0139" in row and "1.20 / 0.0130" in row and "1.10 / 0.0030" in row
+    assert "before 1.75" in lines[-1] and "now 1.50" in lines[-1]
+    assert before_after_lines({"cells": {}}) == []
+
+
+def test_cost_map__unknown_render_path__value_error():
+    from tile_costs import measure_cost_map, measure_tiles
+
+    with pytest.raises(ValueError, match="render path"):
+        measure_cost_map(None, spp=4, max_depth=4, path="tiles")
+    with pytest.raises(ValueError, match="render path"):
+        measure_tiles(None, [], spp=4, max_depth=4, path="tiles")
+
+
+def test_cost_map__kernel_path_on_a_real_scene__positive_density_no_margin():
+    from tile_costs import measure_cost_map, measure_tiles
+
+    from magarro.render.scene import load_scene
+    from magarro.scenes import Baseline
+
+    scene = load_scene("cornell", width=16, height=16, baseline=Baseline(spp=4, max_depth=3))
+    m = measure_cost_map(scene, spp=4, max_depth=3, block=8)
+    assert m.margin == 0 and m.density.shape == (16, 16)
+    assert (m.density >= 0).all() and m.total() > 0 and m.fixed > 0
+    [seconds] = measure_tiles(scene, [Rectangle(0, 0, 8, 8)], spp=4, max_depth=3)
+    assert seconds > 0
