@@ -62,12 +62,21 @@ def rendered_area(row: dict, width: int, height: int) -> float:
 
 
 def spp_mean(row: dict, width: int, height: int) -> float:
-    """Samples rendered per pixel of the image: the report's count (the pilot, per-block maps and
-    top-ups included) where it gives one, else each task's spp over its rect."""
+    """Samples per pixel of the image in the final image: each pass's spp over its task's rect
+    (a per-block map's mean), plus the pilot's where it is added into the image (rules samples;
+    the paper's rules throw it away). The same measure as before issue 10: band pixels are not
+    counted (`samples_rendered` counts them)."""
+    total = sum(t["spp"] * t["rect"][2] * t["rect"][3] for t in row["per_task"])
+    pilot = row.get("render_path", {}).get("pilot") or {}
+    if pilot.get("added"):
+        total += pilot["spp"] * width * height
+    return total / (width * height)
+
+
+def samples_rendered(row: dict, width: int, height: int) -> float | None:
+    """Samples rendered per image pixel as the report counts them (bands included, pilot not)."""
     rendered = row.get("render_path", {}).get("rendered_samples")
-    if rendered is None:
-        rendered = sum(t["spp"] * t["rect"][2] * t["rect"][3] for t in row["per_task"])
-    return rendered / (width * height)
+    return None if rendered is None else rendered / (width * height)
 
 
 def cells(rows: list[dict], width: int, height: int) -> dict:
@@ -88,6 +97,7 @@ def cells(rows: list[dict], width: int, height: int) -> dict:
             "flip": median(r["error"]["flip"] for r in group if r["error"]),
             "rendered_area": median(rendered_area(r, width, height) for r in group),
             "spp_mean": median(spp_mean(r, width, height) for r in group),
+            "samples_rendered": median(samples_rendered(r, width, height) for r in group),
             "depths": sorted({t["max_depth"] for r in group for t in r["per_task"]}, reverse=True),
             "rules": group[0].get("rules", "paper"),
             "biased": sorted({n for r in group for n in r.get("render_path", {}).get("biased") or ()}),

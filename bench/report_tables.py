@@ -355,8 +355,12 @@ def main() -> int:
 
     from plain_curve import CurvePoint, error_at_time, time_at_error
 
+    from paper_tables import cells
+
     path = Path(sys.argv[1])
     results = json.loads(path.read_text())
+    if "rule_sets" in results:      # a run of issue 10's script: its cells again from its runs
+        results["cells"] = cells(results["runs"], results["scene"]["width"], results["scene"]["height"])
     curve = [CurvePoint(**{**p, "seconds_all": tuple(p["seconds_all"])}) for p in results["plain_curve"]]
     results["equal_time"] = equal_time_rows(results["cells"], curve, error_at_time, time_at_error,
                                             tuple(rule_sets(results)))

@@ -158,14 +158,18 @@ def test_rendered_area__top_up_passes_cover_no_new_pixels():
     assert rendered_area(row, 10, 10) == pytest.approx(1.0)
 
 
-def test_spp_mean__report_count_first_else_tasks():
-    from paper_tables import spp_mean
+def test_spp_mean__tasks_over_their_rects_plus_an_added_pilot():
+    from paper_tables import samples_rendered, spp_mean
 
     tasks = [{"rect": [0, 0, 5, 10], "spp": 10}, {"rect": [5, 0, 5, 10], "spp": 30}]
     assert spp_mean({"per_task": tasks}, 10, 10) == pytest.approx(20.0)
-    # a per-block map and the pilot make the report's count differ from spp x area
-    assert spp_mean({"per_task": tasks, "render_path": {"rendered_samples": 2500}}, 10, 10) == \
-        pytest.approx(25.0)
+    # rules samples keep the pilot's 4 samples in the image; the paper's rules throw them away
+    kept = {"per_task": tasks, "render_path": {"pilot": {"spp": 4, "added": True}, "rendered_samples": 2500}}
+    thrown = {"per_task": tasks, "render_path": {"pilot": {"spp": 4, "added": False}}}
+    assert spp_mean(kept, 10, 10) == pytest.approx(24.0)
+    assert spp_mean(thrown, 10, 10) == pytest.approx(20.0)
+    assert samples_rendered(kept, 10, 10) == pytest.approx(25.0)
+    assert samples_rendered(thrown, 10, 10) is None
 
 
 def _cell(seconds, relmse, flip=0.1, spp=100):
