@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import re
 import signal
 import statistics
@@ -112,6 +113,19 @@ def _stats(values: list[float]) -> dict:
             "max": max(values)}
 
 
+def process_cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a live process and its waited-for children (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    # fields after the command name: state is index 0, so utime..cstime (stat 14-17) are 11-14
+    return sum(int(f) for f in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+def farm_cpu_seconds(farm) -> float:
+    """CPU seconds so far of the farm's render agent processes and of this process (the XMPP
+    server, the services, the Analyst and the Master run here)."""
+    return time.process_time() + sum(process_cpu_seconds(p.pid) for _, p in farm.agent_processes())
+
+
 def _read_trace(path: Path, offset: int) -> tuple[list[dict], int]:
     if not path or not Path(path).is_file():
         return [], offset
@@ -154,9 +168,9 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
             work = WorkRequest(work_id=f"bench-{uuid.uuid4().hex[:12]}", scene=blob, scene_name=scene,
                                level=config.level, tasks=tasks, optimisation=Level(config.opt), spp=spp,
                                max_depth=max_depth, rules=Rules(config.rules))
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), farm_cpu_seconds(farm)
             outcome = await client.render(work, timeout=900)
-            seconds = time.perf_counter() - t0
+            seconds, cpu = time.perf_counter() - t0, farm_cpu_seconds(farm) - c0
             if not outcome.ok or not isinstance(outcome.content, WorkResult):
                 raise RuntimeError(f"work {work.work_id} ({config.key}, {agents} agents) failed: "
                                    f"{outcome.kind} {getattr(outcome.content, 'reason', outcome.reason)}")
@@ -176,7 +190,8 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
                     image = read_exr(path)
                 error = (await asyncio.to_thread(error_report, reference, image)).as_dict()
             row = {"agents": agents, "config": config.key, "level": config.level, "opt": config.opt,
-                   "repeat": repeat, "seconds": seconds, "master_seconds": report["total_seconds"],
+                   "repeat": repeat, "seconds": seconds, "cpu_seconds": cpu,
+                   "master_seconds": report["total_seconds"],
                    "phases": report["phases_seconds"], "error": error, "farm_startup_s": startup,
                    "rules": config.rules,
                    "per_task": [{k: t.get(k, 0) for k in ("task", "pass", "agent", "t_est", "t_real", "spp",
@@ -187,7 +202,7 @@ async def _sweep_one(agents: int, configs: list[Config], *, scene: str, width: i
                    "cold_seconds": next((c["seconds"] for c in cold if c["config"] == config.key), None)}
             out.append(row)
             err = f", relMSE {error['relmse']:.4g} FLIP {error['flip']:.4g}" if error else ""
-            log(f"  {agents} agents {config.key} #{repeat}: {seconds:.2f}s "
+            log(f"  {agents} agents {config.key} #{repeat}: {seconds:.2f}s (CPU {cpu:.2f}s) "
                 f"(rendering {report['phases_seconds'].get('rendering', 0):.2f}s){err}")
     return out
 

@@ -90,6 +90,7 @@ def cells(rows: list[dict], width: int, height: int) -> dict:
             "agents": agents, "config": key, "runs": len(group),
             "seconds": median(r["master_seconds"] for r in group),
             "seconds_all": [round(r["master_seconds"], 3) for r in group],
+            "cpu_seconds": median(r.get("cpu_seconds") for r in group),
             "rendering": median(r["phases"].get("rendering") for r in group),
             "phases": {p: median(r["phases"].get(p) for r in group)
                        for p in ("analysis", "profiling", "rendering", "composition")},
@@ -250,7 +251,8 @@ def main() -> int:
                                repeats=args.plain_repeats, seed0=77)
     curve = curve_of(samples)
     for p in curve:
-        log(f"  {p.spp:5d} spp: {p.seconds:.3f}s (all: {', '.join(f'{t:.2f}' for t in p.seconds_all)})  "
+        log(f"  {p.spp:5d} spp: {p.seconds:.3f}s (all: {', '.join(f'{t:.2f}' for t in p.seconds_all)}; "
+            f"CPU {p.cpu_seconds:.2f}s)  "
             f"relMSE {p.relmse:.4g}  FLIP {p.flip:.4g}")
     plain = next(p for p in curve if p.spp == args.spp)
     table = cells(rows, scene.width, scene.height)

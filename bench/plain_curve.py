@@ -22,6 +22,7 @@ class CurvePoint:
     relmse: float           # median
     flip: float             # median
     seconds_all: tuple[float, ...]
+    cpu_seconds: float | None = None     # median process CPU time (None: a run before it was kept)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -41,11 +42,12 @@ def measure_samples(scene, reference, *, spps, max_depth: int, repeats: int, see
     out = []
     for r in range(repeats):
         for spp in spps:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             image = scene.render(spp=spp, max_depth=max_depth, seed=seed0 + 1000 * spp + r)
-            seconds = time.perf_counter() - t0
+            seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
             err = error_report(reference, image)
-            out.append({"spp": spp, "seconds": seconds, "relmse": err.relmse, "flip": err.flip})
+            out.append({"spp": spp, "seconds": seconds, "cpu_seconds": cpu, "relmse": err.relmse,
+                        "flip": err.flip})
     return out
 
 
@@ -57,7 +59,9 @@ def curve_of(samples: list[dict]) -> list[CurvePoint]:
         points.append(CurvePoint(spp=spp, seconds=statistics.median(s["seconds"] for s in mine),
                                  relmse=statistics.median(s["relmse"] for s in mine),
                                  flip=statistics.median(s["flip"] for s in mine),
-                                 seconds_all=tuple(s["seconds"] for s in mine)))
+                                 seconds_all=tuple(s["seconds"] for s in mine),
+                                 cpu_seconds=statistics.median(s["cpu_seconds"] for s in mine)
+                                 if all("cpu_seconds" in s for s in mine) else None))
     return points
 
 

@@ -8,6 +8,7 @@ always printed under a `sim` heading.
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 from pathlib import Path
 
@@ -91,6 +92,13 @@ def _equal_time_rows(table: dict, curve, error_at_time, time_at_error, rules: st
                 row[f"plain_relmse_at_{basis}"] = error_at_time(curve, t, metric="relmse") if t else None
                 row[f"plain_flip_at_{basis}"] = error_at_time(curve, t, metric="flip") if t else None
             row["plain_seconds_to_relmse"] = time_at_error(curve, c["relmse"], metric="relmse")
+            # the same on CPU seconds (less moved by the load than wall time): the farm's
+            # processes against plain Mitsuba's process, both measured in this run
+            cpu_curve = [dataclasses.replace(p, seconds=p.cpu_seconds) for p in curve
+                         if getattr(p, "cpu_seconds", None)]
+            row["cpu_seconds"] = c.get("cpu_seconds")
+            row["plain_relmse_at_cpu"] = error_at_time(cpu_curve, c["cpu_seconds"], metric="relmse") \
+                if c.get("cpu_seconds") and len(cpu_curve) == len(curve) else None
             row["plain_seconds_to_flip"] = time_at_error(curve, c["flip"], metric="flip")
             rows.append(row)
     return rows
@@ -172,7 +180,8 @@ def before_after_lines(results: dict) -> list[str]:
     def cell(c):
         if not c or c.get("seconds") is None:
             return f"{'-':<30}"
-        return f"{c['seconds']:.2f} / {_fmt(c['relmse'], '.4f')} / {_fmt(c['flip'], '.4f')} / " \
+        cpu = f" (CPU {c['cpu_seconds']:.1f})" if c.get("cpu_seconds") else ""
+        return f"{c['seconds']:.2f}{cpu} / {_fmt(c['relmse'], '.4f')} / {_fmt(c['flip'], '.4f')} / " \
                f"{_fmt(c.get('spp_mean'), '.0f'):<6}"
 
     cells = results["cells"]
@@ -184,7 +193,9 @@ def before_after_lines(results: dict) -> list[str]:
     b = before.get("plain_baseline")
     if b and now:
         lines.append(f"plain Mitsuba {b['spp']} spp: before {b['seconds']:.2f} / {b['relmse']:.4f} / "
-                     f"{b['flip']:.4f}; now {now['seconds']:.2f} / {now['relmse']:.4f} / {now['flip']:.4f}")
+                     f"{b['flip']:.4f}; now {now['seconds']:.2f}"
+                     + (f" (CPU {now['cpu_seconds']:.1f})" if now.get("cpu_seconds") else "")
+                     + f" / {now['relmse']:.4f} / {now['flip']:.4f}")
     return lines
 
 
@@ -216,7 +227,9 @@ def print_all(results: dict, log) -> None:
         log(f"{r['agents']:>6} {r['opt']:<3} {r.get('rules', 'paper'):<8} {r['seconds']:6.2f}  {r['relmse']:.4f}  | "
             f"{_fmt(r['plain_relmse_at_seconds'], '.4f'):>25} | {_fmt(r['plain_seconds_to_relmse'], '.2f'):>22} | "
             f"{r['flip']:.4f} {_fmt(r['plain_flip_at_seconds'], '.4f'):>6}          | "
-            f"{_fmt(r['rendering'], '.2f')} {_fmt(r['plain_relmse_at_rendering'], '.4f')}")
+            f"{_fmt(r['rendering'], '.2f')} {_fmt(r['plain_relmse_at_rendering'], '.4f')} | CPU s "
+            f"{_fmt(r.get('cpu_seconds'), '.2f')}, plain relMSE at that CPU time "
+            f"{_fmt(r.get('plain_relmse_at_cpu'), '.4f')}")
     log(f"Scheduling (SIMULATED schedule of measured one-thread tile costs at the baseline settings, scaled to "
         f"{results.get('sim_spp')} spp as t = a + b spp; per-task message overheads from the traces)")
     log(f"{'agents':>6} {'scheme':<46} {'tasks':>5} {'makespan s':>10} {'ideal s':>8} {'ratio':>6} "
