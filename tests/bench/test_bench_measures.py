@@ -225,3 +225,33 @@ def test_cost_map__kernel_path_on_a_real_scene__positive_density_no_margin():
     assert (m.density >= 0).all() and m.total() > 0 and m.fixed > 0
     [seconds] = measure_tiles(scene, [Rectangle(0, 0, 8, 8)], spp=4, max_depth=3)
     assert seconds > 0
+
+
+def test_process_cpu_seconds__own_process_busy__counts_its_cpu_time():
+    import os
+    import time
+
+    from farm_runs import process_cpu_seconds
+
+    before = process_cpu_seconds(os.getpid())
+    end = time.process_time() + 0.2
+    while time.process_time() < end:
+        pass
+    after = process_cpu_seconds(os.getpid())
+    # clock ticks of 10 ms: 0.2 s of spinning reads 0.17-0.3 s
+    assert 0.15 < after - before < 0.5
+
+
+def test_equal_time_rows__cpu_seconds__plain_curve_on_cpu_time():
+    from report_tables import equal_time_rows
+
+    # plain uses 2 CPU seconds per wall second; the farm's work took 0.4 s wall and 1.6 CPU s
+    curve = [CurvePoint(spp=s, seconds=t, seconds_all=(t,), relmse=e, flip=0.1, cpu_seconds=2 * t)
+             for s, t, e in [(16, 0.1, 0.04), (64, 0.4, 0.01), (256, 1.6, 0.0025)]]
+    table = {"2:L3-N-samples": {**_cell(0.4, 0.008), "cpu_seconds": 1.6}}
+    [row] = equal_time_rows(table, curve, error_at_time, time_at_error, ("samples",))
+    assert row["plain_relmse_at_seconds"] == pytest.approx(0.01)
+    assert row["plain_relmse_at_cpu"] == pytest.approx(0.005)   # plain's 0.8 s wall = 1.6 CPU s
+    old = [CurvePoint(spp=p.spp, seconds=p.seconds, seconds_all=p.seconds_all, relmse=p.relmse,
+                      flip=p.flip) for p in curve]
+    assert equal_time_rows(table, old, error_at_time, time_at_error, ("samples",))[0]["plain_relmse_at_cpu"] is None
