@@ -1,7 +1,7 @@
 """The paper's Tables 1 and 2 with an error column, error against time, equal-time comparison,
 scheduling baselines, overhead breakdown and simulated scaling, measured side by side in one run.
 
-    .venv/bin/python bench/paper_tables.py                 # the full sweep (about 10-15 min here)
+    .venv/bin/python bench/paper_tables.py                 # the full sweep (about 25 min here)
     .venv/bin/python bench/paper_tables.py --quick         # a smoke run (tiny image, 1 repeat)
 
 Writes bench/results/paper_tables-issue10.json (every number, every run) and
@@ -185,7 +185,7 @@ def main() -> int:
     parser.add_argument("--max-depth", type=int, default=8)
     parser.add_argument("--tasks", type=int, default=16)
     parser.add_argument("--reference-spp", type=int, default=4096)
-    parser.add_argument("--repeats", type=int, default=2, help="real runs per cell (median)")
+    parser.add_argument("--repeats", type=int, default=3, help="real runs per cell (median)")
     parser.add_argument("--plain-repeats", type=int, default=2,
                         help="plain renders per sample count, before and after the real runs each")
     parser.add_argument("--long-spp", type=int, default=6144,
