@@ -282,19 +282,22 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "", prefix: str = "be
 
     folder.mkdir(parents=True, exist_ok=True)
     written = []
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5))
-    for ax, metric, name in ((axes[0], "relmse", "relMSE"), (axes[1], "flip", "FLIP")):
-        curve = results["plain_curve"]
-        ax.plot([p["seconds"] for p in curve], [p[metric] for p in curve], "k-o", label="plain Mitsuba (uniform spp)")
+    curve = results["plain_curve"]
+    panels = [("relmse", "relMSE", "seconds"), ("flip", "FLIP", "seconds")]
+    if all(p.get("cpu_seconds") for p in curve) and any(c.get("cpu_seconds") for c in results["cells"].values()):
+        panels.append(("relmse", "relMSE", "cpu_seconds"))   # the fairer axis on a loaded machine
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 5))
+    for ax, (metric, name, clock) in zip(axes, panels):
+        ax.plot([p[clock] for p in curve], [p[metric] for p in curve], "k-o", label="plain Mitsuba (uniform spp)")
         for p in curve:
-            ax.annotate(f"{p['spp']}", (p["seconds"], p[metric]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+            ax.annotate(f"{p['spp']}", (p[clock], p[metric]), fontsize=7, xytext=(3, 3), textcoords="offset points")
         colour = {"paper": "C3", "samples": "C0"}
         for agents, marker in ((1, "s"), (2, "^")):
             for c in results["cells"].values():
-                if c["agents"] == agents and c[metric] is not None:
+                if c["agents"] == agents and c[metric] is not None and c.get(clock):
                     rules = c.get("rules", "paper")
-                    ax.plot(c["seconds"], c[metric], marker, color=colour.get(rules, "C1"), markersize=6)
-                    ax.annotate(c["config"].removesuffix("-samples"), (c["seconds"], c[metric]), fontsize=6,
+                    ax.plot(c[clock], c[metric], marker, color=colour.get(rules, "C1"), markersize=6)
+                    ax.annotate(c["config"].removesuffix("-samples"), (c[clock], c[metric]), fontsize=6,
                                 xytext=(3, -8), textcoords="offset points")
         ax.plot([], [], "s", color="grey", label="MAgarRO, 1 agent (real)")
         ax.plot([], [], "^", color="grey", label="MAgarRO, 2 agents (real)")
@@ -304,7 +307,8 @@ def plot_all(results: dict, folder: Path, *, suffix: str = "", prefix: str = "be
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.set_xlabel("time (s), shared 2-core machine")
+        ax.set_xlabel("wall time (s), shared 2-core machine" if clock == "seconds" else
+                      "CPU time (s): plain's process; the farm's processes")
         ax.set_ylabel(name + " vs reference")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
