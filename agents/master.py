@@ -148,8 +148,10 @@ class _Run:
     figures: dict = field(default_factory=dict)       # task id -> TaskFigures (the pilots')
     in_flight: dict = field(default_factory=dict)     # task id -> (predicted s, monotonic award)
     measured: list = field(default_factory=list)      # (T_real, predicted s) of finished tasks
+    task_measured: dict = field(default_factory=dict)  # task id -> (T_real, predicted s), passes summed
     kernels: dict[str, int] = field(default_factory=dict)   # agent -> kernels compiled
     row_spp: dict[str, int] = field(default_factory=dict)   # pass row -> samples awarded
+    planned_s: dict[str, tuple] = field(default_factory=dict)  # row -> (pilot's s, expected s)
     timeline: WorkTimeline = field(default_factory=WorkTimeline)
     top_ups: dict[str, int] = field(default_factory=dict)   # top-up pass row -> its samples
     preview: BlobRef | None = None                   # the tiles so far, for the dashboard
@@ -754,7 +756,7 @@ class MasterAgent(FipaAgent):
         """Rules samples with `--time`: a top-up pass (agents/top_up) for each agent that is
         free with no task open, while the deadline leaves time for one; the passes added."""
         from magarro.agents.sample_plan import AGENT_EFFICIENCY, wall_left
-        from magarro.agents.top_up import choose_top_up
+        from magarro.agents.top_up import choose_top_up, measured_figures
 
         work, progress = run.work, run.progress
         if not (run.by_samples and run.figures and work.time_budget is not None
@@ -775,8 +777,10 @@ class MasterAgent(FipaAgent):
             task_id, k = split_row_id(row)
             passes[task_id] = max(passes.get(task_id, 0), k)
         added = 0
+        # each task at its own measured speed (agents/top_up.TASK_SPEED_PRIOR_S)
+        figures = measured_figures(run.figures, run.task_measured, speed=_speed(run))
         for _ in idle:
-            choice = choose_top_up(run.figures, so_far, seconds_left=left, speed=_speed(run),
+            choice = choose_top_up(figures, so_far, seconds_left=left, speed=1.0,
                                    baseline_spp=run.baseline.spp)
             if choice is None:
                 break
@@ -957,6 +961,8 @@ class MasterAgent(FipaAgent):
             if figure is not None:
                 run.in_flight[row] = (figure.cost * figure.pixels * spp, time.monotonic())
             run.row_spp[row] = spp
+            run.planned_s[row] = (run.in_flight.get(row, (0.0,))[0],
+                                  run.progress.costs.get(row, 0.0))
             return spp
         total = run.allocation.spp.get(task_id)
         if total is None:
@@ -983,6 +989,7 @@ class MasterAgent(FipaAgent):
         spp = max(1, min(total - done, 1 << 20))
         if figure is not None:
             run.in_flight[row] = (figure.cost * figure.pixels * spp, time.monotonic())
+            run.planned_s[row] = (run.in_flight[row][0], run.in_flight[row][0] * _speed(run))
         run.row_spp[row] = spp
         return spp
 
@@ -1008,6 +1015,9 @@ class MasterAgent(FipaAgent):
                     planned = run.in_flight.pop(tile.row_id, None)
                     if planned is not None and planned[0] > 0:
                         run.measured.append((tile.t_real, planned[0]))
+                        base = split_row_id(tile.row_id)[0]
+                        real, predicted = run.task_measured.get(base, (0.0, 0.0))
+                        run.task_measured[base] = (real + tile.t_real, predicted + planned[0])
                     run.kernels[agent] = run.kernels.get(agent, 0) + tile.kernels
                     run.preview_clock.tile_arrived()
                     log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,

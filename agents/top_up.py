@@ -16,6 +16,7 @@ and with less than two such passes left the pass takes all the time left.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Mapping
@@ -28,6 +29,12 @@ LAST_PASS_MIN_S = 0.25    # less time than this left: no top-up at all (it would
 # speed measured by then: a task planned at the start of a load change overran a 15 s budget
 # by 1 s, a 1-2 s pass planned at the end misses by a fraction of that.
 ENDGAME_S = 2 * MIN_PASS_S
+# Seconds of "as the work's mean speed says" that a task's own measured speed starts from: its
+# first pass (2-6 s at 640x480) then decides. The costs are the map's, calibrated over all
+# tasks; on hetero a task's T_real over its prediction ranged 0.7-1.6x, and the top-up picks the
+# task whose cost is most underestimated (the largest v / (n^2 c)): at the mean speed its 2 s
+# end-game passes ran 1 s past the deadline (hetero ended at 1.04-1.05x its budget).
+TASK_SPEED_PRIOR_S = 1.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -35,6 +42,23 @@ class TopUp:
     task_id: str
     spp: int              # samples per pixel of the pass
     seconds: float        # its predicted agent seconds (at the measured speed)
+
+
+def measured_figures(figures: Mapping[str, TaskFigures],
+                     measured: Mapping[str, tuple[float, float]], *,
+                     speed: float) -> dict[str, TaskFigures]:
+    """The figures with each task's cost per sample as its own passes measured it: `measured`
+    maps a task to (its passes' T_real, their predicted seconds at the pilot's costs), summed;
+    a task with none is at the work's `speed`. Kept within 4x of the pilot's cost either way."""
+    if not (math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be finite and > 0, got {speed}")
+    out = {}
+    for task_id, figure in figures.items():
+        real, predicted = measured.get(task_id, (0.0, 0.0))
+        ratio = (max(0.0, real) + speed * TASK_SPEED_PRIOR_S) / (max(0.0, predicted)
+                                                                 + TASK_SPEED_PRIOR_S)
+        out[task_id] = dataclasses.replace(figure, cost=figure.cost * min(4.0, max(0.25, ratio)))
+    return out
 
 
 def gain_per_second(figure: TaskFigures, spp_so_far: float) -> float:

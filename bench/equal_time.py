@@ -2,6 +2,12 @@
 
     .venv/bin/python bench/equal_time.py [--scenes hetero cornell] [--width 640 --height 480]
                                          [--spp 256] [--repeats 3] [--out bench/results]
+    .venv/bin/python bench/equal_time.py --long     # issue 10's "render of a minute or more"
+
+`--long` is `--spp 1024 --reference-spp 4096 --no-curve`: at 640x480 plain's render takes 100 s
+(hetero) and 68 s (cornell) on 2 quiet cores here (4x run C's 256-spp times), and the cached
+4096-spp references of the default case serve (their own error a quarter of plain's). The
+summary then checks the issue's goal for it: everything but rendering at most 3% of the wall.
 
 Per scene, in one process and one run, interleaved, `repeats` times:
 
@@ -155,7 +161,11 @@ async def _scene_runs(name, args, log) -> dict:
                                     "phases": report["phases_seconds"],
                                     "timeline": _timeline_summary(report, wall),
                                     "top_up_passes": report.get("top_up_passes", 0),
-                                    "samples": report.get("rendered_samples")})
+                                    "samples": report.get("rendered_samples"),
+                                    "intervals": (report.get("timeline") or {}).get("agents"),
+                                    "tasks": [{k: t.get(k) for k in (
+                                        "task", "pass", "agent", "spp", "t_est", "t_real",
+                                        "predicted_s", "planned_s")} for t in report["per_task"]]})
             log(f"{name} #{repeat}: MAgarRO budget {seconds:.2f}s wall {wall:.2f}s relMSE {err_m:.4g} "
                 f"(estimated {report.get('estimated_relmse') or float('nan'):.4g}) overhead "
                 f"{100 * overhead:.1f}% kernels/agent {kernels} cpu {cpu_m:.1f}s cost/sample "
@@ -237,9 +247,14 @@ def main() -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     parser.add_argument("--no-curve", dest="curve", action="store_false",
                         help="skip plain's error-against-time curve (a quick run: no plot points)")
+    parser.add_argument("--long", action="store_true",
+                        help="the issue's long case: --spp 1024 --reference-spp 4096 --no-curve "
+                             "(plain's render a minute or more at 640x480)")
     parser.add_argument("--summary", type=Path, metavar="JSON",
                         help="reprint the summary and redraw the plot of an earlier run")
     args = parser.parse_args()
+    if args.long:
+        args.spp, args.reference_spp, args.curve = 1024, args.reference_spp or 4096, False
     args.out.mkdir(parents=True, exist_ok=True)
 
     def log(line):
@@ -291,12 +306,19 @@ def _summary(results, log) -> None:
                 f"{statistics.median(products):.2f} (each repeat: "
                 f"{', '.join(f'{x:.2f}' for x in products)})")
     for r in results:
+        # each run: how much of its budget it used, and its overhead (the goals: 0.98-1.00;
+        # at most 3% of a render of a minute or more)
+        for i, m in enumerate(r["magarro"]):
+            log(f"{r['scene']} #{i}: wall/budget {m['seconds'] / m['budget']:.3f} "
+                f"({m['seconds']:.2f} / {m['budget']:.2f} s), overhead {100 * m['overhead']:.1f}%")
+    for r in results:
         plain = statistics.median(p["relmse"] for p in r["plain"])
         mine = statistics.median(m["relmse"] for m in r["magarro"])
         log(f"equal-time ratio {r['scene']} {mine / plain:.2f}")
     _print_timeline(longest, log)
     log(f"rendered cost per sample {longest['cost_ratio']:.2f}x one full-image render's")
-    log(f"overhead {100 * longest['overhead']:.1f}%")
+    minute = " (a render of a minute or more: goal at most 3%)" if longest["seconds"] >= 60 else ""
+    log(f"overhead {100 * longest['overhead']:.1f}%{minute}")
     # the most any agent built in any work: the first work of each scene is a cold one
     log(f"kernels per agent {max(m['kernels'] for r in results for m in r['magarro'])}")
 
