@@ -7,14 +7,17 @@ level asked (`magarro.render.partition`), answering an `analysis`: one `task-out
 with what the fuzzy rules read (complexity, neighbour difference, size) and what the task does
 not need (background only, no specular surface, uniform cost).
 
-State owned: loaded scenes by package digest (the last few), unpacked in the cache folder.
-Every render runs in a worker thread: the agent keeps answering while it analyses.
+State owned: loaded scenes by package digest (the last few), unpacked in the cache folder, and
+the map of each (`maps`): the map is a deterministic pass over the scene alone, so a later work
+of the same package (another budget, spp or partition) partitions the map it has. Every render
+runs in a worker thread: the agent keeps answering while it analyses.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
+from collections import OrderedDict
 
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.scene_cache import SceneCache, SceneUnavailable
@@ -36,6 +39,10 @@ class AnalystAgent(FipaAgent):
         self.mitsuba = asyncio.Lock()
         # Unpacked into the cache's folder of its digest, shared with this machine's agents.
         self.scenes = SceneCache(blobs, mitsuba=self.mitsuba, keep=SCENES_KEPT, variant=variant)
+        # (package digest, variant) -> its map. A work's analysis is on the critical path: its
+        # agents wait for it once their pilot bands are done, and on 2 cores the map shares
+        # them with those bands (1.3-1.8 s for a 0.3 CPU-s map at 640x480, run C and later).
+        self.maps: OrderedDict[tuple[str, str], object] = OrderedDict()
 
     async def setup(self) -> None:
         self.serve_requests(ONTOLOGY_NAME, self._on_request)
@@ -53,11 +60,17 @@ class AnalystAgent(FipaAgent):
             scene = await self.scenes.scene(job.scene, variant=job.variant)
         except SceneUnavailable as error:
             return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
+        key = (job.scene.sha256, job.variant or "")
         try:
             async with self.mitsuba:   # one Mitsuba call at a time (see RenderAgent.mitsuba)
-                imap, parts = await asyncio.to_thread(self._partition, scene, job)
+                imap, parts = await asyncio.to_thread(self._partition, scene, job,
+                                                      self.maps.get(key))
         except Exception as error:  # noqa: BLE001 (a Mitsuba error becomes a FIPA failure)
             return failed_because(f"analysis of {scene.name} failed: {error}")
+        self.maps[key] = imap
+        self.maps.move_to_end(key)
+        while len(self.maps) > SCENES_KEPT:
+            self.maps.popitem(last=False)
         return inform(Analysis(
             work_id=job.work_id, image_width=scene.width, image_height=scene.height,
             baseline=scene.baseline,
@@ -65,9 +78,10 @@ class AnalystAgent(FipaAgent):
             seconds=time.perf_counter() - started))
 
     @staticmethod
-    def _partition(scene, job: AnalyseScene):
+    def _partition(scene, job: AnalyseScene, imap=None):
+        """The scene's map (`imap` when this package's is known) and the work's partition."""
         from magarro.render.importance import analysis_map
         from magarro.render.partition import partition
 
-        imap = analysis_map(scene)
+        imap = imap if imap is not None else analysis_map(scene)
         return imap, partition(imap, level=job.level, tasks=job.tasks, min_size=job.min_size)

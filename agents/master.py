@@ -353,7 +353,7 @@ class MasterAgent(FipaAgent):
         """While the Analyst works, the render agents load the scene and build its kernel
         (about 1-3 s cold that would otherwise follow the analysis) and, rules samples, each
         renders its band of rows of the whole-image pilot (agents/pilot_plan): by agent, the
-        future of its pilot's report (None without one). Best effort: silence or a failure here
+        future of its pilot's report and fetched sums (None without a report). Best effort: silence or a failure here
         changes nothing, the work-announcement loads what is missing, and profiles per task
         when no pilot came."""
         from magarro.agents.pilot_plan import pilot_samples
@@ -364,7 +364,7 @@ class MasterAgent(FipaAgent):
                 cut_off=self.failures.cut_off(work.work_id), isolated=self.failures.isolated())
             parts = len(agents) if work.rules is Rules.SAMPLES else 0
 
-            async def one(index: int, agent: str) -> ProfileReport | None:
+            async def one(index: int, agent: str) -> tuple[ProfileReport, tuple | None] | None:
                 timeline.begin(agent, "prepare")
                 report = None
                 try:
@@ -380,7 +380,13 @@ class MasterAgent(FipaAgent):
                 finally:
                     timeline.end(agent, "prepare",
                                  busy=(report.pilot_seconds or 0.0) if report else 0.0)
-                return report
+                if report is None or report.pilot is None or report.pilot_region is None:
+                    return None if report is None else (report, None)
+                # The band's sums fetched as it comes, beside the analysis and the slower
+                # agents' bands: fetched after all had come (4.9 MB a 640x240 band), the
+                # announcement followed the last band by 60-80 ms here.
+                return report, await fetch_sums(self.blobs, report.pilot, report.pilot_region,
+                                                f"pilot of {agent}")
 
             futures = {a: asyncio.ensure_future(one(i, a)) for i, a in enumerate(agents)}
             for future in futures.values():
@@ -615,17 +621,19 @@ class MasterAgent(FipaAgent):
         from magarro.agents.pilot_plan import pilot_costs, pilot_samples
 
         futures = await preparing
+        baseline = run.baseline.spp
+        run.pilot_spp = run.pilot_spp or pilot_samples(baseline)
         # Waited for as the announcements are: an agent that leaves the DF meanwhile (its
         # process died while rendering its band) is not waited for; its band stays unrendered.
         results = await self._announced(run, futures) if futures else []
-        reports = {a: r for a, r in zip(futures, results) if isinstance(r, ProfileReport)}
-        baseline = run.baseline.spp
-        run.pilot_spp = run.pilot_spp or pilot_samples(baseline)
         bands = []
-        for agent, report in reports.items():
+        for agent, result in zip(futures, results):
+            if not isinstance(result, tuple):
+                continue
+            report, fetched = result
             run.kernels[agent] = run.kernels.get(agent, 0) + report.kernels
             run.vcp[agent] = report.vcp
-            if await self._add_pilot(run, agent, report) and report.pilot_seconds:
+            if await self._add_pilot(run, agent, report, fetched) and report.pilot_seconds:
                 bands.append((report.pilot_region, report.pilot_seconds))
         pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
         costs = pilot_costs(pending, bands, spp=run.pilot_spp, baseline_spp=baseline)
@@ -634,15 +642,17 @@ class MasterAgent(FipaAgent):
             run.progress.costs[task_id] = cost.cost
         return bool(costs)
 
-    async def _add_pilot(self, run: _Run, agent: str, report: ProfileReport) -> bool:
-        """The agent's pilot sums into the work's image (rules samples); a pilot that cannot
-        be used is left out and said (its tasks then take the median figures)."""
+    async def _add_pilot(self, run: _Run, agent: str, report: ProfileReport,
+                         fetched: tuple | None = None) -> bool:
+        """The agent's pilot sums (`fetched`: fetch_sums's answer, when already fetched) into
+        the work's image (rules samples); a pilot that cannot be used is left out and said (its
+        tasks then take the median figures)."""
         from magarro.render.sample_sums import SumsAccumulator
 
         if report.pilot is None or report.pilot_region is None:
             return False
-        sums, problem = await fetch_sums(self.blobs, report.pilot, report.pilot_region,
-                                         f"pilot of {agent}")
+        sums, problem = fetched or await fetch_sums(self.blobs, report.pilot,
+                                                    report.pilot_region, f"pilot of {agent}")
         if problem or report.pilot_spp != run.pilot_spp:
             run.progress.events.append((problem or f"pilot of {agent}: {report.pilot_spp} spp, "
                                         f"not {run.pilot_spp}") + ": left out"[:300])
@@ -778,7 +788,8 @@ class MasterAgent(FipaAgent):
             passes[task_id] = max(passes.get(task_id, 0), k)
         added = 0
         # each task at its own measured speed (agents/top_up.TASK_SPEED_PRIOR_S)
-        figures = measured_figures(run.figures, run.task_measured, speed=_speed(run))
+        figures = measured_figures(run.figures, run.task_measured, speed=_speed(run),
+                                   rendering={split_row_id(r)[0] for r in progress.assigned})
         for _ in idle:
             choice = choose_top_up(figures, so_far, seconds_left=left, speed=1.0,
                                    baseline_spp=run.baseline.spp)

@@ -79,6 +79,10 @@ def work_report(run, composition, *, seconds: float) -> dict:
             "S": spec.rect.size, "Rl": tile.rl, "Ls": tile.ls, "Ibs": tile.ibs,
             "max_depth": spec.max_depth, "spp": spec.spp, "band": spec.band, "seed": spec.seed,
             "variant": spec.variant, "t_est": tile.t_est, "t_real": tile.t_real,
+            # rules samples: the pass's seconds at the pilot's costs, and as the Master expected
+            # them when it awarded it (at the speed measured by then)
+            **dict(zip(("predicted_s", "planned_s"),
+                       (round(x, 4) for x in getattr(run, "planned_s", {}).get(row, (0.0, 0.0))))),
             "attempts": progress.attempts.get(row, 0),
             "left_out": list(getattr(tile, "left_out", ())),
         })

@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Collection, Mapping
 
 from magarro.rules.sample_allocation import MAX_FACTOR, TaskFigures
 
@@ -29,11 +29,14 @@ LAST_PASS_MIN_S = 0.25    # less time than this left: no top-up at all (it would
 # speed measured by then: a task planned at the start of a load change overran a 15 s budget
 # by 1 s, a 1-2 s pass planned at the end misses by a fraction of that.
 ENDGAME_S = 2 * MIN_PASS_S
-# Seconds of "as the work's mean speed says" that a task's own measured speed starts from: its
-# first pass (2-6 s at 640x480) then decides. The costs are the map's, calibrated over all
-# tasks; on hetero a task's T_real over its prediction ranged 0.7-1.6x, and the top-up picks the
-# task whose cost is most underestimated (the largest v / (n^2 c)): at the mean speed its 2 s
-# end-game passes ran 1 s past the deadline (hetero ended at 1.04-1.05x its budget).
+# Top-ups are sized at each task's own measured speed: the costs are the Analyst's map's,
+# calibrated over all tasks, and the top-up goes to the task whose cost looks lowest for its
+# error (the largest v / (n^2 c)), so a task the map misjudged is the one chosen. On hetero
+# (640x480, 64 spp, loaded machine) the end game's passes went to tasks 0 and 1 while their
+# first passes were still rendering, sized at the work's mean speed: they took 2.4-2.8 s
+# where about 1.3-1.7 s were left (the runs ended at 1.03-1.04x its budget). So a task's top-up is
+# sized at its own passes' T_real over their predicted seconds (with TASK_SPEED_PRIOR_S
+# seconds of the mean speed), and a task with no pass finished and one rendering waits.
 TASK_SPEED_PRIOR_S = 1.0
 
 
@@ -45,15 +48,19 @@ class TopUp:
 
 
 def measured_figures(figures: Mapping[str, TaskFigures],
-                     measured: Mapping[str, tuple[float, float]], *,
-                     speed: float) -> dict[str, TaskFigures]:
-    """The figures with each task's cost per sample as its own passes measured it: `measured`
-    maps a task to (its passes' T_real, their predicted seconds at the pilot's costs), summed;
-    a task with none is at the work's `speed`. Kept within 4x of the pilot's cost either way."""
+                     measured: Mapping[str, tuple[float, float]], *, speed: float,
+                     rendering: Collection[str] = ()) -> dict[str, TaskFigures]:
+    """The tasks a top-up may go to, each with its cost per sample as its own passes measured
+    it: `measured` maps a task to (its finished passes' T_real, their predicted seconds at the
+    pilot's costs), summed; a task with none is at the work's `speed`, unless one of its passes
+    is `rendering`: then it is left out until that pass measures it. Costs stay within 4x of
+    the pilot's either way."""
     if not (math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be finite and > 0, got {speed}")
     out = {}
     for task_id, figure in figures.items():
+        if task_id not in measured and task_id in rendering:
+            continue
         real, predicted = measured.get(task_id, (0.0, 0.0))
         ratio = (max(0.0, real) + speed * TASK_SPEED_PRIOR_S) / (max(0.0, predicted)
                                                                  + TASK_SPEED_PRIOR_S)

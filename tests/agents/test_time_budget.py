@@ -5,7 +5,9 @@ costs (agents/pilot_plan), the image encoded in memory, the work timeline's attr
 import numpy as np
 import pytest
 
-from magarro.agents.top_up import MIN_PASS_S, choose_top_up, gain_per_second
+from magarro.agents.top_up import (
+    MIN_PASS_S, TASK_SPEED_PRIOR_S, choose_top_up, gain_per_second, measured_figures,
+)
 from magarro.agents.work_timeline import WorkTimeline
 from magarro.ontology.rendering import (
     BlobRef, Rectangle, TileResult, TileSpec, pass_row_id, split_row_id,
@@ -53,6 +55,47 @@ def test_choose_top_up__every_task_at_the_cap__none():
                          baseline_spp=256) is None
     with pytest.raises(ValueError, match="speed"):
         choose_top_up(figures, {"a": 4}, seconds_left=1.0, speed=0.0, baseline_spp=256)
+
+
+def test_measured_figures__each_task_at_its_own_speed__unmeasured_at_the_works():
+    figures = _figures(a=1.0, b=1.0, c=1.0)
+    # a's passes took 1.5x their prediction over 6 s, b's 0.8x; c has none finished
+    out = measured_figures(figures, {"a": (9.0, 6.0), "b": (4.0, 5.0)}, speed=1.2)
+    prior = TASK_SPEED_PRIOR_S
+    assert out["a"].cost == pytest.approx(1e-6 * (9.0 + 1.2 * prior) / (6.0 + prior))
+    assert out["b"].cost == pytest.approx(1e-6 * (4.0 + 1.2 * prior) / (5.0 + prior))
+    assert out["c"].cost == pytest.approx(1e-6 * 1.2)
+    assert out["a"].variance == figures["a"].variance and out["a"].pixels == 1000
+    # a wild measurement is bounded to 4x the pilot's cost
+    assert measured_figures(figures, {"a": (100.0, 1.0)}, speed=1.0)["a"].cost == \
+        pytest.approx(4e-6)
+    with pytest.raises(ValueError, match="speed"):
+        measured_figures(figures, {}, speed=float("nan"))
+
+
+def test_measured_figures__first_pass_still_rendering__task_waits_for_its_measure():
+    figures = _figures(a=1.0, b=1.0, c=1.0)
+    # c's first pass renders: no top-up for it yet; a's second pass renders, its first measured
+    out = measured_figures(figures, {"a": (3.0, 2.0)}, speed=1.0, rendering={"a", "c"})
+    assert set(out) == {"a", "b"}
+    assert choose_top_up(out, {"a": 64, "b": 64, "c": 4}, seconds_left=5.0, speed=1.0,
+                         baseline_spp=256).task_id in {"a", "b"}
+
+
+def test_choose_top_up__at_measured_costs__the_underestimated_task_loses_its_lead():
+    # At the pilot's costs b looks best (same variance, cheaper); its first pass ran at 2x its
+    # prediction while a's kept it: at the measured costs a's pass is chosen, and the pass
+    # sized at b's true cost would end by the deadline where the mean speed's would not.
+    figures = {"a": TaskFigures(task_id="a", pixels=1000, variance=1.0, cost=1.0e-6, done_spp=4),
+               "b": TaskFigures(task_id="b", pixels=1000, variance=1.0, cost=0.8e-6, done_spp=4)}
+    so_far = {"a": 64, "b": 64}
+    naive = choose_top_up(figures, so_far, seconds_left=1.5, speed=1.5, baseline_spp=256)
+    assert naive.task_id == "b"
+    measured = measured_figures(figures, {"a": (10.0, 10.0), "b": (20.0, 10.0)}, speed=1.5)
+    choice = choose_top_up(measured, so_far, seconds_left=1.5, speed=1.0, baseline_spp=256)
+    assert choice.task_id == "a" and choice.seconds <= 1.5 + 1e-9
+    # the naive pass of b, at b's real cost (2x its pilot's), overruns the 1.5 s left
+    assert naive.spp * 1000 * 0.8e-6 * 2.0 > 1.5
 
 
 def test_pass_row_id__round_trip__first_pass_is_the_task():

@@ -242,21 +242,33 @@ async def test_master_with_the_real_analyst__its_partition_rendered_and_composed
     await asyncio.wait_for(analyst.start(auto_register=True), 15)
     monkeypatch.setattr(farm.master, "services",
                         dataclasses.replace(farm.master.services, analyst=analyst.address))
+    from magarro.render import importance
+
+    maps = []   # the real map, counted: a second work of the same package reuses the first's
+    real_map = importance.analysis_map
+    monkeypatch.setattr(importance, "analysis_map", lambda scene: maps.append(1) or real_map(scene))
     scene = await farm.blobs.upload(farm.repository_url, await asyncio.to_thread(
         pack_scene, "cornell", width=24, height=16, baseline=Baseline(spp=4, max_depth=4)))
+    outcomes = []
     try:
         async with farm.agents(a=Script(colour=GREEN)):
-            outcome = await farm.render(farm.work(tag="analyst", scene=scene, tasks=6, level=3,
-                                                  rules=Rules.PAPER))
+            for tag, tasks in (("analyst", 6), ("analyst-again", 2)):
+                outcomes.append(await farm.render(farm.work(
+                    tag=tag, scene=scene, tasks=tasks, level=3, rules=Rules.PAPER)))
     finally:
         await analyst.stop()
-    assert outcome.ok, outcome
-    report = await farm.report(outcome)
-    assert report["image"] == [24, 16] and report["tasks"] == len(report["per_task"]) > 1
-    cover = np.zeros((16, 24), dtype=int)
-    for task in report["per_task"]:
-        x, y, w, h = task["rect"]
-        cover[y:y + h, x:x + w] += 1
-    assert (cover == 1).all()
-    image = await farm.image(outcome)
-    np.testing.assert_allclose(image, np.broadcast_to(GREEN, image.shape), atol=1e-5)
+    assert len(maps) == 1
+    counts = []
+    for outcome in outcomes:
+        assert outcome.ok, outcome
+        report = await farm.report(outcome)
+        assert report["image"] == [24, 16] and report["tasks"] == len(report["per_task"]) > 1
+        counts.append(report["tasks"])
+        cover = np.zeros((16, 24), dtype=int)
+        for task in report["per_task"]:
+            x, y, w, h = task["rect"]
+            cover[y:y + h, x:x + w] += 1
+        assert (cover == 1).all()
+        image = await farm.image(outcome)
+        np.testing.assert_allclose(image, np.broadcast_to(GREEN, image.shape), atol=1e-5)
+    assert counts[1] < counts[0]   # the second work's own partition of the same map
