@@ -158,6 +158,7 @@ class _Run:
     preview_clock: PreviewClock = field(default_factory=PreviewClock)
     resting: dict[str, float] = field(default_factory=dict)  # agent -> monotonic end of rest
     waiting_for: str = ""     # why no agent may be offered its tasks now ("" while some may)
+    allocating: asyncio.Future | None = None         # the sample allocation (rules samples)
 
     @property
     def by_samples(self) -> bool:
@@ -324,7 +325,8 @@ class MasterAgent(FipaAgent):
             phases["profiling"] = time.perf_counter() - t0
             timeline.phase("profiling", t0)
             if run.by_samples:
-                self._allocate(run)
+                # beside the first auction round (its cfp and bids): awards wait for it
+                run.allocating = asyncio.ensure_future(self._allocate(run))
             if self.queue.control_of(work.work_id).cancelled:
                 raise WorkCancelled(f"work {work.work_id} was cancelled")
             t0 = time.perf_counter()
@@ -665,18 +667,22 @@ class MasterAgent(FipaAgent):
         run.pilot.add(report.pilot_region, sums)
         return True
 
-    def _allocate(self, run: _Run) -> None:
-        """Rules samples: the samples per task for the budget (rules/sample_allocation)."""
+    async def _allocate(self, run: _Run) -> None:
+        """Rules samples: the samples per task for the budget (rules/sample_allocation). The
+        pilot's per-pixel figures in a worker thread (0.17-0.24 CPU s at 640x480, 0.4-0.7 s
+        of wall time on the loaded 2 cores: it held the Master's event loop, between the
+        pilot and the first award, with both agents idle)."""
         from magarro.agents.sample_plan import render_budget, task_figures
         from magarro.rules.sample_allocation import allocate, level_budget
 
         work, a = run.work, run.analysis
+        started = time.perf_counter()
         pending = [t for t in a.tasks if t.task_id not in run.progress.done]
         if not pending:
             return
-        figures = task_figures(pending, run.profiles,
-                               run.pilot.data if run.pilot is not None else None,
-                               pilot_spp=run.pilot_spp)
+        figures = await asyncio.to_thread(
+            task_figures, pending, dict(run.profiles),
+            run.pilot.data if run.pilot is not None else None, pilot_spp=run.pilot_spp)
         baseline = run.baseline.spp
         budget = None
         if work.time_budget is not None:
@@ -689,9 +695,26 @@ class MasterAgent(FipaAgent):
         run.figures = {f.task_id: f for f in figures}
         run.allocation = allocate(figures, baseline_spp=baseline, budget_seconds=budget,
                                   target_error=work.target_error)
+        run.timeline.phase("allocation", started)
         log.info("work=%s samples allocated: budget %s s, estimated relMSE %.5f (uniform %.5f)",
                  work.work_id, f"{budget:.2f}" if budget is not None else "-",
                  run.allocation.estimated_error, run.allocation.uniform_error)
+
+    async def _allocated(self, run: _Run) -> bool:
+        """Waits for the work's allocation (rules samples); False, and the work stopped
+        (`run.fatal`), when it failed."""
+        if run.allocating is None:
+            return True
+        try:
+            await asyncio.shield(run.allocating)
+        except asyncio.CancelledError:
+            raise
+        except Exception as error:  # noqa: BLE001 (the work cannot go on without it)
+            log.exception("work=%s sample allocation failed", run.work.work_id)
+            run.fatal = run.fatal or f"the sample allocation failed: {error}"[:2000]
+            run.changed.set()
+            return False
+        return True
 
     def _announcement(self, run: _Run, profile: tuple[str, ...]) -> WorkAnnouncement:
         from magarro.agents.pilot_plan import pilot_samples
@@ -908,6 +931,8 @@ class MasterAgent(FipaAgent):
         progress = run.progress
         control = self.queue.control_of(run.work.work_id)
         if control.paused or control.cancelled:   # no new awards: every bid is rejected
+            proposals = ()
+        if not await self._allocated(run):   # awards carry the allocation's samples
             proposals = ()
         bids = {p.sender: p.content for p in proposals
                 if isinstance(p.content, Bid) and p.content.work_id == run.work.work_id}

@@ -30,14 +30,16 @@ LAST_PASS_MIN_S = 0.25    # less time than this left: no top-up at all (it would
 # by 1 s, a 1-2 s pass planned at the end misses by a fraction of that.
 ENDGAME_S = 2 * MIN_PASS_S
 # Top-ups are sized at each task's own measured speed: the costs are the Analyst's map's,
-# calibrated over all tasks, and the top-up goes to the task whose cost looks lowest for its
-# error (the largest v / (n^2 c)), so a task the map misjudged is the one chosen. On hetero
-# (640x480, 64 spp, loaded machine) the end game's passes went to tasks 0 and 1 while their
-# first passes were still rendering, sized at the work's mean speed: they took 2.4-2.8 s
-# where about 1.3-1.7 s were left (the runs ended at 1.03-1.04x its budget). So a task's top-up is
-# sized at its own passes' T_real over their predicted seconds (with TASK_SPEED_PRIOR_S
-# seconds of the mean speed), and a task with no pass finished and one rendering waits.
-TASK_SPEED_PRIOR_S = 1.0
+# calibrated over all tasks, and on hetero (640x480, 64 spp) a task's T_real over its predicted
+# seconds ranged 0.25-2.3x (tasks 0-3, the top row, 1.1-2.3x; the others 0.25-0.9x). The
+# auction awards those tasks last and the top-ups then go to them (their few samples make
+# v / (n^2 c) the largest): at the work's mean speed (0.5-0.9) a top-up ran 1.6-2x its plan and
+# the work ended at 1.03-1.04x its budget. So a task with no pass finished and one rendering
+# gets no top-up until that pass measures it, and a top-up is sized at the task's own passes'
+# T_real over their predicted seconds, with TASK_SPEED_PRIOR_S seconds of the mean speed
+# (small: the last tasks' first passes are 0.25-0.45 s predicted; a pass's fixed cost, 30-50
+# ms, errs towards a smaller top-up, ending early rather than late).
+TASK_SPEED_PRIOR_S = 0.1
 
 
 @dataclass(frozen=True, kw_only=True)
