@@ -1045,7 +1045,6 @@ class MasterAgent(FipaAgent):
                     await self._give_back(run, tile.row_id, agent, TaskEnd.FAILED, problem)
                 elif (done := progress.finish(tile.row_id, agent, tile, tile.t_real,
                                               tile.t_est)) is not None:
-                    await self._bb(done, run)   # the one path of T_real to the Blackboard
                     run.pixels[tile.row_id] = pixels
                     run.timeline.task_done(agent, tile.row_id, tile.t_real)
                     planned = run.in_flight.pop(tile.row_id, None)
@@ -1058,6 +1057,12 @@ class MasterAgent(FipaAgent):
                     run.preview_clock.tile_arrived()
                     log.info("work=%s task=%s done by %s in %.2fs", run.work.work_id,
                              tile.row_id, agent, tile.t_real)
+                    # The agent is free: the next award need not wait for the journal's
+                    # round trip (the Blackboard's request through the XMPP server and its
+                    # SQLite write); the work's last result wakes the loop once journalled.
+                    if not progress.finished:
+                        run.changed.set()
+                    await self._bb(done, run)   # the one path of T_real to the Blackboard
             case TaskFailed() as failed if failed.work_id == run.work.work_id:
                 # A task-failed names the task, not its pass: the pass is the one it holds.
                 row = progress.task_of(agent)
