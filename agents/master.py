@@ -354,7 +354,7 @@ class MasterAgent(FipaAgent):
                               timeline: WorkTimeline) -> dict[str, asyncio.Future]:
         """While the Analyst works, the render agents load the scene and build its kernel
         (about 1-3 s cold that would otherwise follow the analysis) and, rules samples, each
-        renders its band of rows of the whole-image pilot (agents/pilot_plan): by agent, the
+        renders its stripes of rows of the whole-image pilot (agents/pilot_plan): by agent, the
         future of its pilot's report and fetched sums (None without a report). Best effort: silence or a failure here
         changes nothing, the work-announcement loads what is missing, and profiles per task
         when no pilot came."""
@@ -619,24 +619,35 @@ class MasterAgent(FipaAgent):
 
     async def _whole_pilot(self, run: _Run, preparing: asyncio.Future) -> bool:
         """The prepare-scene pilots into the image and the tasks' costs (agents/pilot_plan);
-        False when none came (the tasks are then profiled one by one)."""
-        from magarro.agents.pilot_plan import pilot_costs, pilot_samples
+        False when not every agent's stripes came (the tasks are then profiled one by one:
+        every task has rows of every agent's stripes, so a missing share leaves no task
+        measured whole)."""
+        from magarro.agents.pilot_plan import pilot_costs, pilot_samples, pilot_stripes
 
         futures = await preparing
         baseline = run.baseline.spp
         run.pilot_spp = run.pilot_spp or pilot_samples(baseline)
         # Waited for as the announcements are: an agent that leaves the DF meanwhile (its
-        # process died while rendering its band) is not waited for; its band stays unrendered.
+        # process died while rendering its stripes) is not waited for.
         results = await self._announced(run, futures) if futures else []
-        bands = []
-        for agent, result in zip(futures, results):
-            if not isinstance(result, tuple):
-                continue
-            report, fetched = result
-            run.kernels[agent] = run.kernels.get(agent, 0) + report.kernels
-            run.vcp[agent] = report.vcp
-            if await self._add_pilot(run, agent, report, fetched) and report.pilot_seconds:
-                bands.append((report.pilot_region, report.pilot_seconds))
+        a = run.analysis
+        bands, missing = [], []
+        for index, (agent, result) in enumerate(zip(futures, results)):
+            stripes = pilot_stripes(index, len(futures), a.image_width, a.image_height)
+            report, fetched = result if isinstance(result, tuple) else (None, None)
+            if report is not None:
+                run.kernels[agent] = run.kernels.get(agent, 0) + report.kernels
+                run.vcp[agent] = report.vcp
+            if report is not None and report.pilot_seconds and \
+                    await self._add_pilot(run, agent, report, fetched):
+                bands.append((stripes, report.pilot_seconds))
+            elif stripes:
+                missing.append(agent)
+        if missing:
+            run.pilot = None
+            run.progress.events.append(f"whole-image pilot left out: no stripes from "
+                                       f"{', '.join(missing)}; tasks profiled one by one"[:300])
+            return False
         pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
         costs = pilot_costs(pending, bands, spp=run.pilot_spp, baseline_spp=baseline)
         for task_id, cost in costs.items():

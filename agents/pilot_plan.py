@@ -1,8 +1,8 @@
 """The whole-image pilot of rules `samples`, rendered beside the analysis. Pure.
 
-Each agent that prepares the scene renders one band of rows (`pilot_rows`), so the pilot covers
-the image before the Analyst's map exists. What the Master needs per task then comes from the
-image-wide figures: its variance from the pilot's sums over its rectangle (agents/sample_plan),
+Each agent that prepares the scene renders its stripes of rows (`pilot_stripes`), so the pilot
+covers the image before the Analyst's map exists. What the Master needs per task then comes from
+the image-wide figures: its variance from the pilot's sums over its rectangle (agents/sample_plan),
 its cost from the map's cost density calibrated by the pilots' time (`pilot_costs` gives each
 task its map share of that time, which is what `sample_plan.task_figures` calibrates with).
 """
@@ -21,14 +21,24 @@ def pilot_samples(baseline_spp: int) -> int:
     return min(baseline_spp, max(2, profile_spp(baseline_spp)))
 
 
-def pilot_rows(index: int, parts: int, width: int, height: int) -> Rectangle:
-    """Band `index` of `parts` equal bands of rows (the last ones take the remainder)."""
+# Rows of one stripe: agent i of n renders stripes i, i + n, ..., so every agent's share has
+# the same mix of cheap and expensive rows. With one band of contiguous rows each, the agent of
+# hetero's upper half finished its band 0.44-0.57 s before the other's (its band 0.71-1.10 s
+# against 1.16-1.73 s, 640x480 at 2 spp, loaded machine) and waited idle. One render call for
+# all of an agent's stripes (one fixed cost); their sums span the image (2x a band's bytes).
+STRIPE_ROWS = 8
+
+
+def pilot_stripes(index: int, parts: int, width: int, height: int) -> tuple[Rectangle, ...]:
+    """Agent `index` of `parts`' stripes of rows of the image (STRIPE_ROWS rows, fewer when the
+    image has too few rows for a stripe per agent; none when it has fewer rows than agents)."""
     if not 0 <= index < parts:
-        raise ValueError(f"pilot band {index} of {parts}")
-    parts = min(parts, height)
-    index = min(index, parts - 1)
-    y0, y1 = height * index // parts, height * (index + 1) // parts
-    return Rectangle(x=0, y=y0, width=width, height=y1 - y0)
+        raise ValueError(f"pilot share {index} of {parts}")
+    if width < 1 or height < 1:
+        raise ValueError(f"no pilot stripes in a {width}x{height} image")
+    rows = max(1, min(STRIPE_ROWS, height // parts))
+    starts = range(index * rows, height, parts * rows)
+    return tuple(Rectangle(x=0, y=y, width=width, height=min(rows, height - y)) for y in starts)
 
 
 def _overlap(a: Rectangle, b: Rectangle) -> int:
@@ -37,13 +47,15 @@ def _overlap(a: Rectangle, b: Rectangle) -> int:
     return max(0, w) * max(0, h)
 
 
-def pilot_costs(tasks: Sequence[TaskOutline], bands: Sequence[tuple[Rectangle, float]], *,
+def pilot_costs(tasks: Sequence[TaskOutline],
+                bands: Sequence[tuple[Sequence[Rectangle], float]], *,
                 spp: int, baseline_spp: int) -> dict[str, TaskCost]:
-    """Each task's share of the pilots' time: `bands` are the rows rendered and their render
-    seconds; a task is given the seconds its covered pixels cost by the map (its `cost` density;
-    by area where the map has none), so that the map's relative costs and the measured seconds
-    agree. Tasks no band covered are left out (they take the median figures). `cost` is the
-    reference seconds of the task at the baseline's samples (for bids and deadlines)."""
+    """Each task's share of the pilots' time: `bands` are each agent's stripes (rectangles)
+    and their render seconds; a task is given the seconds its covered pixels cost by the map
+    (its `cost` density; by area where the map has none), so that the map's relative costs and
+    the measured seconds agree. Tasks no stripe covered are left out (they take the median
+    figures). `cost` is the reference seconds of the task at the baseline's samples (for bids
+    and deadlines)."""
     if not bands or spp < 1:
         return {}
     use_map = all(t.cost > 0 for t in tasks)
@@ -52,8 +64,8 @@ def pilot_costs(tasks: Sequence[TaskOutline], bands: Sequence[tuple[Rectangle, f
         return (t.cost / t.rect.size if use_map else 1.0) * pixels
 
     out = {}
-    for band, seconds in bands:
-        covered = [(t, _overlap(t.rect, band)) for t in tasks]
+    for stripes, seconds in bands:
+        covered = [(t, sum(_overlap(t.rect, r) for r in stripes)) for t in tasks]
         total = sum(weight(t, px) for t, px in covered if px)
         if total <= 0 or seconds <= 0:
             continue

@@ -77,14 +77,6 @@ PENDING_GRACE = 10.0   # seconds after a cfp's reply-by that an unanswered propo
 SERVICE_TYPE = "render"
 
 
-@dataclass(frozen=True)
-class _Band:
-    """A band of a prepare-scene's pilot, shaped as a task outline for `_pilot`."""
-
-    task_id: str
-    rect: Rectangle
-
-
 class RenderFailure(Exception):
     def __init__(self, kind: FailureKind, detail: str) -> None:
         super().__init__(f"{kind.value}: {detail}")
@@ -245,8 +237,9 @@ class RenderAgent(FipaAgent):
 
     async def _prepare(self, prepare: PrepareScene) -> Reply:
         """Load the scene and build its kernel (one pixel, one sample) ahead of the work; with
-        `pilot_parts`, render this agent's band of the work's pilot too (beside the analysis)."""
-        from magarro.agents.pilot_plan import pilot_rows, pilot_samples
+        `pilot_parts`, render this agent's stripes of the work's pilot too (beside the
+        analysis), in one pass."""
+        from magarro.agents.pilot_plan import pilot_samples, pilot_stripes
         from magarro.render.pixel_kernel import kernels_built
 
         try:
@@ -261,15 +254,17 @@ class RenderAgent(FipaAgent):
 
             async with self.mitsuba:
                 built = await asyncio.to_thread(build)
-            if prepare.pilot_parts:
-                band = pilot_rows(prepare.pilot_index, prepare.pilot_parts, scene.width,
-                                  scene.height)
+            stripes = pilot_stripes(prepare.pilot_index, prepare.pilot_parts, scene.width,
+                                    scene.height) if prepare.pilot_parts else ()
+            if stripes:
+                from magarro.render.pilot import stripes_pass
+
                 spp = prepare.pilot_spp or pilot_samples(scene.baseline.spp)
                 async with self.mitsuba:
                     pilot = await asyncio.to_thread(
-                        self._pilot, scene, prepare.work_id,
-                        [_Band(task_id=f"rows-{band.y}", rect=band)], spp,
-                        baseline.max_depth, baseline.rr_depth)
+                        stripes_pass, scene, prepare.work_id,
+                        f"stripes-{prepare.pilot_index}-of-{prepare.pilot_parts}", stripes,
+                        spp=spp, max_depth=baseline.max_depth, rr_depth=baseline.rr_depth)
                 ref = await self._store(await asyncio.to_thread(pilot.to_npy))
                 return inform(ProfileReport(
                     work_id=prepare.work_id, vcp=self.vcp, pilot=ref, pilot_spp=spp,

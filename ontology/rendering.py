@@ -244,9 +244,10 @@ class PrepareScene(_Value, tag="prepare-scene", kw_only=True):
     inform (the same term) when done. Optional: a work-announcement loads whatever is missing.
 
     With `pilot_parts` > 0 (rules samples) the agent also renders the work's pilot on its share
-    of the image, rows `pilot_index` of `pilot_parts` equal bands, at `pilot_spp` samples per
-    pixel (None: agents/pilot_plan's `pilot_samples` of the scene's baseline), and informs a `profile-report` with
-    the sums and `pilot_seconds` instead: the pilot overlaps the analysis too."""
+    of the image, the stripes of rows `pilot_index` of `pilot_parts` (agents/pilot_plan's
+    `pilot_stripes`), at `pilot_spp` samples per pixel (None: agents/pilot_plan's
+    `pilot_samples` of the scene's baseline), and informs a `profile-report` with the sums and
+    `pilot_seconds` instead: the pilot overlaps the analysis too."""
 
     work_id: Id
     scene: BlobRef

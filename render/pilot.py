@@ -76,3 +76,25 @@ def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
     region = Rectangle(x0, y0, x1 - x0, y1 - y0)
     return Pilot(seconds=tuple(seconds), fixed_seconds=fixed, region=region,
                  data=total[region.slices].astype(np.float32), spp=spp, kernels=0)
+
+
+def stripes_pass(scene, work_id: str, name: str, rects: Sequence[Rectangle], *, spp: int,
+                 max_depth: int, rr_depth: int) -> Pilot:
+    """One pilot pass over all of `rects` in one render call (one fixed cost, one time: the
+    stripes of rows of a whole-image pilot, agents/pilot_plan), seeded by `name`; its sums
+    over the rectangles' bounding box grown by the filter's reach."""
+    from magarro.render.pixel_kernel import kernels_built, render_sums
+
+    if not rects:
+        raise ValueError("no stripe to render")
+    with kernels_built() as built:
+        first = rects[0]
+        one = [Rectangle(first.x, first.y, 1, 1)]
+        render_sums(scene, one, spp=1, seed=0, max_depth=max_depth, rr_depth=rr_depth)  # compiles
+        fixed = min(render_sums(scene, one, spp=1, seed=1, max_depth=max_depth,
+                                rr_depth=rr_depth).seconds for _ in range(2))
+        sums = render_sums(scene, list(rects), spp=spp, seed=pilot_seed(work_id, name),
+                           max_depth=max_depth, rr_depth=rr_depth)
+    return Pilot(seconds=(max(sums.seconds - fixed, 0.1 * sums.seconds),), fixed_seconds=fixed,
+                 region=sums.region, data=sums.data.astype(np.float32), spp=spp,
+                 kernels=built.compiled)

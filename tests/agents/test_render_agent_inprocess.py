@@ -304,6 +304,31 @@ async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_w
     assert isinstance(report, ProfileReport) and report.kernels == built
 
 
+async def test_render_agent__prepare_scene_with_a_pilot_share__its_stripes_summed(platform):
+    # request(prepare-scene, pilot share 1 of 2) -> inform(profile-report): the sums of its
+    # stripes (rows 8-15 of 16 here) over their bounding box, the render seconds, no costs
+    from magarro.agents.pilot_plan import pilot_stripes
+    from magarro.ontology.rendering import PrepareScene
+    from magarro.render.sample_sums import sums_from_npy
+
+    render = platform["render"]
+    prepare = PrepareScene(work_id="w-stripes", scene=platform["scene"], max_depth=8,
+                           pilot_index=1, pilot_parts=2, pilot_spp=2)
+    outcome = await platform["master"].request(render.address, prepare, ontology=RENDERING,
+                                               timeout=60)
+    report = outcome.content
+    assert outcome.ok and isinstance(report, ProfileReport), outcome
+    assert report.costs == () and report.pilot_spp == 2 and report.pilot_seconds > 0
+    region = report.pilot_region
+    sums = sums_from_npy(await platform["blobs"].fetch(report.pilot),
+                         shape=(region.height, region.width))
+    weight = np.zeros((16, 16))
+    weight[region.y:region.y + region.height, region.x:region.x + region.width] = sums[..., 3]
+    for stripe in pilot_stripes(1, 2, 16, 16):
+        assert (weight[stripe.y:stripe.y + stripe.height] > 0).all()
+    assert (weight[:4] == 0).all()     # share 0's rows, beyond the filter's reach: not here
+
+
 async def test_render_agent__prepare_scene_of_missing_blob__failure_names_it(platform):
     # request(prepare-scene, a blob the Repository lacks) -> agree, failure(scene-unavailable)
     from magarro.ontology.rendering import PrepareScene

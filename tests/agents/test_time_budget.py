@@ -133,28 +133,39 @@ def _outline(task_id, x, y, w, h, cost):
                        complexity=0.5, neighbour_difference=0.0, cost=cost)
 
 
-def test_pilot_rows__bands__cover_the_image_once():
-    from magarro.agents.pilot_plan import pilot_rows
+def test_pilot_stripes__shares__cover_the_image_once_each_mixing_top_and_bottom():
+    from magarro.agents.pilot_plan import STRIPE_ROWS, pilot_stripes
 
-    bands = [pilot_rows(i, 3, 40, 10) for i in range(3)]
-    assert [(b.y, b.height) for b in bands] == [(0, 3), (3, 3), (6, 4)]
-    assert all(b.x == 0 and b.width == 40 for b in bands)
+    for parts, height in ((2, 480), (3, 50), (2, 13), (4, 4)):
+        cover = np.zeros((height, 40), dtype=int)
+        for i in range(parts):
+            for r in pilot_stripes(i, parts, 40, height):
+                assert r.x == 0 and r.width == 40 and r.height <= STRIPE_ROWS
+                cover[r.y:r.y + r.height] += 1
+        assert (cover == 1).all(), (parts, height)
+    # two agents at 480 rows: 30 stripes each, in both halves of the image
+    first, second = pilot_stripes(0, 2, 640, 480), pilot_stripes(1, 2, 640, 480)
+    assert len(first) == len(second) == 30
+    assert min(r.y for r in second) < 240 < max(r.y for r in first)
+    assert pilot_stripes(4, 5, 40, 3) == ()          # fewer rows than agents: nothing to do
     with pytest.raises(ValueError):
-        pilot_rows(3, 3, 40, 10)
+        pilot_stripes(3, 3, 40, 10)
 
 
-def test_pilot_costs__band_seconds__shared_by_the_maps_cost_over_covered_pixels():
+def test_pilot_costs__each_shares_seconds__split_by_the_maps_cost_over_its_stripes():
     from magarro.agents.pilot_plan import pilot_costs
 
     # two tasks side by side over the whole height; the right one costs 3x per pixel by the map
     tasks = [_outline("0", 0, 0, 4, 4, cost=16.0), _outline("1", 4, 0, 4, 4, cost=48.0)]
-    bands = [(Rectangle(x=0, y=0, width=8, height=2), 2.0),
-             (Rectangle(x=0, y=2, width=8, height=2), 2.0)]
+    bands = [((Rectangle(x=0, y=0, width=8, height=1), Rectangle(x=0, y=2, width=8, height=1)),
+              2.0),
+             ((Rectangle(x=0, y=1, width=8, height=1), Rectangle(x=0, y=3, width=8, height=1)),
+              2.0)]
     costs = pilot_costs(tasks, bands, spp=4, baseline_spp=256)
     assert costs["0"].profile_seconds == pytest.approx(1.0)
     assert costs["1"].profile_seconds == pytest.approx(3.0)
     assert costs["1"].cost == pytest.approx(3.0 * 256 / 4) and costs["1"].profile_spp == 4
-    # a band that never came (its agent failed): only the covered share is known
+    # a share that never came (its agent failed): only the covered share is known
     half = pilot_costs(tasks, bands[:1], spp=4, baseline_spp=256)
     assert half["0"].profile_seconds == pytest.approx(0.5)
     assert pilot_costs(tasks, [], spp=4, baseline_spp=256) == {}
