@@ -24,7 +24,12 @@ from typing import Collection, Mapping
 from magarro.rules.sample_allocation import MAX_FACTOR, TaskFigures
 
 MIN_PASS_S = 1.0          # a top-up shorter than this, with more time left, is grown to this
-LAST_PASS_MIN_S = 0.25    # less time than this left: no top-up at all (it would end late)
+# Less time than this left: no top-up at all. A pass has a fixed cost beyond its samples
+# (launch, the full-size block read back): on the loaded 2 cores a last pass of 4 spp planned
+# at 0.28 s took 0.41 s and one of 8 spp planned at 0.73 s took 0.92 s (hetero, 640x480), so a
+# pass is sized to the time left less PASS_FIXED_S, and one under 0.5 s is not worth it.
+LAST_PASS_MIN_S = 0.5
+PASS_FIXED_S = 0.1
 # The tasks are planned to end this long before the deadline; top-ups fill it, sized at the
 # speed measured by then: a task planned at the start of a load change overran a 15 s budget
 # by 1 s, a 1-2 s pass planned at the end misses by a fraction of that.
@@ -94,7 +99,7 @@ def choose_top_up(figures: Mapping[str, TaskFigures], spp_so_far: Mapping[str, f
     best_gain, task_id = ranked[0]
     figure, n = figures[task_id], max(1.0, float(spp_so_far.get(task_id, 0)))
     per_spp = figure.pixels * figure.cost * speed      # agent seconds of one sample per pixel
-    fits = seconds_left / per_spp
+    fits = (seconds_left - PASS_FIXED_S) / per_spp
     if len(ranked) > 1 and ranked[1][0] > 0:
         worth = n * math.sqrt(best_gain / ranked[1][0]) - n
     else:

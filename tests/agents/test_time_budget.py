@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from magarro.agents.top_up import (
-    MIN_PASS_S, TASK_SPEED_PRIOR_S, choose_top_up, gain_per_second, measured_figures,
+    MIN_PASS_S, PASS_FIXED_S, TASK_SPEED_PRIOR_S, choose_top_up, gain_per_second,
+    measured_figures,
 )
 from magarro.agents.work_timeline import WorkTimeline
 from magarro.ontology.rendering import (
@@ -44,9 +45,13 @@ def test_choose_top_up__pass_sized_to_the_next_best_task_not_beyond():
 
 def test_choose_top_up__deadline_close__pass_ends_by_it_or_none():
     figures = _figures(a=1.0)
-    choice = choose_top_up(figures, {"a": 64}, seconds_left=0.5, speed=2.0, baseline_spp=256)
-    assert choice.seconds <= 0.5 + 1e-9 and choice.spp == int(0.5 / (1000 * 1e-6 * 2.0))
-    assert choose_top_up(figures, {"a": 64}, seconds_left=0.1, speed=1.0, baseline_spp=256) is None
+    choice = choose_top_up(figures, {"a": 64}, seconds_left=0.8, speed=2.0, baseline_spp=256)
+    # the pass and its fixed cost end by the deadline
+    assert choice.seconds + PASS_FIXED_S <= 0.8 + 1e-9
+    assert choice.spp == int((0.8 - PASS_FIXED_S) / (1000 * 1e-6 * 2.0))
+    # less than LAST_PASS_MIN_S left: a pass would be mostly its fixed cost
+    assert choose_top_up(figures, {"a": 64}, seconds_left=0.45, speed=1.0,
+                         baseline_spp=256) is None
 
 
 def test_choose_top_up__every_task_at_the_cap__none():
