@@ -4,8 +4,9 @@ Role: fipa-request responder for `analyse-scene` (magarro-rendering). It fetches
 package from the Model Repository (digest checked), renders the importance map (a timed pass at
 a few percent of the samples, `magarro.render.importance`) and partitions the image at the
 level asked (`magarro.render.partition`), answering an `analysis`: one `task-outline` per task
-with what the fuzzy rules read (complexity, neighbour difference, size) and what the task does
-not need (background only, no specular surface, uniform cost).
+with what the fuzzy rules read (complexity, neighbour difference, size), what the task does
+not need (background only, no specular surface, uniform cost) and its cost per block of
+pixels (`cost-map`, `magarro.render.block_cost`: what the Master's sample map weighs).
 
 State owned: loaded scenes by package digest (the last few), unpacked in the cache folder, and
 the map of each (`maps`): the map is a deterministic pass over the scene alone, so a later work

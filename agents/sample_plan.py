@@ -13,8 +13,9 @@ median of the others: a plan for every task, always.
 
 Per block (`per_block`, the default): within each task the pilot's per-pixel variance, pooled
 per block of pixels and blurred, gives the task a shape (rules/pixel_allocation: samples per
-block ~ sqrt(v_b / c_b), c uniform within the task) and the figures of that shape; at each
-award `sample_map_for` turns the shape and the task's samples into the render-task's map.
+block ~ sqrt(v_b / c_b), c the task's cost times the Analyst's cost map of it, uniform without
+one) and the figures of that shape; at each award `sample_map_for` turns the shape and the
+task's samples into the render-task's map, by whole packets of samples a pixel.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ COST_SPREAD = 4.0        # a task's cost per sample within 4x of all pilots' poo
 def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
                  pilot_data: np.ndarray | None, *, pilot_spp: int,
                  per_block: bool = True) -> list[TaskFigures]:
+    from magarro.render.block_cost import block_costs
     from magarro.render.sample_sums import W1, pixel_error
 
     rel = pixel_error(pilot_data) if pilot_data is not None else None
@@ -81,8 +83,9 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
         pixel_var = pixel_variance(pilot_data, pilot_spp)
         for t in tasks:
             if t.task_id in variance:
+                seconds = cost.get(t.task_id, fallback_cost)
                 shapes[t.task_id] = task_shape(pixel_var, t.rect,
-                                               cost.get(t.task_id, fallback_cost))
+                                               block_costs(t.cost_map, seconds, t.rect))
                 variance[t.task_id] = shapes[t.task_id].variance
     fallback_var = statistics.median(variance.values()) if variance else 0.0
     return [TaskFigures(task_id=t.task_id, pixels=t.rect.size,
@@ -97,8 +100,8 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
 def task_shape(pixel_var: np.ndarray, rect, cost: float | np.ndarray) -> BlockShape:
     """The block shape of the task over `rect` (the task's Rectangle): the pilot's per-pixel
     variance pooled per block (render/sample_map), blurred over the 3x3 blocks around (a
-    block's few pilot samples are noisy), `cost` per block (a grid) or the task's (uniform
-    within it: the Master has no finer cost than the task's)."""
+    block's few pilot samples are noisy), `cost` per block (a grid: render/block_cost) or the
+    task's (uniform within it)."""
     from magarro.render.sample_map import block_size, pooled
     from magarro.rules.pixel_allocation import block_shape
 

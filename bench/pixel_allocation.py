@@ -9,8 +9,11 @@ every figure), each scene is rendered with the same predicted cost as uniform `-
 - uniform: `--spp` samples per pixel;
 - task: the pilot (2%) then per task spp_i ~ sqrt(V_i / C_i) (rules/sample_allocation: today);
 - block-pilot: the pilot, then per block of 8x8 pixels n_b ~ sqrt(v_b / c_b) (rules/
-  pixel_allocation), c uniform within a task (the task's map cost) or from the map per block;
-- block-round: a first uniform round of `--first` (16%) instead of the pilot, then the blocks;
+  pixel_allocation), c from the Analyst's cost map of the task (render/block_cost: the
+  default) or uniform within a task (the task's map cost: before);
+- "any count": each block's count rounded alone (before), not by whole packets of 32 samples a
+  pixel (rules/pixel_allocation.block_counts: the kernel's cheap case);
+- round: a first uniform round of `--first` (16%) instead of the pilot, then the blocks;
 - block, the reference's variance: the blocks' variances from the reference's own halves (4x
   the samples): what the allocation could gain with good variances (a bound, not a method).
 
@@ -45,8 +48,10 @@ def main() -> None:
     parser.add_argument("--first", type=float, default=0.16)
     parser.add_argument("--max-depth", type=int, default=8)
     parser.add_argument("--variants", nargs="+", default=[
-        "task", "block", "block-map", "round", "round-map", "oracle", "block4", "oracle4"])
+        "task-1", "task", "block-flat-1", "block-flat", "block-1", "block", "oracle", "block4"])
     parser.add_argument("--reference-dir", type=Path, default=Path("/tmp/magarro-pixel-allocation"))
+    parser.add_argument("--reference-spp", type=int, default=0,
+                        help="samples of the reference (default 4x --spp)")
     args = parser.parse_args()
     from magarro.render.variant import select_variant
 
@@ -59,7 +64,7 @@ def _reference(scene, name, args):
     from magarro.ontology.rectangle import Rectangle
     from magarro.render.sample_sums import estimated_relmse, resolve
 
-    spp = 4 * args.spp
+    spp = args.reference_spp or 4 * args.spp
     path = args.reference_dir / f"ref8-{name}-{args.width}x{args.height}-{spp}-d{args.max_depth}.npy"
     if path.is_file():
         data = np.load(path)
@@ -74,6 +79,7 @@ def _reference(scene, name, args):
 def _scene(name, args) -> None:
     from magarro.agents.master_composition import PassFigures, pass_scales
     from magarro.agents.sample_plan import pixel_variance, task_shape
+    from magarro.render.block_cost import block_costs, cost_map
     from magarro.render.importance import analysis_map
     from magarro.render.metrics import relmse
     from magarro.render.partition import partition
@@ -82,7 +88,7 @@ def _scene(name, args) -> None:
     from magarro.render.sample_map import block_size, expand, pooled
     from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
     from magarro.render.scene import load_scene
-    from magarro.rules.pixel_allocation import block_counts, block_shape
+    from magarro.rules.pixel_allocation import PACKET_SAMPLES, block_counts, block_shape
     from magarro.rules.sample_allocation import TaskFigures, allocate
     from magarro.scenes import Baseline
 
@@ -92,7 +98,8 @@ def _scene(name, args) -> None:
     whole = Rectangle(0, 0, w, h)
     t0 = time.perf_counter()
     reference, ref_error, ref_data = _reference(scene, name, args)
-    print(f"{name}: reference {4 * spp} spp, own relMSE {ref_error:.6f} "
+    ref_spp = args.reference_spp or 4 * spp
+    print(f"{name}: reference {ref_spp} spp, own relMSE {ref_error:.6f} "
           f"({time.perf_counter() - t0:.0f} s)", flush=True)
     imap = analysis_map(scene)
     tasks = [t.rect for t in partition(imap, level=3, tasks=16).tasks]
@@ -111,19 +118,21 @@ def _scene(name, args) -> None:
 
     rows = []
     uniform, cpu_u = render([whole], spp, 1)
-    rows.append(("uniform", error(uniform.data), spp * w * h, cpu_u))
+    rows.append(("uniform", error(uniform.data), spp * w * h, cpu_u, 1.0))
     print(f"  uniform: relMSE {rows[-1][1]:.6f}, brightness / reference's "
           f"{uniform.image().mean() / reference.mean():.4f}", flush=True)
 
-    def planned(first_spp, first_seed, per_block, map_cost, oracle=False):
+    def planned(first_spp, first_seed, per_block, map_cost, oracle=False, packet=None):
         """The first pass (pilot or round), the allocation after it, and the passes."""
         first, cpu_first = render([whole], first_spp, first_seed)
-        var = (pixel_variance(ref_data, 4 * spp) if oracle
+        var = (pixel_variance(ref_data, ref_spp) if oracle
                else pixel_variance(first.data, first_spp))
-        figures, shapes = [], {}
+        figures, shapes, costs = [], {}, {}
         for i, r in enumerate(tasks):
             c_map, pixels = pooled(cost_px, r, block_size(r))
-            c = c_map if map_cost else float((c_map * pixels).sum() / pixels.sum())
+            c = float((c_map * pixels).sum() / pixels.sum())
+            if map_cost:     # the Analyst's cost map of the task, as the Master uses it
+                c = block_costs(cost_map(cost_px, r), c, r)
             if per_block:
                 shape = task_shape(var, r, c)
             else:
@@ -131,7 +140,7 @@ def _scene(name, args) -> None:
                 shape = block_shape(np.full_like(v, (v * pixels).sum() / pixels.sum()),
                                     np.broadcast_to(c, v.shape), pixels)
                 shape = dataclasses.replace(shape, block=block_size(r))
-            shapes[i] = shape
+            shapes[i], costs[i] = shape, c
             figures.append(TaskFigures(task_id=str(i), pixels=r.size, variance=shape.variance,
                                        cost=shape.cost, done_spp=first_spp))
         budget = sum(f.pixels * (cost_px[r.slices].mean()) * (spp - first_spp)
@@ -140,10 +149,14 @@ def _scene(name, args) -> None:
         total = SumsAccumulator(w, h)
         total.data += first.data
         passes, samples, cpu = [], first_spp * w * h, cpu_first
+        cost = first_spp * float(cost_px.sum())     # what the plan believes it spends
         for i, r in enumerate(tasks):
             shape = shapes[i]
             n = max(2, plan.spp[str(i)] - first_spp)
-            counts = expand(block_counts(shape.shape, n), r, shape.block)
+            counts = expand(block_counts(shape.shape, n, packet=packet or PACKET_SAMPLES),
+                            r, shape.block)
+            cost += float((counts * expand(np.broadcast_to(costs[i], shape.shape), r,
+                                           shape.block)).sum())
             sums, seconds = render([r], n, 100 + i, counts=counts, mean=n)
             cpu += seconds
             samples += int(counts.sum())
@@ -153,36 +166,41 @@ def _scene(name, args) -> None:
                              pilot_tasks={str(i) for i in range(len(tasks))})
         for (sums, _), k in zip(passes, scales):
             total.add(sums.region, sums.data * k)
-        return total.data, samples, cpu, plan.estimated_error / plan.uniform_error
+        return (total.data, samples, cpu, plan.estimated_error / plan.uniform_error,
+                cost / (spp * float(cost_px.sum())))
 
     pilot = max(2, round(args.pilot * spp))
     first = max(2, round(args.first * spp))
     variants = {
         "task": ("task (pilot 2%)", pilot, False, False, False),
-        "block": ("block, pilot 2%", pilot, True, False, False),
-        "block-map": ("block, pilot 2%, map cost", pilot, True, True, False),
-        "round": (f"block, round {args.first:.0%}", first, True, False, False),
-        "round-map": (f"block, round {args.first:.0%}, map cost", first, True, True, False),
-        "oracle": ("block, reference's variance (bound)", pilot, True, False, True),
-        "block4": ("block of 4 px, pilot 2%", pilot, True, False, False),
-        "oracle4": ("block of 4 px, reference's variance (bound)", pilot, True, False, True),
+        "task-1": ("task (pilot 2%), any count", pilot, False, False, False),
+        "block": ("block, pilot 2%, cost map (default)", pilot, True, True, False),
+        "block-1": ("block, pilot 2%, cost map, any count", pilot, True, True, False),
+        "block-flat": ("block, pilot 2%, cost uniform in a task", pilot, True, False, False),
+        "block-flat-1": ("block, pilot 2%, cost uniform in a task, any count (before)", pilot,
+                         True, False, False),
+        "round": (f"block, round {args.first:.0%}", first, True, True, False),
+        "oracle": ("block, reference's variance (bound)", pilot, True, True, True),
+        "block4": ("block of 4 px, pilot 2%", pilot, True, True, False),
+        "oracle4": ("block of 4 px, reference's variance (bound)", pilot, True, True, True),
     }
     for key in args.variants:
         label, n0, per_block, map_cost, oracle = variants[key]
         sample_map.MIN_BLOCK, sample_map.MAX_BLOCKS = (4, 4096) if key.endswith("4") else (8, 1024)
-        data, samples, cpu, predicted = planned(n0, 2, per_block, map_cost, oracle)
-        rows.append((label, error(data), samples, cpu))
+        data, samples, cpu, predicted, cost = planned(
+            n0, 2, per_block, map_cost, oracle, packet=1 if key.endswith("-1") else None)
+        rows.append((label, error(data), samples, cpu, cost))
         print(f"  {label}: relMSE {rows[-1][1]:.6f}, estimated {estimated_relmse(data):.6f}, "
               f"the plan predicted {predicted:.3f} of uniform's", flush=True)
     base = rows[0]
     print(f"\n{name} {w}x{h}, {spp} spp (reference's own error {ref_error:.6f} taken off)")
-    print("| allocation | relMSE | / uniform | samples / uniform | CPU s | CPU / uniform "
-          "| relMSE x CPU / uniform |")
-    print("|---|---|---|---|---|---|---|")
-    for label, err, samples, cpu in rows:
+    print("| allocation | relMSE | / uniform | samples / uniform | planned cost / uniform "
+          "| CPU s | CPU / uniform | relMSE x CPU / uniform |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label, err, samples, cpu, cost in rows:
         print(f"| {label} | {err:.6f} | {err / base[1]:.3f} | {samples / base[2]:.3f} | "
-              f"{cpu:.1f} | {cpu / base[3]:.3f} | {err * cpu / (base[1] * base[3]):.3f} |",
-              flush=True)
+              f"{cost:.3f} | {cpu:.1f} | {cpu / base[3]:.3f} | "
+              f"{err * cpu / (base[1] * base[3]):.3f} |", flush=True)
     print()
 
 

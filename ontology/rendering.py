@@ -108,13 +108,38 @@ class SampleMap(_Value, tag="sample-map", kw_only=True):
     counts: Annotated[tuple[Annotated[int, Meta(ge=2, le=1 << 20)], ...], Meta(max_length=4096)]
 
     def __post_init__(self) -> None:
-        if len(self.counts) != self.rows * self.columns:
-            raise ValueError(f"a sample map of {self.rows}x{self.columns} blocks has "
-                             f"{len(self.counts)} counts")
+        _check_grid(self, len(self.counts), "a sample map", "counts")
 
     def fits(self, rect: "Rectangle") -> bool:
-        return (self.rows == -(-rect.height // self.block)
-                and self.columns == -(-rect.width // self.block))
+        return _grid_fits(self, rect)
+
+
+class CostMap(_Value, tag="cost-map", kw_only=True):
+    """The Analyst's cost of a sample per block of `block` x `block` pixels of a task's
+    rectangle, relative to the task's own (pixel-weighted mean 1), laid out as a sample map's
+    counts: the Master's sample map puts samples where v / c is high, c from here."""
+
+    block: Annotated[int, Meta(ge=1, le=65_536)]
+    rows: Extent
+    columns: Extent
+    costs: Annotated[tuple[Annotated[float, Meta(gt=0, le=1e6)], ...], Meta(max_length=4096)]
+
+    def __post_init__(self) -> None:
+        _check_grid(self, len(self.costs), "a cost map", "costs")
+
+    def fits(self, rect: "Rectangle") -> bool:
+        return _grid_fits(self, rect)
+
+
+def _check_grid(grid, values: int, what: str, unit: str) -> None:
+    if values != grid.rows * grid.columns:
+        raise ValueError(f"{what} of {grid.rows}x{grid.columns} blocks has {values} {unit}")
+
+
+def _grid_fits(grid, rect: "Rectangle") -> bool:
+    """Whether a grid of `grid.block`-pixel blocks covers `rect` (the last row and column cut)."""
+    return (grid.rows == -(-rect.height // grid.block)
+            and grid.columns == -(-rect.width // grid.block))
 
 
 def _check_map(sample_map: SampleMap | None, rect: "Rectangle", what: str) -> None:
@@ -167,6 +192,7 @@ class TaskOutline(_Value, tag="task-outline", kw_only=True):
     (r / (1 + r), 0.5: an average task; `magarro.render.partition.squash`). `cost` is seconds: the
     predicted seconds at the baseline samples on the Analyst's machine. `specular_fraction`: share of its camera rays that
     hit a mirror or glass (0: no depth beyond direct light is needed for delta paths).
+    `cost_map`: the cost of a sample per block, relative to the task's (render/block_cost).
     """
 
     task_id: Id
@@ -177,6 +203,13 @@ class TaskOutline(_Value, tag="task-outline", kw_only=True):
     background_only: bool = False
     specular_fraction: Unit = 1.0
     uniform: bool = False
+    cost_map: CostMap | None = None
+
+    def __post_init__(self) -> None:
+        if self.cost_map is not None and not self.cost_map.fits(self.rect):
+            raise ValueError(f"task {self.task_id}: a cost map of {self.cost_map.rows}x"
+                             f"{self.cost_map.columns} blocks of {self.cost_map.block} px does "
+                             f"not fit its {self.rect.width}x{self.rect.height} rectangle")
 
 
 Tag = Annotated[str, Meta(pattern=r"^[a-z0-9][a-z0-9._-]{0,31}$")]

@@ -58,8 +58,13 @@ MAP_DEPTH = 8
 
 
 def path_counts(mi_scene, sensor, width: int, height: int, *, spp: int, max_depth: int, rr_depth: int,
-                seed: int = 0) -> PathCounts:
-    """Ray-query counts per sample of every pixel of a `width` x `height` grid over the image."""
+                seed: int = 0, reduce: str = "mean") -> PathCounts:
+    """Ray-query counts per sample of every pixel of a `width` x `height` grid over the image:
+    the mean over a pixel's `spp` paths, or ("max") the counts of its dearest path (by the
+    default weights): a SIMD packet of the pixel kernel runs until its last lane ends, and
+    its lanes are one pixel's samples."""
+    if reduce not in ("mean", "max"):
+        raise ValueError(f"path counts reduce by 'mean' or 'max', got {reduce!r}")
     import drjit as dr
     import mitsuba as mi
 
@@ -107,6 +112,13 @@ def path_counts(mi_scene, sensor, width: int, height: int, *, spp: int, max_dept
         dr.eval(misses, hits, shadows, dense_hits, throughput, active, ray)
         if not dr.any(active):
             break
-    parts = [np.array(a, dtype=np.float64).reshape(height * width, spp).mean(axis=1).reshape(height, width)
+    lanes = [np.array(a, dtype=np.float64).reshape(height * width, spp)
              for a in (misses, hits, shadows, dense_hits)]
-    return PathCounts(*parts)
+    if reduce == "max":
+        w = CostWeights()
+        dearest = np.argmax(w.miss * lanes[0] + w.hit * lanes[1] + w.shadow * lanes[2]
+                            + w.dense * lanes[3], axis=1)[:, None]
+        parts = [np.take_along_axis(a, dearest, axis=1)[:, 0] for a in lanes]
+    else:
+        parts = [a.mean(axis=1) for a in lanes]
+    return PathCounts(*(a.reshape(height, width) for a in parts))

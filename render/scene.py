@@ -159,7 +159,8 @@ class LoadedScene:
                 delta = np.array(delta_j, dtype=bool)
         return SurfaceMasks(background.reshape(height, width), delta.reshape(height, width))
 
-    def path_counts(self, width: int, height: int, *, spp: int, max_depth: int, seed: int = 0):
+    def path_counts(self, width: int, height: int, *, spp: int, max_depth: int, seed: int = 0,
+                    reduce: str = "mean"):
         """Ray-query counts per sample of each pixel of a `width` x `height` grid (see path_cost)."""
         from magarro.render.path_cost import path_counts
 
@@ -168,7 +169,7 @@ class LoadedScene:
         with self._lock:
             self._set_crop(Rectangle(0, 0, self.width, self.height))
             return path_counts(self._scene, self._sensor, width, height, spp=spp, max_depth=max_depth,
-                               rr_depth=self.baseline.rr_depth, seed=seed)
+                               rr_depth=self.baseline.rr_depth, seed=seed, reduce=reduce)
 
     def _hit_scalar(self, u: float, v: float) -> tuple[bool, bool]:
         import mitsuba as mi

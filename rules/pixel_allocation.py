@@ -18,6 +18,14 @@ Lagrange multiplier would: the per-block optimum over the whole image, exactly.
 A few pilot samples misjudge a block (a rare bright path it missed reads as v = 0): each v_b is
 floored at `VARIANCE_FLOOR` of the task's mean and the shape kept within `MAX_SPREAD` of its
 mean, so no block is starved on one estimate and none takes the task.
+
+A block's count is rounded to whole SIMD packets (`PACKET_SAMPLES`, by error diffusion, so the
+task's total stays what was planned): the pixel kernel runs a pixel's samples in consecutive
+lanes, half of them even then half odd, and a packet of 16 lanes whose lanes are all one
+pixel's and one half's splats cheaply; one that straddles two pixels or two halves does not.
+Measured (bench/block_costs.py, cornell 640x480, 1 thread, medians of 3 interleaved): 437 ns of
+CPU a sample at 32 or 64 samples a pixel, 462-506 at 16, 24, 33 or 48; a random block map
+(shape log-uniform in [1/4, 4]) 493 rounded to 1 sample, 435 rounded to 32.
 """
 
 from __future__ import annotations
@@ -30,6 +38,9 @@ import numpy as np
 VARIANCE_FLOOR = 0.05     # of the task's mean variance: no block below it
 MAX_SPREAD = 8.0          # a block's samples within [mean / 8, mean * 8]
 MIN_SAMPLES = 2           # per pixel of a pass: both halves need one (render/sample_sums)
+PACKET_SAMPLES = 32       # two halves of a 16-lane (AVX-512; two of AVX2's 8) packet
+PACKET_MEAN = 64          # a task mean from which counts go by whole packets: below it the
+                          # rounding (+-16 of at most 64) would move more error than it saves
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,8 +99,24 @@ def _bounded(raw: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     return np.where(pixels > 0, shape, 0.0)
 
 
-def block_counts(shape: np.ndarray, mean_spp: float) -> np.ndarray:
-    """Samples per pixel of each block for a task mean of `mean_spp` (at least MIN_SAMPLES)."""
+def block_counts(shape: np.ndarray, mean_spp: float, *,
+                 packet: int = PACKET_SAMPLES) -> np.ndarray:
+    """Samples per pixel of each block for a task mean of `mean_spp` (at least MIN_SAMPLES):
+    from a mean of PACKET_MEAN, whole multiples of PACKET_SAMPLES (at least one), the rounding
+    error carried from block to block in reading order, so the task's total stays the plan's
+    within a packet a pixel and no block's count is more than 1.5 packets from its own.
+    `packet` 1: each block's own count rounded (what the map did before)."""
     if not (math.isfinite(mean_spp) and mean_spp > 0):
         raise ValueError(f"the mean samples must be finite and > 0, got {mean_spp}")
-    return np.maximum(MIN_SAMPLES, np.rint(np.asarray(shape) * mean_spp)).astype(np.int64)
+    target = np.asarray(shape, dtype=np.float64) * mean_spp
+    if packet < 1:
+        raise ValueError(f"a packet of samples must be >= 1, got {packet}")
+    if packet == 1 or mean_spp < PACKET_MEAN:
+        return np.maximum(MIN_SAMPLES, np.rint(target)).astype(np.int64)
+    counts = np.empty(target.size, dtype=np.int64)
+    carry = 0.0
+    for i, want in enumerate(target.ravel()):
+        n = max(1, round((want + carry) / packet)) * packet
+        carry = float(np.clip(want + carry - n, -packet, packet))
+        counts[i] = n
+    return counts.reshape(target.shape)

@@ -246,3 +246,30 @@ def test_task_figures__per_block__noisy_half_of_a_task_gets_more_samples_figures
     assert (np.diff(counts, axis=1) > 0).all()
     assert counts.mean() == pytest.approx(100, rel=0.02)
     assert sample_map_for(shaped, 1) is None and sample_map_for(flat, 100) is None
+
+
+def test_task_figures__cost_map__dear_blocks_get_fewer_samples_cost_figure_follows():
+    # equal noise everywhere; the Analyst's cost map says the right half costs 4x the left a
+    # sample: the shape gives it sqrt(1/4) of the left's samples a pixel, and the task's cost
+    # figure C' is what that shape spends (below the task's mean cost: fewer dear samples)
+    from magarro.agents.sample_plan import sample_map_for
+    from magarro.ontology.rendering import CostMap
+
+    rng = np.random.default_rng(2)
+    even, odd = (1 + 0.2 * rng.standard_normal((16, 32, 3)) for _ in range(2))
+    data = np.zeros((16, 32, CHANNELS))
+    data[..., 0:3], data[..., 3] = (even + odd) * 4, 8
+    data[..., 4:7], data[..., 7] = odd * 4, 4
+    plain = TaskOutline(task_id="t", rect=Rectangle(x=0, y=0, width=32, height=16),
+                        complexity=0.5)
+    mapped = TaskOutline(task_id="t", rect=plain.rect, complexity=0.5,
+                         cost_map=CostMap(block=8, rows=2, columns=4,
+                                          costs=(0.4, 0.4, 1.6, 1.6) * 2))
+    costs = {"t": TaskCost(task_id="t", cost=1.0, profile_seconds=0.05, profile_spp=8)}
+    flat, = task_figures([plain], costs, data, pilot_spp=8)
+    shaped, = task_figures([mapped], costs, data, pilot_spp=8)
+    counts = np.array(sample_map_for(shaped, 256).counts).reshape(2, 4)
+    flat_counts = np.array(sample_map_for(flat, 256).counts).reshape(2, 4)
+    assert counts[:, :2].min() > 1.5 * counts[:, 2:].max()
+    assert np.ptp(flat_counts) <= 64
+    assert shaped.cost < 0.95 * flat.cost

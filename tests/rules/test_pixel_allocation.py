@@ -6,7 +6,8 @@ from hypothesis import assume, given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
 from magarro.rules.pixel_allocation import (
-    MAX_SPREAD, MIN_SAMPLES, VARIANCE_FLOOR, block_counts, block_shape,
+    MAX_SPREAD, MIN_SAMPLES, PACKET_MEAN, PACKET_SAMPLES, VARIANCE_FLOOR, block_counts,
+    block_shape,
 )
 
 grids = st.tuples(st.integers(1, 4), st.integers(1, 4))
@@ -100,3 +101,33 @@ def test_block_counts__mean_and_floor__rounded_never_below_two():
     assert block_counts(shape, 10).tolist() == [[MIN_SAMPLES, 10], [19, 10]]
     with pytest.raises(ValueError, match="mean samples"):
         block_counts(shape, 0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(1, 12), st.integers(1, 12)),
+              elements=st.floats(1 / MAX_SPREAD, MAX_SPREAD)),
+       st.floats(PACKET_MEAN, 4096))
+def test_block_counts__large_mean__whole_packets_total_kept(shape, mean):
+    # from a mean of PACKET_MEAN every block gets whole packets (the kernel's cheap case), the
+    # total stays the plan's within one packet a block, and no block strays 1.5 packets
+    target = shape * mean
+    counts = block_counts(shape, mean)
+    assert counts.shape == shape.shape
+    assert (counts % PACKET_SAMPLES == 0).all() and (counts >= PACKET_SAMPLES).all()
+    floor_lift = np.maximum(PACKET_SAMPLES - target, 0).sum()
+    assert -PACKET_SAMPLES <= counts.sum() - target.sum() <= PACKET_SAMPLES + 1.5 * floor_lift + 1e-6
+    assert (np.abs(counts - target) <= 1.5 * PACKET_SAMPLES + 1e-6).all()
+
+
+def test_block_counts__mean_of_250__spread_evenly_between_packets():
+    # one block at 250 a pixel is 256; 16 of them alternate 224 and 256 around it (total kept)
+    assert block_counts(np.array([1.0]), 250).tolist() == [256]
+    counts = block_counts(np.ones((4, 4)), 250)
+    assert set(counts.ravel().tolist()) == {224, 256} and abs(counts.sum() - 16 * 250) <= 32
+
+
+def test_block_counts__packet_one__each_block_rounded_alone():
+    shape = np.array([[0.5, 1.5]])
+    assert block_counts(shape, 101, packet=1).tolist() == [[50, 152]]
+    with pytest.raises(ValueError, match="packet"):
+        block_counts(shape, 101, packet=0)

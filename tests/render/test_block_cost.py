@@ -1,0 +1,72 @@
+"""The Analyst's cost map per block of a task (render/block_cost): pure policy and one real scene."""
+
+import numpy as np
+import pytest
+
+from magarro.ontology.rectangle import Rectangle
+from magarro.ontology.rendering import CostMap, TaskOutline
+from magarro.render.block_cost import MIN_RELATIVE, block_costs, cost_map
+
+
+def test_cost_map__dear_right_half__relative_to_the_task_mean_one():
+    # a 32x16 task whose right half costs 3x its left: blocks of 8, 2x4 of them, 0.5 and 1.5
+    cost = np.ones((16, 40))
+    cost[:, 16:] = 3.0
+    m = cost_map(cost, Rectangle(0, 0, 32, 16))
+    assert (m.block, m.rows, m.columns) == (8, 2, 4)
+    assert np.allclose(np.reshape(m.costs, (2, 4)), [[0.5, 0.5, 1.5, 1.5]] * 2)
+
+
+def test_cost_map__cut_edge_block__pixel_weighted_mean_one():
+    # a 20-pixel-wide task: its last column of blocks holds 4 pixels, weighted so
+    cost = np.ones((8, 20))
+    cost[:, 16:] = 5.0
+    m = cost_map(cost, Rectangle(0, 0, 20, 8))
+    grid = np.array(m.costs)
+    pixels = np.array([64.0, 64.0, 32.0])
+    assert (pixels * grid).sum() / pixels.sum() == pytest.approx(1.0)
+    assert grid[2] == pytest.approx(5 * grid[0])
+
+
+def test_cost_map__background_block__floored_not_free():
+    cost = np.ones((8, 16))
+    cost[:, :8] = 0.0
+    grid = np.array(cost_map(cost, Rectangle(0, 0, 16, 8)).costs)
+    # the floor is of the task's mean (half the dear block's cost), then the mean made 1 again
+    assert grid[0] == pytest.approx(MIN_RELATIVE / 2 * grid[1])
+    assert grid.mean() == pytest.approx(1.0)
+
+
+def test_cost_map__bad_input__clear_errors():
+    with pytest.raises(ValueError, match="outside"):
+        cost_map(np.ones((8, 8)), Rectangle(4, 0, 8, 8))
+    with pytest.raises(ValueError, match="finite"):
+        cost_map(np.full((8, 8), np.nan), Rectangle(0, 0, 8, 8))
+    with pytest.raises(ValueError, match="2x1 blocks has 3"):
+        CostMap(block=8, rows=2, columns=1, costs=(1.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="does not fit"):
+        TaskOutline(task_id="t", rect=Rectangle(0, 0, 32, 8), complexity=0.5,
+                    cost_map=CostMap(block=8, rows=1, columns=2, costs=(1.0, 1.0)))
+
+
+def test_block_costs__map_scaled_by_the_task_seconds__uniform_without_one():
+    rect = Rectangle(0, 0, 16, 8)
+    m = CostMap(block=8, rows=1, columns=2, costs=(0.5, 1.5))
+    assert block_costs(m, 2e-6, rect) == pytest.approx(np.array([[1e-6, 3e-6]]))
+    assert block_costs(None, 2e-6, rect) == 2e-6
+    assert block_costs(m, 2e-6, Rectangle(0, 0, 32, 8)) == 2e-6     # not this task's map
+
+
+def test_cost_map__hetero_analysis_map__sky_blocks_cheaper_than_the_stage():
+    # real Mitsuba: the top rows of hetero see only sky (one missed ray a sample), the stage
+    # below them bounces; the cost map of the whole image ranks them so
+    from magarro.render.importance import analysis_map
+    from magarro.render.scene import load_scene
+    from magarro.scenes import Baseline
+
+    scene = load_scene("hetero", width=64, height=48, baseline=Baseline(spp=16, max_depth=8))
+    imap = analysis_map(scene)
+    m = cost_map(imap.cost, Rectangle(0, 0, 64, 48))
+    grid = np.reshape(m.costs, (m.rows, m.columns))
+    assert imap.background[:8].mean() > 0.9
+    assert grid[0].max() < 0.5 * np.median(grid[2:])
