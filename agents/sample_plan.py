@@ -97,18 +97,21 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
             for t in tasks]
 
 
-def task_shape(pixel_var: np.ndarray, rect, cost: float | np.ndarray) -> BlockShape:
+def task_shape(pixel_var: np.ndarray, rect, cost: float | np.ndarray, *,
+               cost_weight: float | None = None) -> BlockShape:
     """The block shape of the task over `rect` (the task's Rectangle): the pilot's per-pixel
     variance pooled per block (render/sample_map), blurred over the 3x3 blocks around (a
     block's few pilot samples are noisy), `cost` per block (a grid: render/block_cost) or the
     task's (uniform within it)."""
     from magarro.render.sample_map import block_size, pooled
-    from magarro.rules.pixel_allocation import block_shape
+    from magarro.rules.pixel_allocation import SHAPE_COST_WEIGHT, block_shape
 
     block = block_size(rect)
     v, pixels = pooled(pixel_var, rect, block)
     c = np.broadcast_to(np.asarray(cost, dtype=np.float64), v.shape)
-    return dataclasses.replace(block_shape(_blur_blocks(v, pixels), c, pixels), block=block)
+    weight = SHAPE_COST_WEIGHT if cost_weight is None else cost_weight
+    return dataclasses.replace(block_shape(_blur_blocks(v, pixels), c, pixels,
+                                           cost_weight=weight), block=block)
 
 
 def _blur_blocks(values: np.ndarray, pixels: np.ndarray) -> np.ndarray:

@@ -21,7 +21,8 @@ timed by process CPU time, repeats interleaved, medians of `--repeats` (3).
   the figures of a sqrt(v / c) plan (rules/pixel_allocation.block_shape over those blocks, v
   from the reference's halves, c the candidate's, calibrated so that its uniform cost is the
   truth's): its true cost / its predicted cost, and its error x true cost against the plan
-  made with the true costs (1 is the best a cost estimate can do).
+  made with the true costs (1 is the best a cost estimate can do); and the map's costs with
+  shapes sqrt(v / c^a), a < 1 (rules/pixel_allocation's cost_weight: figures with all of c).
 """
 
 from __future__ import annotations
@@ -203,19 +204,23 @@ def _blocks(scene, name, args) -> None:
     print("|---|---|---|---|")
     from scipy.stats import spearmanr
 
-    for label, guess in candidates.items():
-        ratio, product = _plan(variance, guess, truth, pixels)
+    rows = [(label, guess, 1.0) for label, guess in candidates.items()]
+    rows += [(f"map per block, shape by c^{a}", map_b, a) for a in (0.0, 0.25, 0.5, 0.75)]
+    rows += [(f"task's map density, shape by c^{a}", candidates["task's map density (main)"], a)
+             for a in (0.0,)]
+    for label, guess, weight in rows:
+        ratio, product = _plan(variance, guess, truth, pixels, weight)
         print(f"| {label} | {spearmanr(guess, truth)[0]:.3f} | {ratio:.3f} | "
               f"{product / best[1]:.3f} |", flush=True)
 
 
-def _plan(variance, guess, truth, pixels):
+def _plan(variance, guess, truth, pixels, weight=1.0):
     """(true / predicted cost, error x true cost) of the sqrt(v / c) shape made with `guess`,
     scaled so that its uniform cost is the truth's (the pilots calibrate the map so)."""
     from magarro.rules.pixel_allocation import block_shape
 
     c = guess * (pixels * truth).sum() / (pixels * guess).sum()
-    s = block_shape(variance, c, pixels)
+    s = block_shape(variance, c, pixels, cost_weight=weight)
     true_cost = float((pixels * truth * s.shape).sum())
     predicted = float((pixels * c * s.shape).sum())
     error = float((pixels * variance / s.shape).sum())

@@ -11,6 +11,7 @@ every figure), each scene is rendered with the same predicted cost as uniform `-
 - block-pilot: the pilot, then per block of 8x8 pixels n_b ~ sqrt(v_b / c_b) (rules/
   pixel_allocation), c from the Analyst's cost map of the task (render/block_cost: the
   default) or uniform within a task (the task's map cost: before);
+- block-wA: the cost map, the shape sqrt(v_b / c_b^A) (rules/pixel_allocation's cost_weight);
 - "any count": each block's count rounded alone (before), not by whole packets of 32 samples a
   pixel (rules/pixel_allocation.block_counts: the kernel's cheap case);
 - round: a first uniform round of `--first` (16%) instead of the pilot, then the blocks;
@@ -122,7 +123,8 @@ def _scene(name, args) -> None:
     print(f"  uniform: relMSE {rows[-1][1]:.6f}, brightness / reference's "
           f"{uniform.image().mean() / reference.mean():.4f}", flush=True)
 
-    def planned(first_spp, first_seed, per_block, map_cost, oracle=False, packet=None):
+    def planned(first_spp, first_seed, per_block, map_cost, oracle=False, packet=None,
+                weight=None):
         """The first pass (pilot or round), the allocation after it, and the passes."""
         first, cpu_first = render([whole], first_spp, first_seed)
         var = (pixel_variance(ref_data, ref_spp) if oracle
@@ -134,7 +136,7 @@ def _scene(name, args) -> None:
             if map_cost:     # the Analyst's cost map of the task, as the Master uses it
                 c = block_costs(cost_map(cost_px, r), c, r)
             if per_block:
-                shape = task_shape(var, r, c)
+                shape = task_shape(var, r, c, cost_weight=weight)
             else:
                 v, _ = pooled(var, r, block_size(r))
                 shape = block_shape(np.full_like(v, (v * pixels).sum() / pixels.sum()),
@@ -185,15 +187,24 @@ def _scene(name, args) -> None:
         "oracle4": ("block of 4 px, reference's variance (bound)", pilot, True, True, True),
     }
     for key in args.variants:
+        if key.startswith("block-w"):    # block-wA: the cost map, shape sqrt(v / c^A)
+            variants[key] = (f"block, pilot 2%, cost map, shape by c^{key[7:]}", pilot, True,
+                             True, False)
         label, n0, per_block, map_cost, oracle = variants[key]
         sample_map.MIN_BLOCK, sample_map.MAX_BLOCKS = (4, 4096) if key.endswith("4") else (8, 1024)
+        weight = float(key.split("-w")[1]) if "-w" in key else None
         data, samples, cpu, predicted, cost = planned(
-            n0, 2, per_block, map_cost, oracle, packet=1 if key.endswith("-1") else None)
+            n0, 2, per_block, map_cost, oracle, packet=1 if key.endswith("-1") else None,
+            weight=weight)
         rows.append((label, error(data), samples, cpu, cost))
         print(f"  {label}: relMSE {rows[-1][1]:.6f}, estimated {estimated_relmse(data):.6f}, "
               f"the plan predicted {predicted:.3f} of uniform's", flush=True)
+    # uniform again, last: the machine's drift over the run (its CPU is the two's mean)
+    _, cpu_again = render([whole], spp, 1)
+    rows[0] = rows[0][:3] + ((cpu_u + cpu_again) / 2, 1.0)
     base = rows[0]
-    print(f"\n{name} {w}x{h}, {spp} spp (reference's own error {ref_error:.6f} taken off)")
+    print(f"\n{name} {w}x{h}, {spp} spp (reference's own error {ref_error:.6f} taken off); "
+          f"uniform's CPU first {cpu_u:.1f} s, last {cpu_again:.1f} s")
     print("| allocation | relMSE | / uniform | samples / uniform | planned cost / uniform "
           "| CPU s | CPU / uniform | relMSE x CPU / uniform |")
     print("|---|---|---|---|---|---|---|---|")

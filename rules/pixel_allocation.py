@@ -38,6 +38,7 @@ import numpy as np
 VARIANCE_FLOOR = 0.05     # of the task's mean variance: no block below it
 MAX_SPREAD = 8.0          # a block's samples within [mean / 8, mean * 8]
 MIN_SAMPLES = 2           # per pixel of a pass: both halves need one (render/sample_sums)
+SHAPE_COST_WEIGHT = 1.0   # the shape sqrt(v / c^w) of the Master's maps (block_shape)
 PACKET_SAMPLES = 32       # two halves of a 16-lane (AVX-512; two of AVX2's 8) packet
 PACKET_MEAN = 64          # a task mean from which counts go by whole packets: below it the
                           # rounding (+-16 of at most 64) would move more error than it saves
@@ -54,8 +55,13 @@ class BlockShape:
     block: int = 0
 
 
-def block_shape(variance: np.ndarray, cost: np.ndarray, pixels: np.ndarray) -> BlockShape:
-    """The shape sqrt(v / c), floored and bounded (module docstring), of one task's blocks."""
+def block_shape(variance: np.ndarray, cost: np.ndarray, pixels: np.ndarray, *,
+                cost_weight: float = 1.0) -> BlockShape:
+    """The shape sqrt(v / c^cost_weight), floored and bounded (module docstring), of one
+    task's blocks; its figures V' and C' with the whole of c (`cost_weight` < 1 trusts a
+    predicted c less for where the samples go than for what they cost)."""
+    if not 0.0 <= cost_weight <= 1.0:
+        raise ValueError(f"the cost weight must lie in [0, 1], got {cost_weight}")
     v, c, p = (np.asarray(a, dtype=np.float64) for a in (variance, cost, pixels))
     if not (v.shape == c.shape == p.shape) or v.size == 0:
         raise ValueError(f"variance, cost and pixels must be one non-empty shape, got "
@@ -72,7 +78,7 @@ def block_shape(variance: np.ndarray, cost: np.ndarray, pixels: np.ndarray) -> B
         shape = np.where(p > 0, 1.0, 0.0)
     else:
         floored = np.maximum(v, VARIANCE_FLOOR * mean_v)
-        raw = np.sqrt(floored / np.where(c > 0, c, 1.0))
+        raw = np.sqrt(floored / np.where(c > 0, c, 1.0) ** cost_weight)
         shape = _bounded(raw, p)
     total = p.sum()
     used = p > 0

@@ -57,16 +57,31 @@ def test_block_costs__map_scaled_by_the_task_seconds__uniform_without_one():
     assert block_costs(m, 2e-6, Rectangle(0, 0, 32, 8)) == 2e-6     # not this task's map
 
 
-def test_cost_map__hetero_analysis_map__sky_blocks_cheaper_than_the_stage():
-    # real Mitsuba: the top rows of hetero see only sky (one missed ray a sample), the stage
-    # below them bounces; the cost map of the whole image ranks them so
-    from magarro.render.importance import analysis_map
+@pytest.fixture(scope="module")
+def hetero():
     from magarro.render.scene import load_scene
     from magarro.scenes import Baseline
 
-    scene = load_scene("hetero", width=64, height=48, baseline=Baseline(spp=16, max_depth=8))
-    imap = analysis_map(scene)
+    return load_scene("hetero", width=64, height=48, baseline=Baseline(spp=16, max_depth=8))
+
+
+def test_cost_map__hetero_analysis_map__sky_blocks_cheaper_than_the_stage(hetero):
+    # real Mitsuba: the top rows of hetero see only sky (one missed ray a sample), the stage
+    # below them bounces; the cost map of the whole image ranks them so
+    from magarro.render.importance import analysis_map
+
+    imap = analysis_map(hetero)
     m = cost_map(imap.cost, Rectangle(0, 0, 64, 48))
     grid = np.reshape(m.costs, (m.rows, m.columns))
     assert imap.background[:8].mean() > 0.9
     assert grid[0].max() < 0.5 * np.median(grid[2:])
+
+
+def test_path_counts__reduce_max__a_pixels_dearest_path_at_least_its_mean(hetero):
+    # the analysis map's own pass (64x48, 4 paths a pixel: its kernels are compiled already)
+    mean = hetero.path_counts(64, 48, spp=4, max_depth=8, seed=3).cost()
+    dearest = hetero.path_counts(64, 48, spp=4, max_depth=8, seed=3, reduce="max").cost()
+    stage = ~hetero.surface_masks(64, 48).background
+    assert (dearest >= mean - 1e-9).all() and dearest[stage].mean() > 1.2 * mean[stage].mean()
+    with pytest.raises(ValueError, match="reduce"):
+        hetero.path_counts(16, 12, spp=16, max_depth=8, reduce="median")

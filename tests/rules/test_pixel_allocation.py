@@ -131,3 +131,18 @@ def test_block_counts__packet_one__each_block_rounded_alone():
     assert block_counts(shape, 101, packet=1).tolist() == [[50, 152]]
     with pytest.raises(ValueError, match="packet"):
         block_counts(shape, 101, packet=0)
+
+
+def test_block_shape__cost_weight__shape_leans_on_cost_less_figures_keep_all_of_it():
+    # two blocks of equal variance, the second 4x dearer: weight 1 gives it half the samples
+    # (sqrt(1/4)), weight 0 the same as the first; C' is the cost of each shape as it is
+    v, c, p = np.array([1.0, 1.0]), np.array([1.0, 4.0]), np.array([64.0, 64.0])
+    full = block_shape(v, c, p)
+    blind = block_shape(v, c, p, cost_weight=0.0)
+    half = block_shape(v, c, p, cost_weight=0.5)
+    assert full.shape[1] / full.shape[0] == pytest.approx(0.5)
+    assert blind.shape.tolist() == pytest.approx([1.0, 1.0]) and blind.cost == pytest.approx(2.5)
+    assert full.shape[1] / full.shape[0] < half.shape[1] / half.shape[0] < 1.0
+    assert full.cost == pytest.approx((64 * full.shape * c).sum() / 128)
+    with pytest.raises(ValueError, match="cost weight"):
+        block_shape(v, c, p, cost_weight=1.5)
