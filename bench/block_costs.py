@@ -12,7 +12,8 @@ timed by process CPU time, repeats interleaved, medians of `--repeats` (3).
   samples and to whole packets (rules/pixel_allocation.block_counts). If the cost a sample
   rises with a random map, it is the kernel's packets, not the pixels.
 - blocks: the truth per 8x8 block: `--blocks` blocks drawn at random, each rendered alone at
-  `--spp` samples (a multiple of the packet), less the fixed cost of a call (a 1-pixel render
+  `--spp` samples (a multiple of the packet; the times kept in REFERENCE_DIR for
+  `--retime` to redo), less the fixed cost of a call (a 1-pixel render
   of the same samples, timed between them). Then each candidate predictor of the cost of a
   block: the Master's today (the task's map density, uniform within each of 16 tasks), the
   Analyst's map per block, the map with 16x its lanes, the map blurred over 3x3 blocks, the
@@ -49,6 +50,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--reference-dir", type=Path, default=Path("/tmp/magarro-pixel-allocation"))
     parser.add_argument("--reference-spp", type=int, default=4096)
+    parser.add_argument("--retime", action="store_true",
+                        help="time the blocks again (else reuse REFERENCE_DIR/block-times-*.npz)")
     args = parser.parse_args()
     if args.repeats < 1 or args.blocks < 2 or args.spp < 2:
         parser.error("--repeats >= 1, --blocks >= 2 and --spp >= 2")
@@ -133,17 +136,15 @@ def _blocks(scene, name, args) -> None:
                        min(BLOCK, w - int(i % cols) * BLOCK), min(BLOCK, h - int(i // cols) * BLOCK))
              for i in chosen]
     probe = [Rectangle(w // 2, h // 2, 1, 1)]
-    _render(scene, rects[:1], spp, 0, depth)
-    _render(scene, probe, spp, 0, depth)
-    seconds = np.zeros((args.repeats, len(rects)))
-    fixed = []
+    cache = args.reference_dir / (f"block-times-{name}-{w}x{h}-{spp}-d{depth}-{len(rects)}"
+                                  f"x{args.repeats}.npz")
     t0 = time.perf_counter()
-    for r in range(args.repeats):
-        order = rng.permutation(len(rects))
-        for k, i in enumerate(order):
-            seconds[r, i] = _render(scene, [rects[i]], spp, 100 * r + int(i), depth)
-            if k % 50 == 0:
-                fixed.append(_render(scene, probe, spp, 100 * r + k, depth))
+    if cache.is_file() and not args.retime:     # the times, to weigh new predictors on them
+        saved = np.load(cache)
+        seconds, fixed = saved["seconds"], list(saved["fixed"])
+    else:
+        seconds, fixed = _time_blocks(scene, rects, probe, spp, depth, args.repeats, rng)
+        np.savez(cache, seconds=seconds, fixed=np.array(fixed))
     call = float(np.median(fixed))
     truth = np.maximum(np.median(seconds, axis=0) - call, 1e-6) / (spp * np.array(
         [r.size for r in rects]))
@@ -206,12 +207,29 @@ def _blocks(scene, name, args) -> None:
 
     rows = [(label, guess, 1.0) for label, guess in candidates.items()]
     rows += [(f"map per block, shape by c^{a}", map_b, a) for a in (0.0, 0.25, 0.5, 0.75)]
+    rows += [(f"map blurred 3x3, shape by c^{a}", blurred, a) for a in (0.5,)]
     rows += [(f"task's map density, shape by c^{a}", candidates["task's map density (main)"], a)
              for a in (0.0,)]
     for label, guess, weight in rows:
         ratio, product = _plan(variance, guess, truth, pixels, weight)
         print(f"| {label} | {spearmanr(guess, truth)[0]:.3f} | {ratio:.3f} | "
               f"{product / best[1]:.3f} |", flush=True)
+
+
+def _time_blocks(scene, rects, probe, spp, depth, repeats, rng):
+    """CPU seconds of each block rendered alone (repeats, blocks), in a new random order each
+    repeat, and of the 1-pixel probe every 50 blocks (a call's fixed cost)."""
+    _render(scene, rects[:1], spp, 0, depth)
+    _render(scene, probe, spp, 0, depth)
+    seconds = np.zeros((repeats, len(rects)))
+    fixed = []
+    for r in range(repeats):
+        order = rng.permutation(len(rects))
+        for k, i in enumerate(order):
+            seconds[r, i] = _render(scene, [rects[i]], spp, 100 * r + int(i), depth)
+            if k % 50 == 0:
+                fixed.append(_render(scene, probe, spp, 100 * r + k, depth))
+    return seconds, fixed
 
 
 def _plan(variance, guess, truth, pixels, weight=1.0):

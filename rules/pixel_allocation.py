@@ -13,7 +13,9 @@ T = C' n with the effective figures
     V' = sum_b p_b v_b / s_b / P        C' = sum_b p_b c_b s_b / P
 
 so the task-level allocation, fed V' and C', chooses every task's n as the one global
-Lagrange multiplier would: the per-block optimum over the whole image, exactly.
+Lagrange multiplier would: the per-block optimum over the whole image, exactly. A predicted c
+is trusted less for the shape than for its cost: the shape is sqrt(v / c^SHAPE_COST_WEIGHT),
+C' is taken on all of c (the plan's cost stays right).
 
 A few pilot samples misjudge a block (a rare bright path it missed reads as v = 0): each v_b is
 floored at `VARIANCE_FLOOR` of the task's mean and the shape kept within `MAX_SPREAD` of its
@@ -38,7 +40,12 @@ import numpy as np
 VARIANCE_FLOOR = 0.05     # of the task's mean variance: no block below it
 MAX_SPREAD = 8.0          # a block's samples within [mean / 8, mean * 8]
 MIN_SAMPLES = 2           # per pixel of a pass: both halves need one (render/sample_sums)
-SHAPE_COST_WEIGHT = 1.0   # the shape sqrt(v / c^w) of the Master's maps (block_shape)
+# The shape of the Master's maps is sqrt(v / c^0.5): with c the Analyst's map per block
+# (Spearman 0.89 / 0.91 with the true cost a block, hetero / cornell), a plan sqrt(v / c) spent
+# 1.027 / 1.035x the cost it predicted and its error x cost was 1.037 / 1.042x that of the plan
+# on the true costs; with c^0.5, 0.992 / 0.999x and 1.012 / 1.002x (c uniform in a task:
+# 1.186 / 1.188x and 1.059 / 1.010x). bench/block_costs.py, 1200 blocks, 640x480.
+SHAPE_COST_WEIGHT = 0.5
 PACKET_SAMPLES = 32       # two halves of a 16-lane (AVX-512; two of AVX2's 8) packet
 PACKET_MEAN = 64          # a task mean from which counts go by whole packets: below it the
                           # rounding (+-16 of at most 64) would move more error than it saves

@@ -250,10 +250,12 @@ def test_task_figures__per_block__noisy_half_of_a_task_gets_more_samples_figures
 
 def test_task_figures__cost_map__dear_blocks_get_fewer_samples_cost_figure_follows():
     # equal noise everywhere; the Analyst's cost map says the right half costs 4x the left a
-    # sample: the shape gives it sqrt(1/4) of the left's samples a pixel, and the task's cost
-    # figure C' is what that shape spends (below the task's mean cost: fewer dear samples)
+    # sample: the shape gives it (1/4)^(w/2) of the left's samples a pixel (w the shape's cost
+    # weight), and the task's cost figure C' is what that shape spends (below the task's mean
+    # cost: fewer dear samples)
     from magarro.agents.sample_plan import sample_map_for
     from magarro.ontology.rendering import CostMap
+    from magarro.rules.pixel_allocation import SHAPE_COST_WEIGHT
 
     rng = np.random.default_rng(2)
     even, odd = (1 + 0.2 * rng.standard_normal((16, 32, 3)) for _ in range(2))
@@ -270,6 +272,7 @@ def test_task_figures__cost_map__dear_blocks_get_fewer_samples_cost_figure_follo
     shaped, = task_figures([mapped], costs, data, pilot_spp=8)
     counts = np.array(sample_map_for(shaped, 256).counts).reshape(2, 4)
     flat_counts = np.array(sample_map_for(flat, 256).counts).reshape(2, 4)
-    assert counts[:, :2].min() > 1.5 * counts[:, 2:].max()
+    ratio = counts[:, :2].mean() / counts[:, 2:].mean()
+    assert ratio == pytest.approx(4 ** (SHAPE_COST_WEIGHT / 2), rel=0.12) and ratio > 1.2
     assert np.ptp(flat_counts) <= 64
     assert shaped.cost < 0.95 * flat.cost

@@ -49,6 +49,22 @@ def test_cost_map__bad_input__clear_errors():
                     cost_map=CostMap(block=8, rows=1, columns=2, costs=(1.0, 1.0)))
 
 
+def test_cost_map__on_the_wire__decoded_as_sent_out_of_range_refused():
+    from magarro.ontology.language import ContentError
+    from magarro.ontology.rendering import RENDERING, check
+
+    cost = np.ones((16, 24))
+    cost[:, 8:] = 2.0
+    outline = TaskOutline(task_id="t", rect=Rectangle(0, 0, 24, 16), complexity=0.5,
+                          cost_map=cost_map(cost, Rectangle(0, 0, 24, 16)))
+    assert check(outline) is outline
+    assert RENDERING.decode(RENDERING.encode(outline)) == outline
+    bad = RENDERING.encode(outline).replace('"costs":[0.6', '"costs":[-0.6')
+    assert bad != RENDERING.encode(outline)
+    with pytest.raises(ContentError, match="costs"):
+        RENDERING.decode(bad)
+
+
 def test_block_costs__map_scaled_by_the_task_seconds__uniform_without_one():
     rect = Rectangle(0, 0, 16, 8)
     m = CostMap(block=8, rows=1, columns=2, costs=(0.5, 1.5))
