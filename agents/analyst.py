@@ -23,12 +23,15 @@ from collections import OrderedDict
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.scene_cache import SceneCache, SceneUnavailable
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME, AnalyseScene, Analysis,
+    ONTOLOGY_NAME, RENDERING, AnalyseScene, Analysis,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
 
 SCENES_KEPT = 2
+# The analysis with its cost maps stays within 3/4 of an ACL content (platform/acl: 64 KiB):
+# 640x480 in 16 tasks, maps of 8x8 blocks, is about 20 KB.
+COST_MAPS_BYTES = 48 * 1024
 
 
 class AnalystAgent(FipaAgent):
@@ -72,11 +75,19 @@ class AnalystAgent(FipaAgent):
         self.maps.move_to_end(key)
         while len(self.maps) > SCENES_KEPT:
             self.maps.popitem(last=False)
-        return inform(Analysis(
-            work_id=job.work_id, image_width=scene.width, image_height=scene.height,
-            baseline=scene.baseline,
-            tasks=parts.tasks, left_out=tuple(parts.left_out)[:64],
-            seconds=time.perf_counter() - started))
+        from magarro.render.block_cost import with_cost_maps
+
+        def analysis(tasks):
+            return Analysis(work_id=job.work_id, image_width=scene.width,
+                            image_height=scene.height, baseline=scene.baseline, tasks=tasks,
+                            left_out=tuple(parts.left_out)[:64],
+                            seconds=time.perf_counter() - started)
+
+        # Each task's map per block of its sample map (where the Master's map finds samples
+        # dear), coarser until the analysis fits its message with room to spare.
+        tasks = with_cost_maps(parts.tasks, imap.cost, lambda tasks: len(
+            RENDERING.encode(analysis(tasks)).encode()) <= COST_MAPS_BYTES)
+        return inform(analysis(tasks))
 
     @staticmethod
     def _partition(scene, job: AnalyseScene, imap=None):

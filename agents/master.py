@@ -52,6 +52,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import msgspec
+
 from magarro.agents import auction, eligibility
 from magarro.agents.blob_store import BlobClient, BlobError
 from magarro.agents.credits import TaskEnd
@@ -735,7 +737,9 @@ class MasterAgent(FipaAgent):
         return WorkAnnouncement(
             work_id=run.work.work_id, scene=run.work.scene, image_width=a.image_width,
             image_height=a.image_height, baseline=baseline,
-            optimisation=run.work.optimisation, tasks=a.tasks, profile=profile,
+            optimisation=run.work.optimisation, profile=profile,
+            # the outlines without their cost maps (the Master's own: they would only fill it)
+            tasks=tuple(msgspec.structs.replace(t, cost_map=None) for t in a.tasks),
             variant=run.work.variant, pilot_spp=run.pilot_spp)
 
     # -- auctions ------------------------------------------------------------------------------

@@ -157,7 +157,7 @@ def _scene(name, args) -> None:
             n = max(2, plan.spp[str(i)] - first_spp)
             counts = expand(block_counts(shape.shape, n, packet=packet or PACKET_SAMPLES),
                             r, shape.block)
-            cost += float((counts * expand(np.broadcast_to(costs[i], shape.shape), r,
+            cost += float((counts * expand(np.broadcast_to(costs[i], shape.shape.shape), r,
                                            shape.block)).sum())
             sums, seconds = render([r], n, 100 + i, counts=counts, mean=n)
             cpu += seconds

@@ -116,13 +116,14 @@ class SampleMap(_Value, tag="sample-map", kw_only=True):
 
 class CostMap(_Value, tag="cost-map", kw_only=True):
     """The Analyst's cost of a sample per block of `block` x `block` pixels of a task's
-    rectangle, relative to the task's own (pixel-weighted mean 1), laid out as a sample map's
-    counts: the Master's sample map puts samples where v / c is high, c from here."""
+    rectangle, in percent of the task's own (pixel-weighted mean 100), laid out as a sample
+    map's counts (its block a multiple of the sample map's): the Master's sample map puts
+    samples where v / c is high, c from here."""
 
     block: Annotated[int, Meta(ge=1, le=65_536)]
     rows: Extent
     columns: Extent
-    costs: Annotated[tuple[Annotated[float, Meta(gt=0, le=1e6)], ...], Meta(max_length=4096)]
+    costs: Annotated[tuple[Annotated[int, Meta(ge=1, le=1_000_000)], ...], Meta(max_length=4096)]
 
     def __post_init__(self) -> None:
         _check_grid(self, len(self.costs), "a cost map", "costs")

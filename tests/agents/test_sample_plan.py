@@ -266,7 +266,7 @@ def test_task_figures__cost_map__dear_blocks_get_fewer_samples_cost_figure_follo
                         complexity=0.5)
     mapped = TaskOutline(task_id="t", rect=plain.rect, complexity=0.5,
                          cost_map=CostMap(block=8, rows=2, columns=4,
-                                          costs=(0.4, 0.4, 1.6, 1.6) * 2))
+                                          costs=(40, 40, 160, 160) * 2))
     costs = {"t": TaskCost(task_id="t", cost=1.0, profile_seconds=0.05, profile_spp=8)}
     flat, = task_figures([plain], costs, data, pilot_spp=8)
     shaped, = task_figures([mapped], costs, data, pilot_spp=8)
