@@ -8,9 +8,10 @@ every figure), each scene is rendered with the same predicted cost as uniform `-
 
 - uniform: `--spp` samples per pixel;
 - task: the pilot (2%) then per task spp_i ~ sqrt(V_i / C_i) (rules/sample_allocation: today);
-- block-pilot: the pilot, then per block of 8x8 pixels n_b ~ sqrt(v_b / c_b) (rules/
-  pixel_allocation), c from the Analyst's cost map of the task (render/block_cost: the
-  default) or uniform within a task (the task's map cost: before);
+- block: the pilot, then per block of 8x8 pixels n_b ~ sqrt(v_b / c_b^w) (rules/
+  pixel_allocation, w its SHAPE_COST_WEIGHT), c from the Analyst's cost map of the task
+  (render/block_cost: the default); block-flat: c uniform within a task (the task's map
+  cost: before);
 - block-wA: the cost map, the shape sqrt(v_b / c_b^A) (rules/pixel_allocation's cost_weight);
 - "any count": each block's count rounded alone (before), not by whole packets of 32 samples a
   pixel (rules/pixel_allocation.block_counts: the kernel's cheap case);
@@ -198,7 +199,9 @@ def _scene(name, args) -> None:
             weight=weight)
         rows.append((label, error(data), samples, cpu, cost))
         print(f"  {label}: relMSE {rows[-1][1]:.6f}, estimated {estimated_relmse(data):.6f}, "
-              f"the plan predicted {predicted:.3f} of uniform's", flush=True)
+              f"the plan predicted {predicted:.3f} of uniform's; samples "
+              f"{samples / rows[0][2]:.3f}, planned cost {cost:.3f}, CPU {cpu:.1f} s "
+              f"(uniform's {cpu_u:.1f})", flush=True)
     # uniform again, last: the machine's drift over the run (its CPU is the two's mean)
     _, cpu_again = render([whole], spp, 1)
     rows[0] = rows[0][:3] + ((cpu_u + cpu_again) / 2, 1.0)

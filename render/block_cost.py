@@ -24,13 +24,19 @@ from magarro.ontology.rendering import CostMap, TaskOutline
 # background may hold an edge its lanes missed; at the floor its samples are still capped by
 # the shape's MAX_SPREAD (rules/pixel_allocation).
 MIN_RELATIVE = 0.05
+# The map's spread overstates the cost's: a plan on the map itself spent 0.93-0.94x the cost it
+# predicted (bench/pixel_allocation run 3, hetero and cornell 640x480: the map's dear blocks
+# are dearer in the map than in the kernel), so a map's cost is its ratio to the task's
+# mean to this power (sqrt: the shapes that run took, sqrt(v / map^0.5), now costed so).
+MAP_COST_EXPONENT = 0.5
 MAX_COARSEN = 8           # blocks of 64 px: coarser than that, the task's mean is as good
 
 
 def cost_map(cost: np.ndarray, rect: Rectangle, *, coarsen: int = 1) -> CostMap:
     """The map `cost` (a full-image (h, w) array of predicted seconds a pixel) pooled per block
-    of `rect`'s sample map (`coarsen` of them a side: a coarser map to send), in percent of the
-    task's pixel-weighted mean, floored at MIN_RELATIVE of it."""
+    of `rect`'s sample map (`coarsen` of them a side: a coarser map to send), its ratio to the
+    task's pixel-weighted mean floored at MIN_RELATIVE and raised to MAP_COST_EXPONENT, in
+    percent of its own mean."""
     from magarro.render.sample_map import block_size, pooled
 
     cost = np.asarray(cost, dtype=np.float64)
@@ -44,7 +50,7 @@ def cost_map(cost: np.ndarray, rect: Rectangle, *, coarsen: int = 1) -> CostMap:
     grid, pixels = pooled(cost, rect, block)
     mean = float((grid * pixels).sum() / pixels.sum())
     relative = grid / mean if mean > 0 else np.ones_like(grid)
-    relative = np.maximum(relative, MIN_RELATIVE)
+    relative = np.maximum(relative, MIN_RELATIVE) ** MAP_COST_EXPONENT
     relative /= float((relative * pixels).sum() / pixels.sum())
     rows, columns = grid.shape
     return CostMap(block=block, rows=rows, columns=columns,

@@ -25,9 +25,11 @@ A block's count is rounded to whole SIMD packets (`PACKET_SAMPLES`, by error dif
 task's total stays what was planned): the pixel kernel runs a pixel's samples in consecutive
 lanes, half of them even then half odd, and a packet of 16 lanes whose lanes are all one
 pixel's and one half's splats cheaply; one that straddles two pixels or two halves does not.
-Measured (bench/block_costs.py, cornell 640x480, 1 thread, medians of 3 interleaved): 437 ns of
-CPU a sample at 32 or 64 samples a pixel, 462-506 at 16, 24, 33 or 48; a random block map
-(shape log-uniform in [1/4, 4]) 493 rounded to 1 sample, 435 rounded to 32.
+Measured (cornell 640x480, 1 thread, medians of 3 interleaved, docs/measured-facts.md): 437 ns
+of CPU a sample at 32 or 64 samples a pixel, 462-506 at 16, 24, 33 or 48; a random block map
+(shape log-uniform in [1/4, 4]) 493 rounded to 1 sample, 435 rounded to 32. At 256 a pixel
+few packets straddle: the map by packets cost 2.4% less CPU than by single samples
+(bench/pixel_allocation run 3).
 """
 
 from __future__ import annotations
@@ -40,12 +42,11 @@ import numpy as np
 VARIANCE_FLOOR = 0.05     # of the task's mean variance: no block below it
 MAX_SPREAD = 8.0          # a block's samples within [mean / 8, mean * 8]
 MIN_SAMPLES = 2           # per pixel of a pass: both halves need one (render/sample_sums)
-# The shape of the Master's maps is sqrt(v / c^0.5): with c the Analyst's map per block
-# (Spearman 0.89 / 0.91 with the true cost a block, hetero / cornell), a plan sqrt(v / c) spent
-# 1.027 / 1.035x the cost it predicted and its error x cost was 1.037 / 1.042x that of the plan
-# on the true costs; with c^0.5, 0.992 / 0.999x and 1.012 / 1.002x (c uniform in a task:
-# 1.186 / 1.188x and 1.059 / 1.010x). bench/block_costs.py, 1200 blocks, 640x480.
-SHAPE_COST_WEIGHT = 0.5
+# The shape of the Master's maps: sqrt(v / c^w). With c the Analyst's map as it is (Spearman
+# 0.89 / 0.91 with the true cost of a block, hetero / cornell), w 0.5 lost least
+# (bench/block_costs); the Analyst's cost maps now carry the map's ratio^0.5
+# (render/block_cost.MAP_COST_EXPONENT), whose cost is what the shape pays, so w is 1.
+SHAPE_COST_WEIGHT = 1.0
 PACKET_SAMPLES = 32       # two halves of a 16-lane (AVX-512; two of AVX2's 8) packet
 PACKET_MEAN = 64          # a task mean from which counts go by whole packets: below it the
                           # rounding (+-16 of at most 64) would move more error than it saves
@@ -84,8 +85,11 @@ def block_shape(variance: np.ndarray, cost: np.ndarray, pixels: np.ndarray, *,
     if mean_v <= 0:
         shape = np.where(p > 0, 1.0, 0.0)
     else:
-        floored = np.maximum(v, VARIANCE_FLOOR * mean_v)
-        raw = np.sqrt(floored / np.where(c > 0, c, 1.0) ** cost_weight)
+        # both as ratios to their means (the shape is scale-free): a variance of 5e-324 over a
+        # cost of 2 underflowed to a raw shape of 0, whose mean no factor could make 1
+        floored = np.maximum(v, VARIANCE_FLOOR * mean_v) / mean_v
+        mean_c = float((p * c).sum() / p.sum())
+        raw = np.sqrt(floored / (np.where(c > 0, c, mean_c) / mean_c) ** cost_weight)
         shape = _bounded(raw, p)
     total = p.sum()
     used = p > 0

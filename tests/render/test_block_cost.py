@@ -1,23 +1,32 @@
 """The Analyst's cost map per block of a task (render/block_cost): pure policy and one real scene."""
 
+import re
+
 import numpy as np
 import pytest
 
 from magarro.ontology.rectangle import Rectangle
 from magarro.ontology.rendering import CostMap, TaskOutline
-from magarro.render.block_cost import MIN_RELATIVE, block_costs, cost_map, with_cost_maps
+from magarro.render.block_cost import (
+    MAP_COST_EXPONENT, MIN_RELATIVE, block_costs, cost_map, with_cost_maps,
+)
+
+G = MAP_COST_EXPONENT
 
 
 def test_cost_map__dear_right_half__relative_to_the_task_mean_one():
-    # a 32x16 task whose right half costs 3x its left: blocks of 8, 2x4 of them, 50% and 150%
-    # of the task's mean; coarsened by 2, one 16-px block a half
+    # a 32x16 task whose right half costs 3x its left: blocks of 8, 2x4 of them, 0.5 and 1.5
+    # of the task's mean, to the power G, in percent of their mean; coarsened by 2, one 16-px
+    # block a half
     cost = np.ones((16, 40))
     cost[:, 16:] = 3.0
     m = cost_map(cost, Rectangle(0, 0, 32, 16))
+    low, high = 0.5 ** G, 1.5 ** G
+    left, right = round(200 * low / (low + high)), round(200 * high / (low + high))
     assert (m.block, m.rows, m.columns) == (8, 2, 4)
-    assert np.reshape(m.costs, (2, 4)).tolist() == [[50, 50, 150, 150]] * 2
+    assert np.reshape(m.costs, (2, 4)).tolist() == [[left, left, right, right]] * 2
     coarse = cost_map(cost, Rectangle(0, 0, 32, 16), coarsen=2)
-    assert (coarse.block, coarse.rows, coarse.columns, coarse.costs) == (16, 1, 2, (50, 150))
+    assert (coarse.block, coarse.rows, coarse.columns, coarse.costs) == (16, 1, 2, (left, right))
 
 
 def test_cost_map__cut_edge_block__pixel_weighted_mean_one():
@@ -28,7 +37,7 @@ def test_cost_map__cut_edge_block__pixel_weighted_mean_one():
     grid = np.array(m.costs)
     pixels = np.array([64.0, 64.0, 32.0])
     assert (pixels * grid).sum() / pixels.sum() == pytest.approx(100, abs=1)
-    assert grid[2] == pytest.approx(5 * grid[0], abs=3)
+    assert grid[2] == pytest.approx(5 ** G * grid[0], abs=3)
 
 
 def test_cost_map__background_block__floored_not_free():
@@ -36,7 +45,7 @@ def test_cost_map__background_block__floored_not_free():
     cost[:, :8] = 0.0
     grid = np.array(cost_map(cost, Rectangle(0, 0, 16, 8)).costs)
     # the floor is of the task's mean (half the dear block's cost), then the mean made 100 again
-    assert grid[0] == pytest.approx(MIN_RELATIVE / 2 * grid[1], abs=1)
+    assert grid[0] == pytest.approx((MIN_RELATIVE / 2) ** G * grid[1], abs=1)
     assert grid.mean() == pytest.approx(100, abs=1)
 
 
@@ -64,7 +73,7 @@ def test_cost_map__on_the_wire__decoded_as_sent_out_of_range_refused():
                           cost_map=cost_map(cost, Rectangle(0, 0, 24, 16)))
     assert check(outline) is outline
     assert RENDERING.decode(RENDERING.encode(outline)) == outline
-    bad = RENDERING.encode(outline).replace('"costs":[60', '"costs":[-60')
+    bad = re.sub(r'"costs":\[(\d+)', r'"costs":[-\1', RENDERING.encode(outline))
     assert bad != RENDERING.encode(outline)
     with pytest.raises(ContentError, match="costs"):
         RENDERING.decode(bad)
