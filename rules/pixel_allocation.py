@@ -23,13 +23,13 @@ mean, so no block is starved on one estimate and none takes the task.
 
 A block's count is rounded to whole SIMD packets (`PACKET_SAMPLES`, by error diffusion, so the
 task's total stays what was planned): the pixel kernel runs a pixel's samples in consecutive
-lanes, half of them even then half odd, and a packet of 16 lanes whose lanes are all one
-pixel's and one half's splats cheaply; one that straddles two pixels or two halves does not.
-Measured (cornell 640x480, 1 thread, medians of 3 interleaved, docs/measured-facts.md): 437 ns
-of CPU a sample at 32 or 64 samples a pixel, 462-506 at 16, 24, 33 or 48; a random block map
-(shape log-uniform in [1/4, 4]) 493 rounded to 1 sample, 435 rounded to 32. At 256 a pixel
-few packets straddle: the map by packets cost 2.4% less CPU than by single samples
-(bench/pixel_allocation run 3).
+lanes, half of them even then half odd, and a pass whose every pixel has 32 or 64 samples is
+its cheapest (bench/block_costs.py --parts kernel, cornell 640x480, 1 thread, medians of 3:
+436-439 ns of CPU a sample; 497-518 at 33, 16 or 24; 456 at 48). A map of varied counts is
+dearer whole packets or not (a random block map of mean 48: 471 ns by single samples, 477 by
+packets), so what packets save is small: at 256 a pixel the map by packets took 2.4% / 3.3%
+less CPU than by single samples, at the same error (bench/pixel_allocation run 2, one render
+each: within the run's noise).
 """
 
 from __future__ import annotations
