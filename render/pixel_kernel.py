@@ -34,7 +34,9 @@ import numpy as np
 from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import CHANNELS, SampleSums
 
-MAX_LANES = 1 << 24    # lanes per pass: bounded memory, any pass count reuses the kernel
+MAX_LANES = 1 << 24    # lanes per launch of a sample map (a 4-byte slot each): bounded memory
+UNIFORM_LANES = 1 << 28   # lanes per uniform launch: no per-lane memory, fewer launches
+MAX_PER_PIXEL = 1 << 20   # lanes of one pixel in a uniform launch (its slot exact in float64)
 
 
 def splits_by_samples(integrator) -> bool:
@@ -115,7 +117,7 @@ def count_kernels() -> KernelCount | None:
 
 
 def render_sums(scene, rects: Sequence[Rectangle], *, spp: int, seed: int, max_depth: int,
-                rr_depth: int, lanes: int = MAX_LANES, weight: float = 1.0,
+                rr_depth: int, lanes: int | None = None, weight: float = 1.0,
                 counts: np.ndarray | None = None) -> SampleSums:
     """Sums of `spp` samples per pixel of `rects` through the scene's own integrator, over the
     rectangles' bounding box grown by the filter's reach. `scene` is a `LoadedScene`.
@@ -140,18 +142,24 @@ def render_sums(scene, rects: Sequence[Rectangle], *, spp: int, seed: int, max_d
     if not rects:
         raise ValueError("no rectangle to render")
     width, height = scene.width, scene.height
-    if width * height >= 1 << 31:
-        raise ValueError(f"a {width}x{height} image has 2^31 pixels or more (the kernel's "
-                         "pixel index keeps its top bit for the sample's half)")
+    if width > 0xFFFF or height > 0x7FFF or \
+            width * (2 * height + _half_gap(scene.filter_radius)) >= 1 << 32:
+        raise ValueError(f"a {width}x{height} image is too large for the pixel kernel (a "
+                         "lane's pixel has 16 bits of x and 15 of y, its block 2^32 entries)")
     for r in rects:
         if not r.fits(width, height):
             raise ValueError(f"rectangle {r} lies outside the {width}x{height} image")
-    table = pixel_table(rects, width)
+    for i, a in enumerate(rects):
+        for b in rects[i + 1:]:
+            if a.x < b.x1 and b.x < a.x1 and a.y < b.y1 and b.y < a.y1:
+                raise ValueError(f"rectangles {a} and {b} overlap (a pixel's samples are "
+                                 "weighted by its count: give it once)")
+    pixels = sum(r.size for r in rects)
     uniform_for = ""
     if counts is not None:
         counts = np.asarray(counts)
-        if counts.shape != table.shape:
-            raise ValueError(f"a sample map of {counts.size} pixels for {table.size} pixels")
+        if counts.shape != (pixels,):
+            raise ValueError(f"a sample map of {counts.size} pixels for {pixels} pixels")
         if counts.size and (counts.min() < 2 or counts.max() > 1 << 20):
             raise ValueError(f"samples per pixel must lie in [2, {1 << 20}], got "
                              f"{int(counts.min())}..{int(counts.max())}")
@@ -164,7 +172,7 @@ def render_sums(scene, rects: Sequence[Rectangle], *, spp: int, seed: int, max_d
         sums = _render_sums_scalar(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
                                    rr_depth=rr_depth, weight=weight)
         return dataclasses.replace(sums, uniform_for=uniform_for, density=weight * spp,
-                                   samples=spp * len(table))
+                                   samples=spp * pixels)
     integrator = scene.integrator(max_depth, rr_depth)
     if splits_by_samples(integrator):
         return split_by_samples(scene, rects, spp=spp, seed=seed, max_depth=max_depth,
@@ -172,24 +180,39 @@ def render_sums(scene, rects: Sequence[Rectangle], *, spp: int, seed: int, max_d
     started = time.perf_counter()
     x0, y0 = min(r.x for r in rects), min(r.y for r in rects)
     x1, y1 = max(r.x1 for r in rects), max(r.y1 for r in rects)
-    region = Rectangle(x0, y0, x1 - x0, y1 - y0).grown(reach(scene.filter_radius), width, height)
-    total, dropped, index = None, 0, 0
+    box = Rectangle(x0, y0, x1 - x0, y1 - y0)
+    region = box.grown(reach(scene.filter_radius), width, height)
     density = weight * spp
+    if counts is None:
+        launches = _uniform_launches(scene, rects, spp, lanes or UNIFORM_LANES, density)
+        weights = None
+    else:
+        table = pixel_table(rects, width)
+        launches = _map_launches(table, counts, lanes or MAX_LANES, width)
+        weights = _weight_table(table, counts, density, box, width)
     with scene.whole_film():
-        for launch in _launches(scene, table, counts, spp, lanes):
-            n = launch.totals
-            even = density / (2 * np.ceil(n / 2))
-            odd = np.where(n >= 2, density / (2 * np.maximum(n // 2, 1)), 0.0)
-            even = np.where(n >= 2, even, density)          # one sample: all in the even half
-            block, bad = _pass(scene, integrator, launch, even.astype(np.float32),
-                               odd.astype(np.float32), pass_seed(seed, index), spp, region)
-            total = block if total is None else total + block
-            dropped += bad
-            index += 1
-    samples = int(counts.sum()) if counts is not None else spp * len(table)
-    return SampleSums(region=region, data=total.astype(np.float32), width=width, height=height,
-                      spp=spp, seconds=time.perf_counter() - started, dropped=dropped,
+        kernel = _Kernel(scene, integrator, box, weights, total_spp=spp)
+        for index, launch in enumerate(launches):
+            kernel.launch(launch, pass_seed(seed, index))
+        data = kernel.sums(region)
+    samples = int(counts.sum()) if counts is not None else sum(
+        launch.lanes for launch in launches)
+    return SampleSums(region=region, data=data, width=width, height=height,
+                      spp=spp, seconds=time.perf_counter() - started, dropped=kernel.dropped,
                       uniform_for=uniform_for, density=density, samples=samples)
+
+
+def build_kernels(scene, *, max_depth: int, rr_depth: int) -> int:
+    """Compiles the two kernels of (max_depth, rr_depth) (uniform and sample map) ahead of a
+    work: two pixels, two samples each (a launch of one lane would build a kernel of its own:
+    drjit makes a one-element array a scalar). The kernels compiled (0 when cached)."""
+    pair = [Rectangle(0, 0, min(2, scene.width), 1)]
+    with kernels_built() as built:
+        scene.render_sums(pair, spp=2, seed=0, max_depth=max_depth, rr_depth=rr_depth)
+        if not scene.variant.startswith("scalar"):
+            scene.render_sums(pair, spp=2, seed=1, max_depth=max_depth, rr_depth=rr_depth,
+                              counts=np.full(pair[0].size, 2))
+    return built.compiled
 
 
 def _independent(scene) -> bool:
@@ -201,51 +224,128 @@ def _sampler_name(scene) -> str:
 
 
 @dataclass(frozen=True, eq=False)
-class _Launch:
-    """One kernel launch: `pixels` (linear indices), each with `per_lane` consecutive lanes
-    this launch, its samples numbered from `first`; `totals` its samples over all launches;
-    `sampler_count` what the scene's sampler is told (the lanes per pixel, when uniform)."""
+class _Uniform:
+    """A uniform launch: pixels `start`.. of `rect` (row by row), `per` lanes each, their
+    samples numbered from `first`; `even` and `odd` the splat weight of a sample of each half.
+    A lane's pixel and sample are arithmetic (lane // per): no per-lane memory, no gather."""
 
-    pixels: np.ndarray
-    per_lane: np.ndarray
-    first: np.ndarray
-    totals: np.ndarray
+    rect: Rectangle
+    start: int
+    pixels: int
+    per: int
+    first: int
+    even: float
+    odd: float
+
+    @property
+    def lanes(self) -> int:
+        return self.pixels * self.per
+
+
+@dataclass(frozen=True, eq=False)
+class _Mapped:
+    """A launch of a sample map: `lane_pixels`, one uint32 a lane: the pixel's x (bits 0-15),
+    y (16-30) and the sample's half (bit 31), a pixel's even-half lanes before its odd ones;
+    the weights come from the render's weight table (`_weight_table`)."""
+
+    lane_pixels: np.ndarray
     sampler_count: int
 
+    @property
+    def lanes(self) -> int:
+        return len(self.lane_pixels)
 
-def _launches(scene, table: np.ndarray, counts: np.ndarray | None, spp: int, lanes: int):
-    """The launches of a render: pixels in chunks of at most `lanes`, each pixel's samples
-    split over the chunk's launches nearly equally, so that a launch has about `lanes` lanes.
-    Uniform (no `counts`): every pixel the same count per launch, as the scene's sampler rounds
-    it (a stratified sampler may), so its strata are a pixel's lanes."""
+
+def _half_weights(n: int, density: float) -> tuple[float, float]:
+    """(even, odd) splat weight of a sample of a pixel with n samples: density / n a sample,
+    the halves a half each (one sample: all in the even half)."""
+    if n < 2:
+        return density, 0.0
+    return density / (2 * -(-n // 2)), density / (2 * (n // 2))
+
+
+def _odd_count(first, count):
+    """Of samples first..first+count-1 (numbered per pixel over its launches), the odd ones."""
+    return (first + count) // 2 - first // 2
+
+
+def _uniform_launches(scene, rects: Sequence[Rectangle], spp: int, lanes: int,
+                      density: float) -> list[_Uniform]:
+    """Each rectangle's pixels in chunks of at most `lanes` lanes, each pixel's samples split
+    over the chunk's launches nearly equally, every pixel the same count per launch, as the
+    scene's sampler rounds it (a stratified sampler may), so its strata are a pixel's lanes."""
+    launches = []
     rows = max(1, lanes // 2)
-    for start in range(0, len(table), rows):
-        pixels = table[start:start + rows]
-        if counts is None:
-            per = max(1, min(spp, lanes // max(1, len(pixels))))
-            sizes, done = [], 0
+    for rect in rects:
+        for start in range(0, rect.size, rows):
+            pixels = min(rows, rect.size - start)
+            per = max(1, min(spp, lanes // pixels, MAX_PER_PIXEL))
+            counts, done = [], 0
             while done < spp:
-                n = _sampler_count(scene, min(per, spp - done))
-                sizes.append(n)
-                done += n
-            total = np.full(len(pixels), sum(sizes), dtype=np.int64)
+                counts.append(_sampler_count(scene, min(per, spp - done)))
+                done += counts[-1]
+            even, odd = _half_weights(done, density)
             first = 0
-            for n in sizes:
-                yield _Launch(pixels=pixels, per_lane=np.full(len(pixels), n, dtype=np.int64),
-                              first=np.full(len(pixels), first, dtype=np.int64), totals=total,
-                              sampler_count=n)
+            for n in counts:
+                launches.append(_Uniform(rect=rect, start=start, pixels=pixels, per=n,
+                                         first=first, even=even, odd=odd))
                 first += n
-            continue
-        n = counts[start:start + rows].astype(np.int64)
-        m = max(1, -(-int(n.sum()) // lanes))
-        first = np.zeros_like(n)
+    return launches
+
+
+def _map_launches(table: np.ndarray, counts: np.ndarray, lanes: int,
+                  width: int) -> list[_Mapped]:
+    """The pixels of `table` in chunks of whole pixels of at most `lanes` lanes (a pixel's
+    samples in one launch: its runs of lanes of one half are as long as they can be, and a
+    packet of lanes that splats to one pixel and half coalesces into one atomic add; cornell
+    640x480, 128 samples a pixel in 3 launches of 43 each cost 1.17x plain's CPU a sample).
+    A pixel of more than `lanes` samples is split over launches nearly equally."""
+    launches = []
+    xy = ((table // width) << 16 | table % width).astype(np.uint32)
+    n = counts.astype(np.int64)
+    ends = np.cumsum(n)
+    start = 0
+    while start < len(n):
+        before = int(ends[start - 1]) if start else 0
+        stop = max(start + 1, int(np.searchsorted(ends, before + lanes, side="right")))
+        chunk, pixels = n[start:stop], xy[start:stop]
+        m = max(1, -(-int(chunk.sum()) // lanes))
+        first = np.zeros_like(chunk)
         for j in range(m):
-            part = n // m + (j < n % m)
+            part = chunk // m + (j < chunk % m)
             keep = part > 0
             if keep.any():
-                yield _Launch(pixels=pixels[keep], per_lane=part[keep], first=first[keep],
-                              totals=n[keep], sampler_count=max(1, int(part.max())))
+                launches.append(_Mapped(
+                    lane_pixels=_lane_pixels(pixels[keep], part[keep], first[keep]),
+                    sampler_count=max(1, int(part.max()))))
             first = first + part
+        start = stop
+    return launches
+
+
+def _lane_pixels(xy: np.ndarray, per_lane: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """One uint32 a lane (`_Mapped`), 64-byte aligned: pixel i's `per_lane[i]` lanes, its
+    even-half lanes first (its samples of even number, counted from first[i]), then the odd
+    ones with bit 31 set. One np.repeat of the pixels' two runs."""
+    odd = _odd_count(first, per_lane)
+    values = np.stack([xy, xy | np.uint32(1 << 31)], axis=1).ravel()
+    runs = np.stack([per_lane - odd, odd], axis=1).ravel()
+    return _aligned(np.repeat(values, runs))
+
+
+def _weight_table(table: np.ndarray, counts: np.ndarray, density: float, box: Rectangle,
+                  width: int) -> np.ndarray:
+    """Each sample's splat weight by the pixel and half it is splatted to (`_half_weights` of
+    the pixel's count): float32 (2, box height, box width) flattened, the even half's weights
+    then the odd half's."""
+    n = counts.astype(np.float64)
+    even = np.where(n >= 2, density / (2 * np.ceil(n / 2)), density)
+    odd = np.where(n >= 2, density / (2 * np.maximum(n // 2, 1)), 0.0)
+    local = (table // width - box.y) * box.width + (table % width - box.x)
+    weights = np.zeros(2 * box.size, dtype=np.float32)
+    weights[local] = even
+    weights[box.size + local] = odd
+    return weights
 
 
 def _aligned(array: np.ndarray, dtype=None) -> np.ndarray:
@@ -318,83 +418,144 @@ def _half_gap(filter_radius: float) -> int:
     return 2 * reach(filter_radius) + 2
 
 
-def _pass(scene, integrator, launch: _Launch, even: np.ndarray, odd: np.ndarray, seed: int,
-          total_spp: int, region: Rectangle):
-    """One kernel launch of `launch`: lane i renders a sample of pixel `slot[i]`, weighted
-    `even` or `odd` (per pixel) by the half it falls in (its pixel's odd-numbered samples are
-    the odd half). Pixels, slots and weights are data, so any layout of samples reuses the one
-    kernel.
-    (sums over `region`, dropped)."""
+def _prev_float(value):
+    """The largest float32 below `value` (> 0): a sample's position stays in its pixel."""
     import drjit as dr
     import mitsuba as mi
 
-    mi_scene, sensor = scene.mi_scene, scene.sensor
-    film = sensor.film()
-    width, height = scene.width, scene.height
-    per_lane = launch.per_lane
-    lanes = int(per_lane.sum())
-    starts = np.concatenate(([0], np.cumsum(per_lane)[:-1]))
-    slots = np.repeat(np.arange(len(per_lane), dtype=np.uint32), per_lane)
-    # A pixel's samples numbered first..first+p-1 over its launches: those of odd number are
-    # the odd half. Within a launch the pixel's even-half lanes come first and its odd-half
-    # lanes after them (the same counts as by parity), so neighbouring lanes splat into the
-    # same half and the block's coalesced writes stay together. One gather brings the pixel
-    # and the lane where its odd half starts, a second the pixel's (even, odd) weights.
-    # (Five gathers a lane cost about 3% of a pass.)
-    first, p = launch.first, per_lane
-    odd_count = (first + p) // 2 - first // 2
-    packed = np.stack([launch.pixels.astype(np.int64), starts + p - odd_count], axis=1).astype(np.uint32)
-    weights = np.stack([even, odd], axis=1).astype(np.float32).ravel()
-    sampler = sensor.sampler().fork()
-    sampler.set_sample_count(launch.sampler_count)
-    sampler.seed(dr.opaque(mi.UInt32, seed), lanes)
-    slot = mi.UInt32(_aligned(slots))
-    entry = dr.gather(mi.Point2u, mi.UInt32(_aligned(packed.ravel())), slot)
-    pixel = entry.x
-    row = pixel // dr.opaque(mi.UInt32, width)
-    column = pixel - row * dr.opaque(mi.UInt32, width)
-    position = mi.Vector2f(mi.Float(column), mi.Float(row)) + sampler.next_2d()
-    aperture = sampler.next_2d() if sensor.needs_aperture_sample() else mi.Point2f(0.5)
-    shutter = sensor.shutter_open()
-    if sensor.shutter_open_time() > 0:
-        shutter = shutter + sampler.next_1d() * sensor.shutter_open_time()
-    wavelength = sampler.next_1d() if mi.is_spectral else mi.Float(0.5)
-    uv = mi.Point2f(position.x / dr.opaque(mi.Float, width), position.y / dr.opaque(mi.Float, height))
-    ray, weight = sensor.sample_ray_differential(shutter, wavelength, uv, aperture)
-    # As mi.render does: differentials shrink with the samples of the whole task (texture filter).
-    ray.scale_differential(dr.rsqrt(dr.opaque(mi.Float, max(1, total_spp))))
-    radiance, _valid, _aovs = integrator.sample(mi_scene, sampler, ray, None, True)
-    rgb = mi.Color3f(weight * radiance) if mi.is_rgb else mi.srgb_to_xyz(weight * radiance)
-    if mi.is_spectral:
-        rgb = mi.xyz_to_srgb(mi.spectrum_to_srgb(weight * radiance, ray.wavelengths))
-    good = dr.isfinite(rgb.x) & dr.isfinite(rgb.y) & dr.isfinite(rgb.z)
-    rgb = dr.select(good, rgb, 0.0)
-    # The sample's half (above): any fixed split gives independent halves; this one makes them
-    # equal in size (within one sample). The odd half is splatted into a
-    # second copy of the image below the first (a gap of rows wider than the filter between
-    # them), so every sample is one 4-channel splat: an 8-channel block (all samples, then the
-    # odd ones again) cost 15-19% more CPU a sample than plain Mitsuba's film, this 3%.
-    lane = dr.arange(mi.UInt32, lanes)
-    is_odd = lane >= entry.y
-    pair = dr.gather(mi.Point2f, mi.Float(_aligned(weights)), slot)
-    k = dr.select(is_odd, pair.y, pair.x)
-    gap = _half_gap(film.rfilter().radius())
-    below = dr.select(is_odd, dr.opaque(mi.Float, height + gap), 0.0)
-    block = mi.ImageBlock(size=mi.ScalarVector2u(width, 2 * height + gap),
-                          offset=mi.ScalarPoint2i(0, 0), channel_count=4, rfilter=film.rfilter(),
-                          border=False)
-    rgb = rgb * k
-    block.put(mi.Point2f(position.x, position.y + below), [rgb.x, rgb.y, rgb.z, k])
-    tensor = block.tensor()
-    bad = dr.count(~good)
-    dr.eval(tensor, bad)
-    # Only the region is read back (the block is the whole image, the same for every task, so
-    # its size and offset stay out of the kernel): a full-size copy cost 95 ms a pass at 640x480.
-    full = np.asarray(tensor).reshape(2 * height + gap, width, 4)
-    even = full[:height][region.slices]
-    odd = full[height + gap:][region.slices]
-    data = np.empty((region.height, region.width, CHANNELS), dtype=np.float64)
-    data[..., :4] = even
-    data[..., :4] += odd
-    data[..., 4:] = odd
-    return data, int(bad[0]) if hasattr(bad, "__len__") else int(bad)
+    return dr.reinterpret_array(mi.Point2f, dr.reinterpret_array(mi.Point2u, value) - 1)
+
+
+class _Kernel:
+    """The launches of one render into one block, read back once (`sums`). Two kernels per
+    (scene, max_depth, rr_depth): a uniform launch's lanes find their pixel and half by
+    arithmetic, a sample map's read them from one uint32 a lane. Pixels, counts and weights are
+    data, so any rectangle, samples per pixel or map reuses the two."""
+
+    def __init__(self, scene, integrator, box: Rectangle, weights: np.ndarray | None, *,
+                 total_spp: int) -> None:
+        import mitsuba as mi
+
+        self.scene, self.integrator, self.box = scene, integrator, box
+        self.total_spp = total_spp
+        self.gap = _half_gap(scene.filter_radius)
+        self.weights = mi.Float(_aligned(weights)) if weights is not None else None
+        # The odd half is splatted into a second copy of the image below the first (a gap of
+        # rows wider than the filter between them), so every sample is one 4-channel splat: an
+        # 8-channel block (all samples, then the odd ones again) cost 15-19% more CPU a sample
+        # than plain Mitsuba's film.
+        self.block = mi.ImageBlock(size=mi.ScalarVector2u(scene.width, 2 * scene.height + self.gap),
+                                   offset=mi.ScalarPoint2i(0, 0), channel_count=4,
+                                   rfilter=scene.sensor.film().rfilter(), border=False)
+        self.dropped = 0
+
+    def launch(self, launch: _Uniform | _Mapped, seed: int) -> None:
+        import drjit as dr
+        import mitsuba as mi
+
+        sensor = self.scene.sensor
+        height = self.scene.height
+        sampler = sensor.sampler().fork()
+        sampler.set_sample_count(launch.per if isinstance(launch, _Uniform)
+                                 else launch.sampler_count)
+        sampler.seed(dr.opaque(mi.UInt32, seed), launch.lanes)
+        if isinstance(launch, _Uniform):
+            x, y, is_odd = self._uniform_lanes(launch)
+        else:
+            packed = mi.UInt32(launch.lane_pixels)      # a load a lane (not a gather)
+            x, y, is_odd = packed & 0xFFFF, (packed >> 16) & 0x7FFF, packed >= (1 << 31)
+        splat, rgb, good = self._sample(sampler, x, y, is_odd)
+        odd_rows = splat.y >= dr.opaque(mi.Float, height + self.gap)
+        if isinstance(launch, _Uniform):
+            k = dr.select(odd_rows, dr.opaque(mi.Float, launch.odd),
+                          dr.opaque(mi.Float, launch.even))
+        else:
+            # The weight of the sample's pixel and half, read back from where it is splatted
+            # (kept in its pixel: see `_sample`), so nothing but the position is carried
+            # across the path (a weight gathered before it, or a slot kept for one after it,
+            # cost about 3% of a pass: every value live across the integrator's loop is
+            # saved around its calls).
+            box = self.box
+            fx, fy = mi.UInt32(splat.x), mi.UInt32(splat.y)
+            at = (fy * dr.opaque(mi.UInt32, box.width) + fx
+                  - dr.opaque(mi.UInt32, box.y * box.width + box.x)
+                  - dr.select(odd_rows, dr.opaque(mi.UInt32, (height + self.gap - box.height)
+                                                  * box.width), 0))
+            k = dr.gather(mi.Float, self.weights, at)
+        rgb = rgb * k
+        self.block.put(splat, [rgb.x, rgb.y, rgb.z, k])
+        # Counted by an atomic add of the rare bad lanes (dr.count kept a byte a lane).
+        bad = dr.zeros(mi.UInt32, 2)
+        dr.scatter_reduce(dr.ReduceOp.Add, bad, 1, dr.zeros(mi.UInt32, launch.lanes), ~good)
+        dr.eval(self.block.tensor(), bad)
+        self.dropped += int(bad[0])
+
+    def _uniform_lanes(self, launch: _Uniform):
+        """(x, y, is_odd) of each lane of a uniform launch: lane // per is its pixel, in
+        float64 (exact: for lanes < 2^31 and per <= 2^20 the quotient's fraction stays 0.5 /
+        per away from an integer; drjit has no vector integer division by an opaque value);
+        a pixel's even-half lanes come first, its odd-half lanes after them (the same counts
+        as by parity), so neighbouring lanes splat into the same half."""
+        import drjit as dr
+        import mitsuba as mi
+
+        def quotient(value, divisor: int):
+            inverse = dr.opaque(mi.Float64, 1.0 / divisor)
+            return mi.UInt32(dr.floor((mi.Float64(value) + 0.5) * inverse))
+
+        rect, per = launch.rect, launch.per
+        lane = dr.arange(mi.UInt32, launch.lanes)
+        slot = quotient(lane, per)
+        sample = lane - slot * dr.opaque(mi.UInt32, per)
+        is_odd = sample >= dr.opaque(mi.UInt32, per - _odd_count(launch.first, per))
+        pixel = slot + dr.opaque(mi.UInt32, launch.start)
+        row = quotient(pixel, rect.width)
+        column = pixel - row * dr.opaque(mi.UInt32, rect.width)
+        return (column + dr.opaque(mi.UInt32, rect.x), row + dr.opaque(mi.UInt32, rect.y),
+                is_odd)
+
+    def _sample(self, sampler, x, y, is_odd):
+        """(splat position, RGB, finite) of one sample of pixel (x, y) a lane, through the
+        scene's own integrator. The splat position is the pixel's, in the odd half's copy for
+        an odd sample, kept inside that pixel (x + u rounds up to x + 1 for u near 1), so the
+        pixel and half can be read back from it after the path."""
+        import drjit as dr
+        import mitsuba as mi
+
+        scene, sensor = self.scene, self.scene.sensor
+        width, height = scene.width, scene.height
+        u = sampler.next_2d()
+        position = mi.Point2f(mi.Float(x), mi.Float(y)) + u
+        row = y + dr.select(is_odd, dr.opaque(mi.UInt32, height + self.gap), 0)
+        corner = mi.Point2f(mi.Float(x), mi.Float(row))
+        splat = dr.minimum(corner + u, _prev_float(corner + 1.0))
+        aperture = sampler.next_2d() if sensor.needs_aperture_sample() else mi.Point2f(0.5)
+        shutter = sensor.shutter_open()
+        if sensor.shutter_open_time() > 0:
+            shutter = shutter + sampler.next_1d() * sensor.shutter_open_time()
+        wavelength = sampler.next_1d() if mi.is_spectral else mi.Float(0.5)
+        uv = mi.Point2f(position.x / dr.opaque(mi.Float, width),
+                        position.y / dr.opaque(mi.Float, height))
+        ray, weight = sensor.sample_ray_differential(shutter, wavelength, uv, aperture)
+        # As mi.render does: differentials shrink with the samples of the whole task.
+        ray.scale_differential(dr.rsqrt(dr.opaque(mi.Float, max(1, self.total_spp))))
+        radiance, _valid, _aovs = self.integrator.sample(scene.mi_scene, sampler, ray, None, True)
+        rgb = mi.Color3f(weight * radiance) if mi.is_rgb else mi.srgb_to_xyz(weight * radiance)
+        if mi.is_spectral:
+            rgb = mi.xyz_to_srgb(mi.spectrum_to_srgb(weight * radiance, ray.wavelengths))
+        good = dr.isfinite(rgb.x) & dr.isfinite(rgb.y) & dr.isfinite(rgb.z)
+        return splat, dr.select(good, rgb, 0.0), good
+
+    def sums(self, region: Rectangle) -> np.ndarray:
+        """The render's sums over `region` (float32 (h, w, 8)). Only the region is read back
+        (the block is the whole image, the same for every task, so its size and offset stay
+        out of the kernel): a full-size copy cost 95 ms a pass at 640x480."""
+        height, gap = self.scene.height, self.gap
+        full = np.asarray(self.block.tensor()).reshape(2 * height + gap, self.scene.width, 4)
+        even = full[:height][region.slices]
+        odd = full[height + gap:][region.slices]
+        data = np.empty((region.height, region.width, CHANNELS), dtype=np.float32)
+        data[..., :4] = even
+        data[..., :4] += odd
+        data[..., 4:] = odd
+        return data

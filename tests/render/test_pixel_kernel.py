@@ -5,7 +5,7 @@ import pytest
 
 from magarro.render.metrics import relmse
 from magarro.render.pixel_kernel import (
-    count_kernels, kernel_history_on, pass_seed, pixel_table, reach,
+    count_kernels, kernel_history_on, pass_seed, pixel_table, reach, render_sums,
 )
 from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import (
@@ -72,18 +72,44 @@ def test_render_sums__tasks_added__seamless_as_one_render(cornell, reference):
     assert total.uncovered.sum() == 0
 
 
+def _kernels_launched():
+    """Hashes of the JIT kernels launched since the last call (a kernel read from drjit's disk
+    cache counts as not compiled: its hash tells it apart)."""
+    import drjit as dr
+
+    return [k["hash"] for k in dr.kernel_history() if k.get("type") == dr.KernelType.JIT]
+
+
 def test_render_sums__new_rects_spp_seeds__no_new_kernel(cornell):
-    # first render of a depth compiles; any other rectangle, size, offset, spp or seed reuses it
+    # the first uniform render of a depth launches its kernel; any other rectangle, size,
+    # offset, spp, seed, several rectangles or a split into launches reuses it
     kernel_history_on()
     count_kernels()                   # what earlier tests left in the history
     cornell.render_sums([Rectangle(0, 0, 2, 2)], spp=1, seed=0, max_depth=5, rr_depth=3)
-    first = count_kernels()
-    assert first is not None and first.launched == 1
-    for i, (r, spp) in enumerate([(Rectangle(3, 4, 7, 5), 3), (Rectangle(20, 1, 12, 23), 8),
-                                  (Rectangle(0, 0, 32, 24), 2)]):
-        cornell.render_sums([r], spp=spp, seed=100 + i, max_depth=5, rr_depth=3)
-        again = count_kernels()
-        assert again.compiled == 0 and again.launched >= 1, (r, spp, again)
+    first = _kernels_launched()
+    assert len(first) == 1
+    for i, (rects, spp, lanes) in enumerate([([Rectangle(3, 4, 7, 5)], 3, None),
+                                             ([Rectangle(20, 1, 12, 23)], 8, None),
+                                             ([Rectangle(0, 0, 32, 24)], 2, None),
+                                             ([Rectangle(0, 0, 5, 5), Rectangle(9, 9, 3, 4)], 5, None),
+                                             ([Rectangle(0, 0, 32, 24)], 9, 1000)]):
+        render_sums(cornell, rects, spp=spp, seed=100 + i, max_depth=5, rr_depth=3, lanes=lanes)
+        again = _kernels_launched()
+        assert again and set(again) == set(first), (rects, spp, again)
+
+
+def test_render_sums__one_lane__a_kernel_of_its_own(cornell):
+    # drjit makes a one-element array a scalar: a launch of one lane (one pixel, one sample)
+    # traces a different kernel, which is why build_kernels renders two lanes
+    kernel_history_on()
+    count_kernels()
+    cornell.render_sums([Rectangle(0, 0, 2, 1)], spp=2, seed=0, max_depth=3, rr_depth=2)
+    built = set(_kernels_launched())
+    assert len(built) == 1
+    cornell.render_sums([Rectangle(5, 5, 1, 1)], spp=1, seed=1, max_depth=3, rr_depth=2)
+    assert not set(_kernels_launched()) & built
+    cornell.render_sums([Rectangle(5, 5, 1, 1)], spp=2, seed=1, max_depth=3, rr_depth=2)
+    assert set(_kernels_launched()) <= built
 
 
 def test_render_sums__bad_input__clear_error(cornell):

@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from magarro.render.metrics import relmse
-from magarro.render.pixel_kernel import count_kernels, kernel_history_on, pixel_table, render_sums
+from magarro.render.pixel_kernel import (
+    build_kernels, count_kernels, kernel_history_on, pixel_table, render_sums,
+)
 from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import (
     W, W1, SumsAccumulator, estimated_relmse, pixel_error, resolve,
@@ -94,18 +96,34 @@ def test_render_sums__map__same_image_as_uniform_within_noise(cornell, reference
     assert measured / 1.5 < estimate < measured * 1.5, errors
 
 
+def _kernels_launched():
+    """The hashes of the JIT kernels launched since the last call (drjit's history; a kernel
+    from drjit's disk cache counts as not compiled, its hash tells it apart)."""
+    import drjit as dr
+
+    return [k["hash"] for k in dr.kernel_history() if k.get("type") == dr.KernelType.JIT]
+
+
 def test_render_sums__maps_of_any_counts__no_new_kernel(cornell):
-    # the first render of a depth compiles; maps of other counts, sizes and seeds reuse it
+    # build_kernels compiles a depth's two kernels (those of its two-lane renders); maps of
+    # other counts, sizes and seeds, and uniform renders between them, launch only those two
     kernel_history_on()
     count_kernels()
-    cornell.render_sums([Rectangle(0, 0, 2, 2)], spp=1, seed=0, max_depth=4, rr_depth=3)
-    count_kernels()
+    assert build_kernels(cornell, max_depth=4, rr_depth=2) <= 2
+    pair = [Rectangle(0, 0, 2, 1)]
+    cornell.render_sums(pair, spp=2, seed=0, max_depth=4, rr_depth=2)
+    cornell.render_sums(pair, spp=2, seed=0, max_depth=4, rr_depth=2, counts=np.full(2, 2))
+    built = _kernels_launched()
+    assert len(set(built)) == 2
     rng = np.random.default_rng(1)
     for i, r in enumerate([Rectangle(3, 4, 7, 5), Rectangle(0, 0, WIDTH, HEIGHT), Rectangle(20, 1, 12, 23)]):
         counts = rng.integers(2, 30, r.size)
-        cornell.render_sums([r], spp=8, seed=10 + i, max_depth=4, rr_depth=3, counts=counts)
-        again = count_kernels()
-        assert again.compiled == 0 and again.launched >= 1, (r, again)
+        cornell.render_sums([r], spp=8, seed=10 + i, max_depth=4, rr_depth=2, counts=counts)
+        cornell.render_sums([r], spp=3 + i, seed=20 + i, max_depth=4, rr_depth=2)
+        render_sums(cornell, [r], spp=40, seed=30 + i, max_depth=4, rr_depth=2, lanes=512,
+                    counts=counts)
+        again = _kernels_launched()
+        assert len(again) >= 3 and set(again) <= set(built), (r, again, built)
 
 
 def test_render_sums__map_split_over_launches__same_weights_and_samples(cornell):
