@@ -236,21 +236,19 @@ class RenderAgent(FipaAgent):
                                             "work-announcement"), ontology=ERROR_ONTOLOGY)
 
     async def _prepare(self, prepare: PrepareScene) -> Reply:
-        """Load the scene and build its kernel (one pixel, one sample) ahead of the work; with
+        """Load the scene and build its two kernels (`build_kernels`) ahead of the work; with
         `pilot_parts`, render this agent's stripes of the work's pilot too (beside the
         analysis), in one pass."""
         from magarro.agents.pilot_plan import pilot_samples, pilot_stripes
-        from magarro.render.pixel_kernel import kernels_built
+        from magarro.render.pixel_kernel import build_kernels
 
         try:
             scene = await self._scene(prepare.scene)
             baseline = scene.baseline.overridden(max_depth=prepare.max_depth)
 
             def build() -> int:
-                with kernels_built() as built:
-                    scene.render_sums([Rectangle(0, 0, 1, 1)], spp=1, seed=0,
-                                      max_depth=baseline.max_depth, rr_depth=baseline.rr_depth)
-                return built.compiled
+                return build_kernels(scene, max_depth=baseline.max_depth,
+                                     rr_depth=baseline.rr_depth)
 
             async with self.mitsuba:
                 built = await asyncio.to_thread(build)

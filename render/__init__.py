@@ -14,8 +14,9 @@ Modules (import them directly; nothing is imported here, so `import magarro.rend
   ontology's `TaskOutline`s (rect, cost in seconds, complexity as a ratio in [0, 1),
   neighbour_difference, background_only, specular_fraction, uniform) and `left_out` notes.
 - pixel_kernel: `render_sums(scene, rects, spp=, seed=, max_depth=, rr_depth=)` -> `SampleSums`
-  (also `LoadedScene.render_sums`): one compiled kernel per (scene, max_depth, rr_depth), pixel
-  indices as data, the scene's own integrator; `count_kernels` (drjit's kernel history).
+  (also `LoadedScene.render_sums`): two compiled kernels per (scene, max_depth, rr_depth)
+  (uniform, sample map; `build_kernels`), pixels as data, the scene's own integrator;
+  `count_kernels` (drjit's kernel history).
 - sample_sums: `SampleSums`, `SumsAccumulator` (exact sums that add), `resolve`, `halves`,
   `pixel_error` / `estimated_relmse` (from the even and odd halves), `.npy` codec.
 - pilot: `pilot_pass(scene, work_id, tasks, spp=, ...)` -> `Pilot` (times less the fixed pass cost,

@@ -50,18 +50,19 @@ def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rectangle]], *, s
 
 
 def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
-    from magarro.render.pixel_kernel import render_sums
+    from magarro.render.pixel_kernel import render_sums, warm_kernels
 
     if not tasks:
         return Pilot(seconds=(), fixed_seconds=0.0, region=None, data=None, spp=spp, kernels=0)
     first = tasks[0][1]
     one = [Rectangle(first.x, first.y, 1, 1)]
-    render_sums(scene, one, spp=1, seed=0, max_depth=max_depth, rr_depth=rr_depth)  # compiles
+    warm_kernels(scene, max_depth=max_depth, rr_depth=rr_depth)
     # Every pass has a fixed cost (launch, the full-size block read back) that does not scale
     # with the samples: measured on one pixel and taken off each task's time, so that the cost
     # per sample the Master allocates with is the part that scales (a cost inflated by it made
     # an allocation spend 3.5x its budget at 160x120).
-    fixed = min(render_sums(scene, one, spp=1, seed=1, max_depth=max_depth,
+    # (two samples: a launch of one lane is a kernel of its own, see build_kernels)
+    fixed = min(render_sums(scene, one, spp=2, seed=1, max_depth=max_depth,
                             rr_depth=rr_depth).seconds for _ in range(2))
     total = np.zeros((scene.height, scene.width, CHANNELS), dtype=np.float64)
     seconds, regions = [], []

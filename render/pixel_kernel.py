@@ -1,14 +1,22 @@
-"""One compiled kernel per (scene, max_depth, rr_depth) that renders any set of pixels.
+"""Two compiled kernels per (scene, max_depth, rr_depth) that render any set of pixels.
 
 Mitsuba's `mi.render` compiles the film crop's size and offset into its kernel, so every new
 tile compiled a new kernel (about 0.9 s cold; a cold 16-task work compiled 32). Here each lane
-carries its pixel as data: lane i renders a sample of the pixel in slot `slot[i]` of a table
-gathered from the task's rectangles (any number of samples per pixel: a sample map is data
-too), the seed, sample count and image width are opaque (never literals), and
-every sample is splatted with the film's own reconstruction filter into one full-size
-`mi.ImageBlock` whose size and offset are those of the whole image, the same for every task.
-So the traced program, hence the kernel, depends only on the scene and the integrator: the
-first pass of a scene compiles, every later task and pass reuses it (drjit's kernel cache).
+carries its pixel as data and the seed, sample counts, rectangle and image size are opaque
+(never literals); every sample is splatted with the film's own reconstruction filter into one
+full-size `mi.ImageBlock` whose size and offset are those of the whole image, the same for
+every task. So the traced program, hence the kernel, depends only on the scene and the
+integrator: a scene's first render compiles, every later task and pass reuses it (drjit's
+kernel cache). There are two: a uniform launch (every pixel the same samples) finds a lane's
+pixel and half by arithmetic, a sample map's lanes read theirs from one uint32 a lane
+(`build_kernels` compiles both ahead of a work).
+
+What a sample costs beyond plain Mitsuba's is what the kernel does per lane, and it was
+measured: a gather a lane (a slot table, a weight table before the path) cost 1-3% of a pass
+each; values live across the integrator's loop are saved around its calls, so only the splat
+position is (the weight is read back from it after the path); and the film's coalesced splat
+adds one atomic per distinct (pixel, half) in a packet of lanes, so a pixel's lanes of one
+half stay consecutive and in one launch.
 
 Radiance comes from the scene's own integrator (`LoadedScene.integrator(max_depth, rr_depth)`,
 its `sample()`), the position, aperture and time samples from the scene's own sampler, seeded
@@ -204,15 +212,21 @@ def render_sums(scene, rects: Sequence[Rectangle], *, spp: int, seed: int, max_d
 
 def build_kernels(scene, *, max_depth: int, rr_depth: int) -> int:
     """Compiles the two kernels of (max_depth, rr_depth) (uniform and sample map) ahead of a
-    work: two pixels, two samples each (a launch of one lane would build a kernel of its own:
-    drjit makes a one-element array a scalar). The kernels compiled (0 when cached)."""
-    pair = [Rectangle(0, 0, min(2, scene.width), 1)]
+    work; the kernels compiled (0 when cached). Inside a `kernels_built` block use
+    `warm_kernels` (a nested count would take these kernels from the outer one)."""
     with kernels_built() as built:
-        scene.render_sums(pair, spp=2, seed=0, max_depth=max_depth, rr_depth=rr_depth)
-        if not scene.variant.startswith("scalar"):
-            scene.render_sums(pair, spp=2, seed=1, max_depth=max_depth, rr_depth=rr_depth,
-                              counts=np.full(pair[0].size, 2))
+        warm_kernels(scene, max_depth=max_depth, rr_depth=rr_depth)
     return built.compiled
+
+
+def warm_kernels(scene, *, max_depth: int, rr_depth: int) -> None:
+    """Renders two pixels, two samples each, uniformly and as a map (a launch of one lane
+    would build a kernel of its own: drjit makes a one-element array a scalar)."""
+    pair = [Rectangle(0, 0, min(2, scene.width), 1)]
+    scene.render_sums(pair, spp=2, seed=0, max_depth=max_depth, rr_depth=rr_depth)
+    if not scene.variant.startswith("scalar"):
+        scene.render_sums(pair, spp=2, seed=1, max_depth=max_depth, rr_depth=rr_depth,
+                          counts=np.full(pair[0].size, 2))
 
 
 def _independent(scene) -> bool:

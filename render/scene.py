@@ -126,7 +126,7 @@ class LoadedScene:
 
     def render_sums(self, rects, *, spp: int, seed: int, max_depth: int, rr_depth: int,
                     weight: float = 1.0, counts=None):
-        """Exact sample sums of `rects` through the one kernel of (max_depth, rr_depth)
+        """Exact sample sums of `rects` through the kernels of (max_depth, rr_depth)
         (render/pixel_kernel.py): a `SampleSums`; `counts`, samples per pixel (a sample map)."""
         from magarro.render.pixel_kernel import render_sums
 
