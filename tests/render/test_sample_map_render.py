@@ -173,3 +173,19 @@ def test_render_sums__map_on_a_stratified_sampler__its_mean_uniformly_same_densi
     assert "StratifiedSampler" in sums.uniform_for and sums.spp == 8
     assert sums.density == pytest.approx(8.0) and plain.density == pytest.approx(8.0)
     assert sums.data[..., W].sum() == pytest.approx(plain.data[..., W].sum(), rel=1e-5)
+
+
+def test_render_sums__equal_map_and_uniform__same_weights_same_image(cornell, reference):
+    # the two kernels (arithmetic lanes; a uint32 a lane) render the same estimator: a map of
+    # equal counts gives a uniform render's weight sums (all, odd half) and its error
+    rect = Rectangle(0, 0, WIDTH, HEIGHT)
+    uniform = cornell.render_sums([rect], spp=16, seed=41, max_depth=6, rr_depth=5)
+    mapped = cornell.render_sums([rect], spp=16, seed=42, max_depth=6, rr_depth=5,
+                                 counts=np.full(rect.size, 16))
+    for channel in (W, W1):
+        assert mapped.data[..., channel].sum() == pytest.approx(uniform.data[..., channel].sum(),
+                                                                rel=0.01)
+    assert uniform.samples == mapped.samples == 16 * rect.size
+    assert uniform.density == mapped.density == 16
+    ratio = relmse(reference, mapped.image()) / relmse(reference, uniform.image())
+    assert 0.7 < ratio < 1.4, ratio
