@@ -15,8 +15,9 @@ What a sample costs beyond plain Mitsuba's is what the kernel does per lane, and
 measured: a gather a lane (a slot table, a weight table before the path) cost 1-3% of a pass
 each; values live across the integrator's loop are saved around its calls, so only the splat
 position is (the weight is read back from it after the path); and the film's coalesced splat
-adds one atomic per distinct (pixel, half) in a packet of lanes, so a pixel's lanes of one
-half stay consecutive and in one launch.
+adds one atomic per distinct (pixel, half) in a packet of lanes (and loops over the packet's
+lanes when there are several), so a pixel's samples stay in one launch and a map's lanes of
+one pixel and half fill whole packets where they can.
 
 Radiance comes from the scene's own integrator (`LoadedScene.integrator(max_depth, rr_depth)`,
 its `sample()`), the position, aperture and time samples from the scene's own sampler, seeded
@@ -44,6 +45,7 @@ from magarro.render.sample_sums import CHANNELS, SampleSums
 
 MAX_LANES = 1 << 24    # lanes per launch of a sample map (a 4-byte slot each): bounded memory
 UNIFORM_LANES = 1 << 28   # lanes per uniform launch: no per-lane memory, fewer launches
+PACKET = 16    # lanes of a SIMD packet (AVX-512; a multiple of AVX2's 8)
 MAX_PER_PIXEL = 1 << 20   # lanes of one pixel in a uniform launch (its slot exact in float64)
 
 
@@ -338,13 +340,22 @@ def _map_launches(table: np.ndarray, counts: np.ndarray, lanes: int,
 
 
 def _lane_pixels(xy: np.ndarray, per_lane: np.ndarray, first: np.ndarray) -> np.ndarray:
-    """One uint32 a lane (`_Mapped`), 64-byte aligned: pixel i's `per_lane[i]` lanes, its
-    even-half lanes first (its samples of even number, counted from first[i]), then the odd
-    ones with bit 31 set. One np.repeat of the pixels' two runs."""
+    """One uint32 a lane (`_Mapped`), 64-byte aligned: pixel i's `per_lane[i]` lanes in two
+    runs, its even-half lanes (its samples of even number, counted from first[i]), then the
+    odd ones with bit 31 set. Each run's whole packets of `PACKET` lanes come first, in
+    order, the rest of the runs after them: a packet that splats to one pixel and half is one
+    atomic add a footprint pixel, a packet of two a loop over its lanes (cornell 640x480, a
+    map of 2..8x around 32 samples: 1.26x plain's CPU a sample with the runs in place, 1.18x
+    so)."""
     odd = _odd_count(first, per_lane)
     values = np.stack([xy, xy | np.uint32(1 << 31)], axis=1).ravel()
     runs = np.stack([per_lane - odd, odd], axis=1).ravel()
-    return _aligned(np.repeat(values, runs))
+    whole = runs // PACKET * PACKET
+    out = _aligned_empty(int(runs.sum()), np.uint32)
+    split = int(whole.sum())
+    out[:split] = np.repeat(values, whole)
+    out[split:] = np.repeat(values, runs - whole)
+    return out
 
 
 def _weight_table(table: np.ndarray, counts: np.ndarray, density: float, box: Rectangle,
@@ -362,14 +373,20 @@ def _weight_table(table: np.ndarray, counts: np.ndarray, density: float, box: Re
     return weights
 
 
+def _aligned_empty(size: int, dtype) -> np.ndarray:
+    """An uninitialised 64-byte aligned array (see `_aligned`)."""
+    itemsize = np.dtype(dtype).itemsize
+    buffer = np.empty(size * itemsize + 64, dtype=np.uint8)
+    offset = -buffer.ctypes.data % 64
+    return buffer[offset:offset + size * itemsize].view(dtype)
+
+
 def _aligned(array: np.ndarray, dtype=None) -> np.ndarray:
     """`array` in 64-byte aligned memory. drjit reads a numpy array in place, and a per-lane
     input's load is compiled with the buffer's alignment: numpy's own (16 bytes, sometimes 64)
     made the same launch compile one of two kernels at random."""
     array = np.ascontiguousarray(array, dtype=dtype or array.dtype)
-    buffer = np.empty(array.nbytes + 64, dtype=np.uint8)
-    offset = -buffer.ctypes.data % 64
-    out = buffer[offset:offset + array.nbytes].view(array.dtype)
+    out = _aligned_empty(array.size, array.dtype)
     out[:] = array.ravel()
     return out
 

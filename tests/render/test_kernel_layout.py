@@ -21,6 +21,16 @@ def test_lane_pixels__counts_and_first__even_runs_then_odd_runs_by_parity():
     assert lanes.ctypes.data % 64 == 0 and lanes.dtype == np.uint32
 
 
+def test_lane_pixels__long_runs__whole_packets_first_then_the_rest():
+    # runs of 20 and 36 lanes (even and odd halves of one pixel of 40 samples, of a second of
+    # 32): 16 + 16 + 16 + 32 lanes in packets of one pixel and half, then the rest (4, 4, 4, 0)
+    xy = np.array([7, 9], dtype=np.uint32)
+    lanes = _lane_pixels(xy, np.array([40, 32]), np.array([0, 0])).tolist()
+    pure = [7] * 16 + [7 | ODD] * 16 + [9] * 16 + [9 | ODD] * 16
+    assert lanes == pure + [7] * 4 + [7 | ODD] * 4
+    assert sorted(lanes) == sorted([7] * 20 + [7 | ODD] * 20 + [9] * 16 + [9 | ODD] * 16)
+
+
 def test_odd_count__any_first__the_odd_numbers_in_the_range():
     for first in range(6):
         for count in range(7):
@@ -37,9 +47,12 @@ def test_map_launches__pixels_fit__whole_pixels_per_launch_at_most_lanes():
     launches = _map_launches(table, counts, lanes=40, width=20)
     assert sum(launch.lanes for launch in launches) == counts.sum()
     assert all(launch.lanes <= 40 for launch in launches)
-    pixels = [int(v) & 0x7FFFFFFF for launch in launches for v in launch.lane_pixels]
-    xy = [(p >> 16) * 20 + (p & 0xFFFF) for p in pixels]
-    assert xy == np.repeat(table, counts).tolist()       # pixel-major, whole pixels, in order
+    for launch in launches:          # whole pixels, in table order (runs under a packet)
+        pixels = [int(v) & 0x7FFFFFFF for v in launch.lane_pixels]
+        xy = [(p >> 16) * 20 + (p & 0xFFFF) for p in pixels]
+        assert xy == sorted(xy)
+        n = np.bincount(np.searchsorted(table, xy), minlength=len(table))
+        assert ((n == 0) | (n == counts)).all()
 
 
 def test_map_launches__pixel_over_the_budget__split_nearly_equally_numbered_on():
