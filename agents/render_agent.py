@@ -63,7 +63,7 @@ from magarro.ontology.blackboard import ONTOLOGY_NAME as BLACKBOARD, BbWriteEsti
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, BlobRef, CallForBids, Capabilities, FailureKind, PrepareScene,
-    ProfileReport, Rectangle, RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
+    ProfileReport, RenderTask, TaskCost, TaskFailed, TileResult, WorkAnnouncement,
 )
 from magarro.platform.activities import run_once
 from magarro.platform.agent import FipaAgent

@@ -84,15 +84,16 @@ def stripes_pass(scene, work_id: str, name: str, rects: Sequence[Rectangle], *, 
     """One pilot pass over all of `rects` in one render call (one fixed cost, one time: the
     stripes of rows of a whole-image pilot, agents/pilot_plan), seeded by `name`; its sums
     over the rectangles' bounding box grown by the filter's reach."""
-    from magarro.render.pixel_kernel import kernels_built, render_sums
+    from magarro.render.pixel_kernel import kernels_built, render_sums, warm_kernels
 
     if not rects:
         raise ValueError("no stripe to render")
     with kernels_built() as built:
         first = rects[0]
         one = [Rectangle(first.x, first.y, 1, 1)]
-        render_sums(scene, one, spp=1, seed=0, max_depth=max_depth, rr_depth=rr_depth)  # compiles
-        fixed = min(render_sums(scene, one, spp=1, seed=1, max_depth=max_depth,
+        warm_kernels(scene, max_depth=max_depth, rr_depth=rr_depth)
+        # (two samples: a launch of one lane is a kernel of its own, see build_kernels)
+        fixed = min(render_sums(scene, one, spp=2, seed=1, max_depth=max_depth,
                                 rr_depth=rr_depth).seconds for _ in range(2))
         sums = render_sums(scene, list(rects), spp=spp, seed=pilot_seed(work_id, name),
                            max_depth=max_depth, rr_depth=rr_depth)
