@@ -8,7 +8,7 @@ margin: a model of any tile's cost at the baseline settings, checked against dir
 measurements of the partitions' tiles (`measure_tiles`).
 
 `path="kernel"` (the default) times what a render agent runs since issue 10: the scene's
-pixel kernel (`LoadedScene.render_sums`, one compiled kernel, pixel indices as data, samples
+pixel kernel (`LoadedScene.render_sums`: two compiled kernels, uniform and sample-map launches, samples
 only over the rect's own pixels: margin 0). `path="crop"` times the tile path before it
 (`LoadedScene.render`: a film crop through `mi.render`, grown by the filter margin; each crop
 size compiles a kernel, so every block is rendered once untimed first).
@@ -107,7 +107,7 @@ def measure_cost_map(scene, *, spp: int, max_depth: int, block: int = 8, repeats
 def measure_tiles(scene, rects: list[Rectangle], *, spp: int, max_depth: int,
                   path: str = "kernel") -> list[float]:
     """Seconds of each rectangle at the given settings, warm (a first render compiles its crop
-    on the crop path, and the one kernel on the first call of the kernel path)."""
+    on the crop path, and the uniform kernel on the first call of the kernel path)."""
     _check_path(path)
     out = []
     for k, r in enumerate(rects):
