@@ -49,21 +49,26 @@ def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rectangle]], *, s
                  data=pilot.data, spp=spp, kernels=built.compiled)
 
 
-def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
+def _warm_and_fixed(scene, first: Rectangle, *, max_depth: int, rr_depth: int) -> float:
+    """Both kernels warmed (untimed), then the fixed cost of a pass (launch, the full-size
+    block read back), which does not scale with the samples: measured on one pixel of `first`
+    and taken off each pass's time, so that the cost per sample the Master allocates with is
+    the part that scales (a cost inflated by it made an allocation spend 3.5x its budget at
+    160x120). Two samples: a launch of one lane is a kernel of its own (see build_kernels)."""
     from magarro.render.pixel_kernel import render_sums, warm_kernels
+
+    warm_kernels(scene, max_depth=max_depth, rr_depth=rr_depth)
+    one = [Rectangle(first.x, first.y, 1, 1)]
+    return min(render_sums(scene, one, spp=2, seed=1, max_depth=max_depth,
+                           rr_depth=rr_depth).seconds for _ in range(2))
+
+
+def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
+    from magarro.render.pixel_kernel import render_sums
 
     if not tasks:
         return Pilot(seconds=(), fixed_seconds=0.0, region=None, data=None, spp=spp, kernels=0)
-    first = tasks[0][1]
-    one = [Rectangle(first.x, first.y, 1, 1)]
-    warm_kernels(scene, max_depth=max_depth, rr_depth=rr_depth)
-    # Every pass has a fixed cost (launch, the full-size block read back) that does not scale
-    # with the samples: measured on one pixel and taken off each task's time, so that the cost
-    # per sample the Master allocates with is the part that scales (a cost inflated by it made
-    # an allocation spend 3.5x its budget at 160x120).
-    # (two samples: a launch of one lane is a kernel of its own, see build_kernels)
-    fixed = min(render_sums(scene, one, spp=2, seed=1, max_depth=max_depth,
-                            rr_depth=rr_depth).seconds for _ in range(2))
+    fixed = _warm_and_fixed(scene, tasks[0][1], max_depth=max_depth, rr_depth=rr_depth)
     total = np.zeros((scene.height, scene.width, CHANNELS), dtype=np.float64)
     seconds, regions = [], []
     for task_id, rect in tasks:
@@ -84,17 +89,12 @@ def stripes_pass(scene, work_id: str, name: str, rects: Sequence[Rectangle], *, 
     """One pilot pass over all of `rects` in one render call (one fixed cost, one time: the
     stripes of rows of a whole-image pilot, agents/pilot_plan), seeded by `name`; its sums
     over the rectangles' bounding box grown by the filter's reach."""
-    from magarro.render.pixel_kernel import kernels_built, render_sums, warm_kernels
+    from magarro.render.pixel_kernel import kernels_built, render_sums
 
     if not rects:
         raise ValueError("no stripe to render")
     with kernels_built() as built:
-        first = rects[0]
-        one = [Rectangle(first.x, first.y, 1, 1)]
-        warm_kernels(scene, max_depth=max_depth, rr_depth=rr_depth)
-        # (two samples: a launch of one lane is a kernel of its own, see build_kernels)
-        fixed = min(render_sums(scene, one, spp=2, seed=1, max_depth=max_depth,
-                                rr_depth=rr_depth).seconds for _ in range(2))
+        fixed = _warm_and_fixed(scene, rects[0], max_depth=max_depth, rr_depth=rr_depth)
         sums = render_sums(scene, list(rects), spp=spp, seed=pilot_seed(work_id, name),
                            max_depth=max_depth, rr_depth=rr_depth)
     return Pilot(seconds=(max(sums.seconds - fixed, 0.1 * sums.seconds),), fixed_seconds=fixed,
