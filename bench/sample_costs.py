@@ -16,7 +16,7 @@ At 640x480, max_depth 8, one drjit thread (an agent's), process CPU seconds:
   cost^a for a = 1 .. 0: which power of the map tells the tasks' costs apart?
 - gain: the least error x cost an allocation by blocks of b pixels could reach, over uniform's,
   with the variance of one sample per pixel taken from 4 renders of 64 spp against the
-  reference (3x3-smoothed for b = 1) and the cost of a sample the Analyst's map^0.5 (or flat):
+  reference (allocated by its 3x3 mean for b = 1) and the cost of a sample the Analyst's map^0.5 (or flat):
   a bound on what any sample allocation can win on the scene.
 """
 
@@ -35,17 +35,21 @@ COUNTS = (16, 32, 64, 128, 256, 512, 1024)
 
 
 def allocation_gain(variance: np.ndarray, cost: np.ndarray, block: int, *,
-                    spread: float = 8.0) -> float:
+                    spread: float = 8.0, plan_variance: np.ndarray | None = None) -> float:
     """Error x cost of n ~ sqrt(v_b / c) (v pooled per `block` x `block` pixels, n kept within
-    `spread` of its mean) over uniform's, both judged on the per-pixel `variance` and `cost`."""
+    `spread` of its mean) over uniform's, both judged on the per-pixel `variance` and `cost`;
+    `plan_variance` (default `variance`) is the v the allocation is made from."""
     v, c = (np.asarray(a, dtype=np.float64) for a in (variance, cost))
+    plan = v if plan_variance is None else np.asarray(plan_variance, dtype=np.float64)
+    if plan.shape != v.shape:
+        raise ValueError(f"plan variance {plan.shape} and variance {v.shape} differ in shape")
     if v.shape != c.shape or v.ndim != 2:
         raise ValueError(f"variance {v.shape} and cost {c.shape} must be one 2-D shape")
     if block < 1 or not (np.isfinite(v).all() and np.isfinite(c).all()) or (c <= 0).any():
         raise ValueError("block >= 1, finite variance and positive cost needed")
     h, w = v.shape
     hb, wb = -(-h // block), -(-w // block)
-    padded = np.pad(v, ((0, hb * block - h), (0, wb * block - w)), mode="edge")
+    padded = np.pad(plan, ((0, hb * block - h), (0, wb * block - w)), mode="edge")
     pooled = padded.reshape(hb, block, wb, block).mean(axis=(1, 3))
     vb = np.repeat(np.repeat(pooled, block, axis=0), block, axis=1)[:h, :w]
     n = np.sqrt(np.maximum(vb, 1e-30) / c)
@@ -176,8 +180,8 @@ def gain_part(scene, reference_dir: Path) -> None:
                      ("map^0.5 cost", np.sqrt(cost / cost.mean()))):
         figures = []
         for block in (1, 2, 4, 8, 16, 32, 64):
-            v = uniform_filter(variance, 3) if block == 1 else variance
-            figures.append(f"{block}: {allocation_gain(v, c, block):.3f}")
+            plan = uniform_filter(variance, 3) if block == 1 else variance
+            figures.append(f"{block}: {allocation_gain(variance, c, block, plan_variance=plan):.3f}")
         print(f"  {scene.name} {label}, error x cost over uniform's by block: "
               + ", ".join(figures), flush=True)
 

@@ -37,3 +37,11 @@ def test_allocation_gain__coarse_blocks__win_no_more_than_fine_ones():
 def test_allocation_gain__bad_cost__value_error(cost):
     with pytest.raises(ValueError):
         allocation_gain(np.ones((4, 4)), cost, 2)
+
+
+def test_allocation_gain__plan_from_smoothed_variance__judged_on_the_pixels():
+    rng = np.random.default_rng(4)
+    v = rng.uniform(0.5, 2.0, size=(8, 8))
+    flat = np.full_like(v, v.mean())               # a plan that knows nothing: uniform
+    assert allocation_gain(v, np.ones_like(v), 1, plan_variance=flat) == pytest.approx(1.0)
+    assert allocation_gain(v, np.ones_like(v), 1, plan_variance=v) < 1.0
