@@ -6,27 +6,35 @@ a few percent of the samples, `magarro.render.importance`) and partitions the im
 level asked (`magarro.render.partition`), answering an `analysis`: one `task-outline` per task
 with what the fuzzy rules read (complexity, neighbour difference, size), what the task does
 not need (background only, no specular surface, uniform cost) and its cost per block of
-pixels (`cost-map`, `magarro.render.block_cost`: what the Master's sample map weighs).
+pixels (`cost-map`, `magarro.render.block_cost`: what the Master's sample map weighs). Asked to
+(`probe-roulette`, the default rules), it also chooses where Russian roulette starts at the
+work's max_depth (`roulette`: render/roulette probes the candidates, rules/roulette chooses).
 
 State owned: loaded scenes by package digest (the last few), unpacked in the cache folder, and
 the map of each (`maps`): the map is a deterministic pass over the scene alone, so a later work
-of the same package (another budget, spp or partition) partitions the map it has. Every render
+of the same package (another budget, spp or partition) partitions the map it has; likewise the
+roulette choice of each package, variant and max_depth (`roulettes`). Every render
 runs in a worker thread: the agent keeps answering while it analyses.
 """
 
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 from collections import OrderedDict
+
+import msgspec
 
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.scene_cache import SceneCache, SceneUnavailable
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME, RENDERING, AnalyseScene, Analysis,
+    ONTOLOGY_NAME, RENDERING, AnalyseScene, Analysis, Roulette, RouletteCandidate,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
+
+log = logging.getLogger(__name__)
 
 SCENES_KEPT = 2
 # The analysis with its cost maps stays within 3/4 of an ACL content (platform/acl: 64 KiB):
@@ -47,6 +55,9 @@ class AnalystAgent(FipaAgent):
         # agents wait for it once their pilot bands are done, and on 2 cores the map shares
         # them with those bands (1.3-1.8 s for a 0.3 CPU-s map at 640x480, run C and later).
         self.maps: OrderedDict[tuple[str, str], object] = OrderedDict()
+        # (package digest, variant, max_depth) -> its Roulette (the probe: 0.8-1.0 CPU s at
+        # 640x480, bench/roulette.py --probe)
+        self.roulettes: OrderedDict[tuple[str, str, int], Roulette] = OrderedDict()
 
     async def setup(self) -> None:
         self.serve_requests(ONTOLOGY_NAME, self._on_request)
@@ -65,23 +76,34 @@ class AnalystAgent(FipaAgent):
         except SceneUnavailable as error:
             return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
         key = (job.scene.sha256, job.variant or "")
+        depth = scene.baseline.max_depth if job.max_depth is None else job.max_depth
+        roulette_key = (*key, depth)
         try:
             async with self.mitsuba:   # one Mitsuba call at a time (see RenderAgent.mitsuba)
                 imap, parts = await asyncio.to_thread(self._partition, scene, job,
                                                       self.maps.get(key))
         except Exception as error:  # noqa: BLE001 (a Mitsuba error becomes a FIPA failure)
             return failed_because(f"analysis of {scene.name} failed: {error}")
-        self.maps[key] = imap
-        self.maps.move_to_end(key)
-        while len(self.maps) > SCENES_KEPT:
-            self.maps.popitem(last=False)
+        roulette = None
+        if job.probe_roulette:
+            roulette = self.roulettes.get(roulette_key)
+            try:
+                async with self.mitsuba:
+                    roulette = msgspec.structs.replace(roulette, seconds=0.0) if roulette \
+                        else await asyncio.to_thread(roulette_choice, scene, depth)
+            except Exception:  # noqa: BLE001 (no choice: the work keeps the scene's own)
+                log.exception("roulette probe of %s failed; the scene's rr_depth is kept",
+                              scene.name)
+        _keep(self.maps, key, imap)
+        if roulette is not None:
+            _keep(self.roulettes, roulette_key, roulette)
         from magarro.render.block_cost import with_cost_maps
 
         def analysis(tasks):
             return Analysis(work_id=job.work_id, image_width=scene.width,
                             image_height=scene.height, baseline=scene.baseline, tasks=tasks,
                             left_out=tuple(parts.left_out)[:64],
-                            seconds=time.perf_counter() - started)
+                            seconds=time.perf_counter() - started, roulette=roulette)
 
         # Each task's map per block of its sample map (where the Master's map finds samples
         # dear), coarser until the analysis fits its message with room to spare.
@@ -97,3 +119,31 @@ class AnalystAgent(FipaAgent):
 
         imap = imap if imap is not None else analysis_map(scene)
         return imap, partition(imap, level=job.level, tasks=job.tasks, min_size=job.min_size)
+
+
+def _keep(cache: OrderedDict, key, value) -> None:
+    """`value` under `key`, the most recent; the oldest dropped beyond SCENES_KEPT."""
+    cache[key] = value
+    cache.move_to_end(key)
+    while len(cache) > SCENES_KEPT:
+        cache.popitem(last=False)
+
+
+def roulette_choice(scene, max_depth: int) -> Roulette:
+    """Where roulette starts in a work of `scene` at `max_depth`: the probe's candidates
+    (render/roulette) and the choice among them (rules/roulette); the scene's own, with no
+    candidates, when there is nothing to probe."""
+    from magarro.render.roulette import probe
+    from magarro.rules.roulette import choose
+
+    started = time.perf_counter()
+    own = scene.baseline.rr_depth
+    figures = probe(scene, max_depth=max_depth)
+    if not figures:
+        return Roulette(rr_depth=own, own=own, max_depth=max_depth,
+                        why="the scene's own: no other candidate at this depth")
+    choice = choose(figures, own=own)
+    return Roulette(rr_depth=choice.rr_depth, own=own, max_depth=max_depth, ratio=choice.ratio,
+                    candidates=tuple(RouletteCandidate(rr_depth=f.rr_depth, variance=f.variance,
+                                                       cost=f.cost) for f in figures),
+                    why=choice.why, seconds=time.perf_counter() - started)

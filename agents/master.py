@@ -161,6 +161,8 @@ class _Run:
     resting: dict[str, float] = field(default_factory=dict)  # agent -> monotonic end of rest
     waiting_for: str = ""     # why no agent may be offered its tasks now ("" while some may)
     allocating: asyncio.Future | None = None         # the sample allocation (rules samples)
+    rr_depth: int | None = None   # where roulette starts: the Analyst's choice known when the
+                                  # prepare-scene went out (None: the scene's own)
 
     @property
     def by_samples(self) -> bool:
@@ -170,7 +172,8 @@ class _Run:
     def baseline(self) -> Baseline:
         """The work's baseline: the scene's own with the request's --spp / --max-depth (applied
         here only; the announcement and every render-task carry this one)."""
-        return self.analysis.baseline.overridden(spp=self.work.spp, max_depth=self.work.max_depth)
+        return self.analysis.baseline.overridden(spp=self.work.spp, max_depth=self.work.max_depth,
+                                                 rr_depth=self.rr_depth)
 
 
 def _sample_weight(run: _Run, spp: int | None) -> float:
@@ -219,6 +222,8 @@ class MasterAgent(FipaAgent):
         self.directory = RenderDirectory(self, services.df, on_change=self._directory_changed)
         self.wakes.listeners.append(self.queue.changed.set)   # its status shows the runs
         self.end_rate: float | None = None   # seconds per pixel of the end of the last works
+        # (scene digest, variant, max_depth override) -> the Analyst's last roulette choice
+        self.roulettes: dict[tuple[str, str, int | None], int] = {}
 
     async def setup(self) -> None:
         # One fipa-request responder for both ontologies: the content's type picks the handler.
@@ -308,17 +313,24 @@ class MasterAgent(FipaAgent):
     async def _run_work(self, work: WorkRequest, started: float) -> WorkResult:
         t0 = time.perf_counter()
         timeline = WorkTimeline(started=started)
+        # Roulette (r11): the agents warm their kernels and render the pilot before the analysis
+        # comes, so a work renders at the choice known then (an earlier work's of this package
+        # and depth), and this analysis's choice serves the next (at most 2 kernels an agent).
+        roulette_key = (work.scene.sha256, work.variant or "", work.max_depth)
+        rr_depth = self.roulettes.get(roulette_key) if work.rules is Rules.SAMPLES else None
         # Not awaited: it runs beside the analysis; the announcement waits for the load anyway.
-        preparing = asyncio.ensure_future(self._prepare_agents(work, timeline))
+        preparing = asyncio.ensure_future(self._prepare_agents(work, timeline, rr_depth))
         self._background.add(preparing)
         preparing.add_done_callback(self._background.discard)
         analysis = await self._analysis(work)
+        if analysis.roulette is not None:
+            self.roulettes[roulette_key] = analysis.roulette.rr_depth
         phases = {"analysis": time.perf_counter() - t0}
         timeline.phase("analysis", t0)
         progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks},
                                 work_id=work.work_id)
         run = _Run(work, analysis, progress, phases=phases, started=started,
-                   changed=self.wakes.event(), timeline=timeline)
+                   changed=self.wakes.event(), timeline=timeline, rr_depth=rr_depth)
         self.runs[work.work_id] = run
         await self._create_on_blackboard(run)
         if not progress.finished:
@@ -352,8 +364,8 @@ class MasterAgent(FipaAgent):
         return WorkResult(work_id=work.work_id, image_exr=image_exr, image_png=image_png,
                           report=report_ref, seconds=max(1e-6, time.perf_counter() - started))
 
-    async def _prepare_agents(self, work: WorkRequest,
-                              timeline: WorkTimeline) -> dict[str, asyncio.Future]:
+    async def _prepare_agents(self, work: WorkRequest, timeline: WorkTimeline,
+                              rr_depth: int | None = None) -> dict[str, asyncio.Future]:
         """While the Analyst works, the render agents load the scene and build its kernel
         (about 1-3 s cold that would otherwise follow the analysis) and, rules samples, each
         renders its stripes of rows of the whole-image pilot (agents/pilot_plan): by agent, the
@@ -374,7 +386,7 @@ class MasterAgent(FipaAgent):
                 try:
                     outcome = await self.request(agent, PrepareScene(
                         work_id=work.work_id, scene=work.scene, max_depth=work.max_depth,
-                        variant=work.variant, pilot_index=index if parts else 0,
+                        rr_depth=rr_depth, variant=work.variant, pilot_index=index if parts else 0,
                         pilot_parts=parts, pilot_spp=pilot_samples(work.spp) if parts and
                         work.spp else None), ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S)
                     if outcome.ok and isinstance(outcome.content, ProfileReport):
@@ -414,7 +426,8 @@ class MasterAgent(FipaAgent):
         outcome = await self.request(
             self.services.analyst, AnalyseScene(work_id=work.work_id, scene=work.scene,
                                                 level=work.level, tasks=work.tasks,
-                                                variant=work.variant),
+                                                variant=work.variant, max_depth=work.max_depth,
+                                                probe_roulette=work.rules is Rules.SAMPLES),
             ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
         if not outcome.ok or not isinstance(outcome.content, Analysis):
             # The Analyst's failures carry a magarro-error term: its reason is the real one.

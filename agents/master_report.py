@@ -98,6 +98,7 @@ def work_report(run, composition, *, seconds: float) -> dict:
         "auction_rounds": run.rounds, "phases_seconds": run.phases, "total_seconds": seconds,
         "per_task": per_task, "credits": credits, "events": progress.events,
         "left_out": _left_out(analysis, tiles, run.baseline),
+        **roulette_report(run),
         "rejected_tiles": [{"task": r.task_id, "reason": r.reason} for r in composition.rejected],
         "uncovered_pixels": composition.uncovered_pixels,
         **_render_path(run, composition, tiles),
@@ -129,3 +130,21 @@ def _render_path(run, composition, tiles) -> dict:
         "split_by_samples": sum(1 for t in tiles
                                 if any(n.startswith("split by samples") for n in t.left_out)),
     }
+
+
+def roulette_report(run) -> dict:
+    """Where roulette started in the work, the scene's own, and what the Analyst's probe
+    measured (rules/roulette): {"roulette": {...}}, or {} when the rules did not probe."""
+    probed = run.analysis.roulette
+    if probed is None:
+        return {}
+    used = run.baseline.rr_depth
+    note = probed.why
+    if probed.rr_depth != used:   # a cold work: its agents had warmed the scene's own kernels
+        note += f"; used from the next work of this scene (this one started at {used})"
+    return {"roulette": {
+        "rr_depth": used, "own": probed.own, "chosen": probed.rr_depth,
+        "max_depth": probed.max_depth, "ratio": round(probed.ratio, 4),
+        "probe_seconds": round(probed.seconds, 3), "why": note,
+        "candidates": [{"rr_depth": c.rr_depth, "variance": c.variance, "cost": c.cost}
+                       for c in probed.candidates]}}

@@ -244,7 +244,8 @@ class RenderAgent(FipaAgent):
 
         try:
             scene = await self._scene(prepare.scene)
-            baseline = scene.baseline.overridden(max_depth=prepare.max_depth)
+            baseline = scene.baseline.overridden(max_depth=prepare.max_depth,
+                                                 rr_depth=prepare.rr_depth)
 
             def build() -> int:
                 return build_kernels(scene, max_depth=baseline.max_depth,

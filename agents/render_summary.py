@@ -33,6 +33,9 @@ def summary_text(report: dict) -> str:
                                                     if report.get("biased") else "; unbiased"))
     if report.get("kernels") is not None:
         lines.append(f"kernels compiled per agent: {report['kernels']}")
+    roulette = report.get("roulette")
+    if roulette:
+        lines.append(roulette_line(roulette))
     base = report.get("baseline") or {}
     if "integrator" in base:
         lines.append(f"baseline: {base['spp']} spp, {depth_text(base['max_depth'])}, rr_depth "
@@ -71,3 +74,18 @@ def summary_text(report: dict) -> str:
     for event in report.get("events", []):
         lines.append(f"event: {event}")
     return "\n".join(lines) + "\n"
+
+
+def roulette_line(roulette: dict) -> str:
+    """"Russian roulette from depth X (the scene's: Y): ..." with the probe's figures."""
+    def depth(rr: int) -> str:
+        return "none" if rr > roulette["max_depth"] > 0 else str(rr)
+
+    measured = ", ".join(f"rr {depth(c['rr_depth'])}: variance {c['variance']:.3g} x cost "
+                         f"{c['cost']:.3g}" for c in roulette.get("candidates", ()))
+    start = ("no Russian roulette" if depth(roulette["rr_depth"]) == "none"
+             else f"Russian roulette from depth {roulette['rr_depth']}")
+    return (f"{start} (the scene's: {roulette['own']}): {roulette['why']}"
+            + (f"; measured {measured}" if measured else "")
+            + (f" (probe {roulette['probe_seconds']:.2f}s)" if roulette.get("probe_seconds")
+               else ""))

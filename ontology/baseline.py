@@ -51,9 +51,12 @@ class Baseline(Term, tag="baseline", frozen=True, kw_only=True):
     def unbounded(self) -> bool:
         return self.max_depth == UNBOUNDED
 
-    def overridden(self, *, spp: int | None = None, max_depth: int | None = None) -> Baseline:
-        """This baseline with the user's overrides (None keeps the scene's own)."""
-        if spp is None and max_depth is None:
+    def overridden(self, *, spp: int | None = None, max_depth: int | None = None,
+                   rr_depth: int | None = None) -> Baseline:
+        """This baseline with the user's overrides, or the rules' roulette (None keeps the
+        scene's own)."""
+        if spp is None and max_depth is None and rr_depth is None:
             return self
         return msgspec.structs.replace(self, spp=self.spp if spp is None else spp,
-                                       max_depth=self.max_depth if max_depth is None else max_depth)
+                                       max_depth=self.max_depth if max_depth is None else max_depth,
+                                       rr_depth=self.rr_depth if rr_depth is None else rr_depth)

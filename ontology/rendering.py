@@ -52,6 +52,7 @@ Unit = Annotated[float, Meta(ge=0, le=1)]        # complexity (a ratio), neighbo
 Variant = Annotated[str, Meta(pattern=r"^(scalar|llvm|cuda)_[a-z_]+$")]
 Ratio = Annotated[float, Meta(ge=0, le=1e12)]     # a non-negative figure (variance, error)
 Kernels = Annotated[int, Meta(ge=0, le=1 << 20)]
+RrDepth = Annotated[int, Meta(ge=1, le=1025)]   # where roulette starts; 1025: none at depth 1024
 PassIndex = Annotated[int, Meta(ge=0, le=4096)]   # 0: the task's first pass; k > 0: a top-up
 Text = Annotated[str, Meta(max_length=4096)]
 MAX_TASKS = 256  # a work of 256 tasks announces in about 46 KB, under the 64 KiB ACL limit
@@ -286,6 +287,7 @@ class PrepareScene(_Value, tag="prepare-scene", kw_only=True):
     work_id: Id
     scene: BlobRef
     max_depth: Depth | None = None     # None: the scene's own
+    rr_depth: RrDepth | None = None    # None: the scene's own (else the Analyst's earlier choice)
     variant: Variant | None = None
     pilot_index: Annotated[int, Meta(ge=0, le=MAX_TASKS)] = 0
     pilot_parts: Annotated[int, Meta(ge=0, le=MAX_TASKS)] = 0
@@ -323,7 +325,9 @@ class ProfileReport(_Value, tag="profile-report", kw_only=True):
 
 
 class AnalyseScene(_Value, tag="analyse-scene", kw_only=True):
-    """Master -> Analyst (fipa-request): importance map and partition of a scene."""
+    """Master -> Analyst (fipa-request): importance map and partition of a scene; with
+    `probe_roulette` also where Russian roulette should start at the work's `max_depth`
+    (None: the scene's own), rules/roulette."""
 
     work_id: Id
     scene: BlobRef
@@ -331,6 +335,37 @@ class AnalyseScene(_Value, tag="analyse-scene", kw_only=True):
     tasks: Annotated[int, Meta(ge=1, le=MAX_TASKS)] = 16
     min_size: Annotated[int, Meta(ge=1, le=4096)] = 8
     variant: Variant | None = None
+    max_depth: Depth | None = None
+    probe_roulette: bool = False
+
+
+class RouletteCandidate(_Value, tag="roulette-candidate", kw_only=True):
+    """One rr_depth the Analyst's probe rendered: relative variance of one sample and its cost
+    (weighted ray queries of one sample, render/path_cost), render/roulette."""
+
+    rr_depth: RrDepth
+    variance: Ratio
+    cost: Ratio
+
+
+class Roulette(_Value, tag="roulette", kw_only=True):
+    """Where Russian roulette starts in the work (rules/roulette.choose): `rr_depth`, chosen
+    among `candidates` by variance x cost, the scene's own (`own`) unless another was better
+    by the margin; `ratio` the chosen one's variance x cost over the scene's own."""
+
+    rr_depth: RrDepth
+    own: RrDepth
+    max_depth: Depth
+    ratio: Annotated[float, Meta(gt=0, le=1e6)] = 1.0
+    candidates: Annotated[tuple[RouletteCandidate, ...], Meta(max_length=8)] = ()
+    why: Text = ""
+    seconds: Annotated[float, Meta(ge=0, le=1e7)] = 0.0   # the probe's (0: cached)
+
+    def __post_init__(self) -> None:
+        depths = {c.rr_depth for c in self.candidates}
+        if self.candidates and not {self.rr_depth, self.own} <= depths:
+            raise ValueError(f"roulette from {self.rr_depth} (the scene's {self.own}) is not "
+                             f"among the candidates probed {sorted(depths)}")
 
 
 class Analysis(_Value, tag="analysis", kw_only=True):
@@ -343,6 +378,7 @@ class Analysis(_Value, tag="analysis", kw_only=True):
     tasks: Annotated[tuple[TaskOutline, ...], Meta(max_length=MAX_TASKS)]
     left_out: Annotated[tuple[Text, ...], Meta(max_length=64)] = ()
     seconds: Annotated[float, Meta(ge=0, le=1e7)] = 0.0
+    roulette: Roulette | None = None     # asked for (probe-roulette) and probed; None: not
 
 
 class OpenTask(_Value, tag="open-task", kw_only=True):
@@ -524,7 +560,7 @@ RENDERING = register_ontology(Ontology(
     CallForBids, Bid, RenderTask,
     TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo,
     BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice, Requirement, Capabilities,
-    Baseline))
+    Baseline, Roulette, RouletteCandidate))
 
 
 def check(term):

@@ -160,8 +160,9 @@ class LoadedScene:
         return SurfaceMasks(background.reshape(height, width), delta.reshape(height, width))
 
     def path_counts(self, width: int, height: int, *, spp: int, max_depth: int, seed: int = 0,
-                    reduce: str = "mean"):
-        """Ray-query counts per sample of each pixel of a `width` x `height` grid (see path_cost)."""
+                    reduce: str = "mean", rr_depth: int | None = None):
+        """Ray-query counts per sample of each pixel of a `width` x `height` grid (see path_cost),
+        roulette from `rr_depth` (None: the baseline's)."""
         from magarro.render.path_cost import path_counts
 
         if self.variant.startswith("scalar"):
@@ -169,7 +170,8 @@ class LoadedScene:
         with self._lock:
             self._set_crop(Rectangle(0, 0, self.width, self.height))
             return path_counts(self._scene, self._sensor, width, height, spp=spp, max_depth=max_depth,
-                               rr_depth=self.baseline.rr_depth, seed=seed, reduce=reduce)
+                               rr_depth=rr_depth or self.baseline.rr_depth, seed=seed,
+                               reduce=reduce)
 
     def _hit_scalar(self, u: float, v: float) -> tuple[bool, bool]:
         import mitsuba as mi

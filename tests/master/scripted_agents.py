@@ -85,6 +85,7 @@ class ScriptedAnalyst(FipaAgent):
         super().__init__(jid, password, **kwargs)
         self.width, self.height, self.tasks, self.baseline_spp = width, height, tasks, baseline_spp
         self.requests: list[AnalyseScene] = []
+        self.roulette = None     # a `roulette` term to answer a probe-roulette request with
 
     async def setup(self) -> None:
         self.serve_requests(RENDERING, self._on_request)
@@ -96,7 +97,9 @@ class ScriptedAnalyst(FipaAgent):
         return inform(Analysis(work_id=incoming.content.work_id, image_width=self.width,
                                image_height=self.height,
                                baseline=Baseline(spp=self.baseline_spp, max_depth=8),
-                               tasks=self.tasks, seconds=0.01))
+                               tasks=self.tasks, seconds=0.01,
+                               roulette=self.roulette if incoming.content.probe_roulette
+                               else None))
 
 
 @dataclass
@@ -128,6 +131,7 @@ class ScriptedRenderAgent(FipaAgent):
         self.repository_url, self.blackboard = repository_url, blackboard
         self.membership = None
         self.announcements: dict[str, WorkAnnouncement] = {}
+        self.rr_depths: list[tuple[str, str, int | None]] = []   # (what, work, rr_depth)
 
     async def setup(self) -> None:
         self.serve_requests(RENDERING, self._on_request)
@@ -149,6 +153,7 @@ class ScriptedRenderAgent(FipaAgent):
         match incoming.content:
             case PrepareScene() as prepare:
                 self.script.log.append(("prepare-scene", prepare.work_id))
+                self.rr_depths.append(("prepare-scene", prepare.work_id, prepare.rr_depth))
                 return inform(prepare)
             case WorkAnnouncement() as announcement:
                 self.script.log.append(("work-announcement", announcement.work_id))
@@ -209,6 +214,7 @@ class ScriptedRenderAgent(FipaAgent):
         if not isinstance(task, RenderTask):
             return failure(error_content("scripted: accept-proposal without a render-task"),
                            ontology=ERROR_ONTOLOGY)
+        self.rr_depths.append(("render-task", task.work_id, task.baseline.rr_depth))
         spec = TileSpec(scene_sha256=task.scene.sha256, image_width=task.image_width,
                         image_height=task.image_height, rect=task.rect,
                         spp=task.spp or task.baseline.spp, max_depth=task.baseline.max_depth,

@@ -1,0 +1,65 @@
+"""The Analyst's roulette choice (probe-roulette): a real Analyst agent on a real scene package,
+asked twice; the choice travels in the analysis, and a later work of the same package and
+depth reuses it (no probe)."""
+
+from __future__ import annotations
+
+import pytest
+
+from magarro.agents.analyst import roulette_choice
+from magarro.agents.scene_package import pack_scene
+from magarro.ontology.rendering import (
+    ONTOLOGY_NAME as RENDERING, RENDERING as TERMS, AnalyseScene, Analysis, Roulette,
+)
+from magarro.render.scene import load_scene
+from magarro.scenes import Baseline
+from tests.bad_input.test_analyst_errors import analyst_and_client, blob_server  # noqa: F401
+
+pytestmark = pytest.mark.timeout(120)
+
+# hetero starting roulette at depth 2: no roulette measured 0.90 of its error x cost
+EARLY = Baseline(spp=16, max_depth=8, rr_depth=2)
+
+
+async def test_analyst__probe_roulette__chooses_no_roulette_and_a_later_work_reuses_it(
+        analyst_and_client, blob_server):  # noqa: F811
+    analyst, client = analyst_and_client
+    scene = blob_server(pack_scene("hetero", width=128, height=96, baseline=EARLY))
+    answers = []
+    for work in ("w-rr-1", "w-rr-2"):
+        outcome = await client.request(analyst.address, AnalyseScene(
+            work_id=work, scene=scene, tasks=4, probe_roulette=True), ontology=RENDERING,
+            timeout=90)
+        assert outcome.ok and isinstance(outcome.content, Analysis), outcome
+        answers.append(outcome.content.roulette)
+    first, again = answers
+    assert first.rr_depth == 9 and first.own == 2 and first.max_depth == 8
+    assert [c.rr_depth for c in first.candidates] == [2, 9] and first.ratio < 0.97
+    assert first.seconds > 0 and again.seconds == 0.0      # the second from the cache
+    assert again.rr_depth == first.rr_depth and again.candidates == first.candidates
+    assert list(analyst.roulettes) == [(scene.sha256, "", 8)]
+
+    outcome = await client.request(analyst.address, AnalyseScene(
+        work_id="w-rr-3", scene=scene, tasks=4), ontology=RENDERING, timeout=90)
+    assert outcome.ok and outcome.content.roulette is None     # not asked: not probed
+
+
+def test_roulette_choice__an_unbounded_depth__the_scenes_own_with_nothing_probed():
+    scene = load_scene("cornell", width=32, height=32,
+                       baseline=Baseline(spp=4, max_depth=-1, rr_depth=5))
+    choice = roulette_choice(scene, -1)
+    assert (choice.rr_depth, choice.own, choice.candidates) == (5, 5, ())
+    assert "no other candidate" in choice.why
+
+
+def test_roulette_term__round_trip_and_a_choice_outside_the_candidates_refused():
+    term = Roulette(rr_depth=9, own=5, max_depth=8, ratio=0.92, why="error x cost 0.920")
+    assert TERMS.decode(TERMS.encode(term)) == term
+    text = TERMS.encode(term).replace('"rr-depth":9', '"rr-depth":0')
+    with pytest.raises(Exception, match="rr-depth"):
+        TERMS.decode(text)
+    from magarro.ontology.rendering import RouletteCandidate
+    with pytest.raises(ValueError, match="not among the candidates"):
+        Roulette(rr_depth=7, own=5, max_depth=8, candidates=(
+            RouletteCandidate(rr_depth=5, variance=1.0, cost=1.0),
+            RouletteCandidate(rr_depth=9, variance=0.8, cost=1.1)))

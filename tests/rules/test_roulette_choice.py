@@ -1,0 +1,88 @@
+"""rules/roulette: the candidates probed and the choice among them (pure, no Mitsuba)."""
+
+import math
+
+import pytest
+from hypothesis import given, strategies as st
+
+from magarro.rules.roulette import (
+    MARGIN, NO_ROULETTE_MAX_DEPTH, RouletteFigures, candidates, choose, no_roulette,
+)
+
+
+def test_a_bounded_small_depth_probes_the_scenes_own_and_no_roulette():
+    assert candidates(5, 8) == (5, 9)
+    assert no_roulette(8) == 9
+
+
+def test_an_unbounded_deep_or_unreachable_depth_keeps_the_scenes_own_alone():
+    assert candidates(5, -1) == (5,)
+    assert candidates(5, NO_ROULETTE_MAX_DEPTH + 1) == (5,)
+    assert candidates(9, 8) == (9,)      # roulette never reached: nothing to choose
+
+
+def test_a_rr_depth_below_one_is_refused():
+    with pytest.raises(ValueError, match="rr_depth must be >= 1"):
+        candidates(0, 8)
+
+
+def test_a_clearly_better_candidate_is_chosen():
+    figures = [RouletteFigures(rr_depth=5, variance=1.0, cost=1.0),
+               RouletteFigures(rr_depth=9, variance=0.83, cost=1.1)]
+    choice = choose(figures, own=5)
+    assert choice.rr_depth == 9 and choice.ratio == pytest.approx(0.913)
+    assert "0.913" in choice.why
+
+
+def test_a_candidate_within_the_margin_leaves_the_scenes_own():
+    figures = [RouletteFigures(rr_depth=5, variance=1.0, cost=1.0),
+               RouletteFigures(rr_depth=9, variance=0.9, cost=1.1)]    # 0.99
+    choice = choose(figures, own=5)
+    assert choice.rr_depth == 5 and choice.ratio == 1.0
+    assert "best 0.990" in choice.why
+
+
+def test_a_dearer_candidate_is_never_chosen():
+    figures = [RouletteFigures(rr_depth=5, variance=1.0, cost=1.0),
+               RouletteFigures(rr_depth=9, variance=0.93, cost=1.23)]   # cornell: 1.14
+    assert choose(figures, own=5).rr_depth == 5
+
+
+def test_zero_figures_are_never_chosen_and_zero_own_figures_keep_the_scenes_own():
+    zero_candidate = [RouletteFigures(rr_depth=5, variance=1.0, cost=1.0),
+                      RouletteFigures(rr_depth=9, variance=0.0, cost=1.0)]
+    assert choose(zero_candidate, own=5).rr_depth == 5
+    zero_own = [RouletteFigures(rr_depth=5, variance=0.0, cost=1.0),
+                RouletteFigures(rr_depth=9, variance=0.5, cost=1.0)]
+    choice = choose(zero_own, own=5)
+    assert choice.rr_depth == 5 and "no variance" in choice.why
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -1.0])
+def test_a_figure_not_finite_and_non_negative_is_refused(bad):
+    with pytest.raises(ValueError, match="variance must be finite"):
+        RouletteFigures(rr_depth=5, variance=bad, cost=1.0)
+
+
+def test_the_scenes_own_must_be_among_the_candidates():
+    with pytest.raises(ValueError, match="not among the candidates"):
+        choose([RouletteFigures(rr_depth=9, variance=1.0, cost=1.0)], own=5)
+
+
+figure = st.floats(min_value=0.0, max_value=1e6, allow_nan=False)
+
+
+@given(own_v=figure, own_c=figure, other_v=figure, other_c=figure,
+       margin=st.floats(min_value=0.0, max_value=0.5))
+def test_never_picks_a_candidate_not_better_by_the_margin(own_v, own_c, other_v, other_c,
+                                                          margin):
+    figures = [RouletteFigures(rr_depth=5, variance=own_v, cost=own_c),
+               RouletteFigures(rr_depth=9, variance=other_v, cost=other_c)]
+    choice = choose(figures, own=5, margin=margin)
+    if choice.rr_depth == 9:
+        assert min(own_v, own_c, other_v, other_c) > 0
+        assert choice.ratio == pytest.approx((other_v / own_v) * (other_c / own_c))
+        assert 0 < choice.ratio < 1 - margin
+    else:
+        assert choice.ratio == 1.0
+    assert MARGIN < 0.5
