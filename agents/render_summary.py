@@ -81,7 +81,7 @@ def roulette_line(roulette: dict) -> str:
     def depth(rr: int) -> str:
         return "none" if rr > roulette["max_depth"] > 0 else str(rr)
 
-    measured = ", ".join(f"rr {depth(c['rr_depth'])}: variance {c['variance']:.3g} x cost "
+    measured = ", ".join(f"rr {depth(c['rr_depth'])}: variance {c['variance']:.3g}, cost "
                          f"{c['cost']:.3g}" for c in roulette.get("candidates", ()))
     start = ("no Russian roulette" if depth(roulette["rr_depth"]) == "none"
              else f"Russian roulette from depth {roulette['rr_depth']}")

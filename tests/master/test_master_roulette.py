@@ -9,6 +9,7 @@ from __future__ import annotations
 import pytest
 
 from magarro.ontology.rendering import Roulette, RouletteCandidate, Rules, WorkResult
+from magarro.agents.render_summary import roulette_line, summary_text
 from tests.master.scripted_agents import Script
 
 BLUE = (0.0, 0.0, 1.0)
@@ -59,3 +60,21 @@ async def test_master__paper_rules__roulette_not_probed_and_the_scenes_own_used(
     assert _seen(agents["b"], work.work_id, "prepare-scene") == {None}
     assert _seen(agents["b"], work.work_id, "render-task") == {5}
     assert "roulette" not in await farm.report(outcome)
+
+
+def test_summary__roulette__the_choice_the_scenes_own_and_the_probes_figures():
+    roulette = {"rr_depth": 9, "own": 5, "chosen": 9, "max_depth": 8, "ratio": 0.92,
+                "probe_seconds": 0.81, "why": "error x cost 0.920 of the scene's own",
+                "candidates": [{"rr_depth": 5, "variance": 1.1, "cost": 3.35},
+                               {"rr_depth": 9, "variance": 0.94, "cost": 3.64}]}
+    line = roulette_line(roulette)
+    assert line == ("no Russian roulette (the scene's: 5): error x cost 0.920 of the scene's "
+                    "own; measured rr 5: variance 1.1, cost 3.35, rr none: variance 0.94, "
+                    "cost 3.64 (probe 0.81s)")
+    kept = roulette_line({**roulette, "rr_depth": 5, "probe_seconds": 0.0, "candidates": []})
+    assert kept.startswith("Russian roulette from depth 5 (the scene's: 5)")
+    text = summary_text({"work_id": "w", "scene": "s", "image": [4, 4], "level": 3,
+                         "optimisation": "VS", "tasks": 0, "agents": [], "auction_rounds": 0,
+                         "phases_seconds": {}, "total_seconds": 1.0, "per_task": [],
+                         "roulette": roulette})
+    assert line in text
