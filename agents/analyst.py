@@ -6,9 +6,11 @@ a few percent of the samples, `magarro.render.importance`) and partitions the im
 level asked (`magarro.render.partition`), answering an `analysis`: one `task-outline` per task
 with what the fuzzy rules read (complexity, neighbour difference, size), what the task does
 not need (background only, no specular surface, uniform cost) and its cost per block of
-pixels (`cost-map`, `magarro.render.block_cost`: what the Master's sample map weighs). Asked to
-(`probe-roulette`, the default rules), it also chooses where Russian roulette starts at the
-work's max_depth (`roulette`: render/roulette probes the candidates, rules/roulette chooses).
+pixels (`cost-map`, `magarro.render.block_cost`: what the Master's sample map weighs).
+Also a responder for `choose-roulette` (the default rules, asked before the render agents warm
+their kernels): where Russian roulette starts at the work's max_depth (`roulette`:
+render/roulette probes the candidates, rules/roulette chooses); an `analyse-scene` with
+`probe-roulette` carries the same choice in its analysis.
 
 State owned: loaded scenes by package digest (the last few), unpacked in the cache folder, and
 the map of each (`maps`): the map is a deterministic pass over the scene alone, so a later work
@@ -29,7 +31,7 @@ import msgspec
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.scene_cache import SceneCache, SceneUnavailable
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME, RENDERING, AnalyseScene, Analysis, Roulette, RouletteCandidate,
+    ONTOLOGY_NAME, RENDERING, AnalyseScene, Analysis, ChooseRoulette, Roulette, RouletteCandidate,
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
@@ -66,6 +68,8 @@ class AnalystAgent(FipaAgent):
         match incoming.content:
             case AnalyseScene() as job:
                 return agree(then=lambda: self._analyse(job))
+            case ChooseRoulette() as job:
+                return agree(then=lambda: self._choose_roulette(job))
             case other:
                 return refused_because(f"{type(other).__name__} is not an analyse-scene request")
 
@@ -86,17 +90,12 @@ class AnalystAgent(FipaAgent):
             return failed_because(f"analysis of {scene.name} failed: {error}")
         roulette = None
         if job.probe_roulette:
-            roulette = self.roulettes.get(roulette_key)
             try:
-                async with self.mitsuba:
-                    roulette = msgspec.structs.replace(roulette, seconds=0.0) if roulette \
-                        else await asyncio.to_thread(roulette_choice, scene, depth)
+                roulette = await self._roulette(scene, roulette_key)
             except Exception:  # noqa: BLE001 (no choice: the work keeps the scene's own)
                 log.exception("roulette probe of %s failed; the scene's rr_depth is kept",
                               scene.name)
         _keep(self.maps, key, imap)
-        if roulette is not None:
-            _keep(self.roulettes, roulette_key, roulette)
         from magarro.render.block_cost import with_cost_maps
 
         def analysis(tasks):
@@ -110,6 +109,28 @@ class AnalystAgent(FipaAgent):
         tasks = with_cost_maps(parts.tasks, imap.cost, lambda tasks: len(
             RENDERING.encode(analysis(tasks)).encode()) <= COST_MAPS_BYTES)
         return inform(analysis(tasks))
+
+    async def _choose_roulette(self, job: ChooseRoulette) -> Reply:
+        try:
+            scene = await self.scenes.scene(job.scene, variant=job.variant)
+        except SceneUnavailable as error:
+            return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
+        depth = scene.baseline.max_depth if job.max_depth is None else job.max_depth
+        try:
+            return inform(await self._roulette(scene, (job.scene.sha256, job.variant or "", depth)))
+        except Exception as error:  # noqa: BLE001 (a Mitsuba error becomes a FIPA failure)
+            return failed_because(f"roulette probe of {scene.name} failed: {error}")
+
+    async def _roulette(self, scene, key: tuple[str, str, int]) -> Roulette:
+        """The package's choice at depth key[2]: the cached one (seconds 0), else probed."""
+        cached = self.roulettes.get(key)
+        if cached is not None:
+            self.roulettes.move_to_end(key)
+            return msgspec.structs.replace(cached, seconds=0.0)
+        async with self.mitsuba:   # one Mitsuba call at a time (see RenderAgent.mitsuba)
+            roulette = await asyncio.to_thread(roulette_choice, scene, key[2])
+        _keep(self.roulettes, key, roulette)
+        return roulette
 
     @staticmethod
     def _partition(scene, job: AnalyseScene, imap=None):
@@ -134,11 +155,12 @@ def roulette_choice(scene, max_depth: int) -> Roulette:
     (render/roulette) and the choice among them (rules/roulette); the scene's own, with no
     candidates, when there is nothing to probe."""
     from magarro.render.roulette import probe
-    from magarro.rules.roulette import choose
+    from magarro.rules.roulette import RouletteFigures, candidates, choose
 
     started = time.perf_counter()
     own = scene.baseline.rr_depth
-    figures = probe(scene, max_depth=max_depth)
+    figures = [RouletteFigures(rr_depth=f.rr_depth, variance=f.variance, cost=f.cost)
+               for f in probe(scene, candidates(own, max_depth), max_depth=max_depth)]
     if not figures:
         return Roulette(rr_depth=own, own=own, max_depth=max_depth,
                         why="the scene's own: no other candidate at this depth")

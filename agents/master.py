@@ -76,6 +76,7 @@ from magarro.ontology.blackboard import (
 from magarro.ontology.rendering import RENDERING as RENDERING_TERMS, pass_row_id, split_row_id
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BlobRef, CallForBids, Capabilities,
+    ChooseRoulette, Roulette,
     PrepareScene, ProfileReport, RenderTask, Rules, TaskFailed, TileResult,
     WorkAnnouncement, WorkFailed, WorkRequest, WorkResult,
 )
@@ -161,8 +162,8 @@ class _Run:
     resting: dict[str, float] = field(default_factory=dict)  # agent -> monotonic end of rest
     waiting_for: str = ""     # why no agent may be offered its tasks now ("" while some may)
     allocating: asyncio.Future | None = None         # the sample allocation (rules samples)
-    rr_depth: int | None = None   # where roulette starts: the Analyst's choice known when the
-                                  # prepare-scene went out (None: the scene's own)
+    rr_depth: int | None = None   # where roulette starts: the Analyst's choice, asked before
+                                  # the prepare-scene (None: the scene's own)
 
     @property
     def by_samples(self) -> bool:
@@ -222,7 +223,7 @@ class MasterAgent(FipaAgent):
         self.directory = RenderDirectory(self, services.df, on_change=self._directory_changed)
         self.wakes.listeners.append(self.queue.changed.set)   # its status shows the runs
         self.end_rate: float | None = None   # seconds per pixel of the end of the last works
-        # (scene digest, variant, max_depth override) -> the Analyst's last roulette choice
+        # (scene digest, variant, max_depth override) -> the Analyst's roulette choice
         self.roulettes: dict[tuple[str, str, int | None], int] = {}
 
     async def setup(self) -> None:
@@ -313,19 +314,18 @@ class MasterAgent(FipaAgent):
     async def _run_work(self, work: WorkRequest, started: float) -> WorkResult:
         t0 = time.perf_counter()
         timeline = WorkTimeline(started=started)
-        # Roulette (r11): the agents warm their kernels and render the pilot before the analysis
-        # comes, so a work renders at the choice known then (an earlier work's of this package
-        # and depth), and this analysis's choice serves the next (at most 2 kernels an agent).
-        roulette_key = (work.scene.sha256, work.variant or "", work.max_depth)
-        rr_depth = self.roulettes.get(roulette_key) if work.rules is Rules.SAMPLES else None
+        # Roulette (r11): the agents warm their kernels and render the pilot at the prepare-
+        # scene's rr_depth, so it is chosen first (at most 2 kernels an agent).
+        rr_depth = await self._roulette(work)
+        roulette_s = time.perf_counter() - t0
         # Not awaited: it runs beside the analysis; the announcement waits for the load anyway.
         preparing = asyncio.ensure_future(self._prepare_agents(work, timeline, rr_depth))
         self._background.add(preparing)
         preparing.add_done_callback(self._background.discard)
         analysis = await self._analysis(work)
-        if analysis.roulette is not None:
-            self.roulettes[roulette_key] = analysis.roulette.rr_depth
-        phases = {"analysis": time.perf_counter() - t0}
+        phases = {"analysis": time.perf_counter() - t0}   # the roulette's wait included
+        if work.rules is Rules.SAMPLES:
+            phases["roulette"] = roulette_s
         timeline.phase("analysis", t0)
         progress = WorkProgress({t.task_id: t.complexity for t in analysis.tasks},
                                 work_id=work.work_id)
@@ -414,6 +414,29 @@ class MasterAgent(FipaAgent):
         except Exception as error:  # noqa: BLE001 (best effort, see above)
             log.info("work=%s prepare-scene: %s", work.work_id, error)
             return {}
+
+    async def _roulette(self, work: WorkRequest) -> int | None:
+        """Rules samples: where Russian roulette starts in `work`, the Analyst's choice (it
+        probes a package once per variant and depth: a cold one costs 0.7-0.9 CPU s at
+        640x480, bench/roulette.py --probe); None, the scene's own, for rules paper or when the
+        Analyst gives no answer (best effort)."""
+        if work.rules is not Rules.SAMPLES:
+            return None
+        key = (work.scene.sha256, work.variant or "", work.max_depth)
+        if key not in self.roulettes:
+            try:
+                outcome = await self.request(
+                    self.services.analyst, ChooseRoulette(
+                        work_id=work.work_id, scene=work.scene, variant=work.variant,
+                        max_depth=work.max_depth), ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
+            except Exception as error:  # noqa: BLE001 (best effort, see above)
+                log.info("work=%s choose-roulette: %s", work.work_id, error)
+                return None
+            if not outcome.ok or not isinstance(outcome.content, Roulette):
+                log.info("work=%s choose-roulette: %s", work.work_id, outcome.reason or outcome.kind)
+                return None
+            self.roulettes[key] = outcome.content.rr_depth
+        return self.roulettes[key]
 
     async def _analysis(self, work: WorkRequest) -> Analysis:
         """The work's tasks: from an earlier run of this work (same id), else from the Analyst."""

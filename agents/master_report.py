@@ -140,8 +140,8 @@ def roulette_report(run) -> dict:
         return {}
     used = run.baseline.rr_depth
     note = probed.why
-    if probed.rr_depth != used:   # a cold work: its agents had warmed the scene's own kernels
-        note += f"; used from the next work of this scene (this one started at {used})"
+    if probed.rr_depth != used:   # no choose-roulette answer before the prepare-scene
+        note += f"; this work rendered at {used} (no choice before its agents warmed kernels)"
     return {"roulette": {
         "rr_depth": used, "own": probed.own, "chosen": probed.rr_depth,
         "max_depth": probed.max_depth, "ratio": round(probed.ratio, 4),

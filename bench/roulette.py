@@ -115,14 +115,16 @@ def main() -> int:
                       flush=True)
         if args.probe:
             from magarro.render.roulette import probe
-            from magarro.rules.roulette import choose
+            from magarro.rules.roulette import RouletteFigures, candidates, choose
 
             candidates_p = None
             for rep in range(args.repeats):
                 cpu, wall = time.process_time(), time.perf_counter()
-                figures = probe(scene, max_depth=args.max_depth, seed=rep)
+                figures = probe(scene, candidates(own, args.max_depth), max_depth=args.max_depth,
+                                seed=rep)
                 cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
-                choice = choose(figures, own=own)
+                choice = choose([RouletteFigures(rr_depth=f.rr_depth, variance=f.variance,
+                                                 cost=f.cost) for f in figures], own=own)
                 candidates_p = [f.rr_depth for f in figures]
                 print(f"{name} probe {rep}: " + "; ".join(
                     f"rr {f.rr_depth}: variance {f.variance:.4g} cost {f.cost:.4g}"

@@ -7,6 +7,7 @@ travels in, is docs/ontology-rendering.md. In brief:
 | conversation | performative: term |
 |---|---|
 | user -> Master, fipa-request | request: `work-request`; inform: `work-result`; failure: `work-failed` |
+| Master -> Analyst, fipa-request | request: `choose-roulette`; inform: `roulette` |
 | Master -> Analyst, fipa-request | request: `analyse-scene`; inform: `analysis` |
 | Master -> render agents, fipa-request | request: `prepare-scene` (load it, build its kernel); inform: the same |
 | Master -> render agents, fipa-request | request: `work-announcement` (scene, image size, task outlines); inform: `profile-report` |
@@ -339,6 +340,18 @@ class AnalyseScene(_Value, tag="analyse-scene", kw_only=True):
     probe_roulette: bool = False
 
 
+class ChooseRoulette(_Value, tag="choose-roulette", kw_only=True):
+    """Master -> Analyst (fipa-request), before the prepare-scene: where Russian roulette should
+    start in a work of `scene` at `max_depth` (None: the scene's own); inform: `roulette`. The
+    agents warm their kernels and render the pilot at the answer, so a work's kernels are its
+    own (at most 2 an agent); the Analyst keeps the answer per package, variant and depth."""
+
+    work_id: Id
+    scene: BlobRef
+    variant: Variant | None = None
+    max_depth: Depth | None = None
+
+
 class RouletteCandidate(_Value, tag="roulette-candidate", kw_only=True):
     """One rr_depth the Analyst's probe rendered: relative variance of one sample and its cost
     (weighted ray queries of one sample, render/path_cost), render/roulette."""
@@ -552,7 +565,8 @@ class RepositoryInfo(_Value, tag="repository-info", kw_only=True):
     max_blob_bytes: Bytes
 
 
-Content = (WorkRequest | PrepareScene | WorkAnnouncement | ProfileReport | AnalyseScene | Analysis | CallForBids | Bid | RenderTask
+Content = (WorkRequest | PrepareScene | WorkAnnouncement | ProfileReport | AnalyseScene | Analysis
+           | ChooseRoulette | Roulette | CallForBids | Bid | RenderTask
            | TileResult | TaskFailed | WorkResult | WorkFailed | RepositoryQuery | RepositoryInfo)
 
 RENDERING = register_ontology(Ontology(
@@ -560,7 +574,7 @@ RENDERING = register_ontology(Ontology(
     CallForBids, Bid, RenderTask,
     TileResult, TaskFailed, WorkResult, WorkFailed, RepositoryQuery, RepositoryInfo,
     BlobRef, Rectangle, TileSpec, TaskOutline, OpenTask, BidChoice, Requirement, Capabilities,
-    Baseline, Roulette, RouletteCandidate))
+    Baseline, ChooseRoulette, Roulette, RouletteCandidate))
 
 
 def check(term):

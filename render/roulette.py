@@ -1,6 +1,7 @@
 """The Analyst's roulette probe: each candidate rr_depth's variance and cost of one sample.
 
-`probe(scene, max_depth=)` gives, per candidate of rules/roulette.candidates:
+`probe(scene, depths, max_depth=)` gives, per candidate rr_depth (rules/roulette.candidates:
+the Analyst passes them; the render layer does not read the rules), a `ProbeFigures`:
 
 - variance: the relative variance of one sample. A sparse, fixed share of the image (stripes of
   `STRIPE_ROWS` rows every `STRIPE_PERIOD`: 1/8 of the pixels, spread over its height) is
@@ -16,19 +17,19 @@
   1.11-1.19 (cornell, load 7) and 0.3-2.3 at 128x128: a render's fixed cost and the load's
   noise are of the size of the difference.
 
-`rules/roulette.choose` picks from these. A scene with one candidate (unbounded or deep
-max_depth) or a splatting integrator (no per-pixel sample) is not probed: ().
+`rules/roulette.choose` picks from these. Fewer than two candidates, or a splatting integrator
+(no per-pixel sample), or the scalar variant: nothing probed, ().
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from magarro.ontology.rectangle import Rectangle
 from magarro.render.sample_sums import CHANNELS, resolve
-from magarro.rules.roulette import RouletteFigures, candidates
 
 STRIPE_ROWS = 4
 STRIPE_PERIOD = 32      # 4 rows in 32: 1/8 of the pixels
@@ -36,6 +37,12 @@ PROBE_SPP = 2           # samples a pixel each round (one a half)
 PROBE_ROUNDS = 2        # A B then B A
 COST_GRID = (80, 60)    # the path-count grid (at most; an eighth of the image's sides)
 COST_PATHS = 16384      # paths a candidate at least (80x60 at 4 a pixel: 19200)
+
+
+class ProbeFigures(NamedTuple):
+    rr_depth: int
+    variance: float     # relative variance of one sample
+    cost: float         # weighted ray queries of one sample (render/path_cost)
 
 
 def probe_rects(width: int, height: int, *, rows: int = STRIPE_ROWS,
@@ -49,10 +56,10 @@ def probe_rects(width: int, height: int, *, rows: int = STRIPE_ROWS,
     return [Rectangle(0, y, width, min(rows, height - y)) for y in range(first, height, period)]
 
 
-def probe(scene, *, max_depth: int, own: int | None = None, seed: int = 0,
-          spp: int = PROBE_SPP, rounds: int = PROBE_ROUNDS) -> tuple[RouletteFigures, ...]:
-    """Each candidate's figures (see the module docstring), () when there is nothing to choose.
-    `own`: the scene's rr_depth (default its baseline's)."""
+def probe(scene, depths: Sequence[int], *, max_depth: int, seed: int = 0,
+          spp: int = PROBE_SPP, rounds: int = PROBE_ROUNDS) -> tuple[ProbeFigures, ...]:
+    """Each candidate's figures in the order of `depths` (see the module docstring), () when
+    there is nothing to choose."""
     if spp < 2:
         raise ValueError(f"the probe needs at least 2 samples a pixel (two halves), got {spp}")
     if rounds < 2:
@@ -60,10 +67,11 @@ def probe(scene, *, max_depth: int, own: int | None = None, seed: int = 0,
                          f"against the others' image), got {rounds}")
     from magarro.render.pixel_kernel import splits_by_samples
 
-    own = scene.baseline.rr_depth if own is None else own
-    depths = candidates(own, max_depth)
+    depths = tuple(depths)
+    if len(set(depths)) != len(depths) or min(depths, default=1) < 1:
+        raise ValueError(f"candidate rr depths must be distinct and >= 1, got {depths}")
     if len(depths) < 2 or scene.variant.startswith("scalar") \
-            or splits_by_samples(scene.integrator(max_depth, own)):
+            or splits_by_samples(scene.integrator(max_depth, depths[0])):
         return ()
     rects = probe_rects(scene.width, scene.height)
     kept: dict[tuple[int, int], np.ndarray] = {}
@@ -78,8 +86,8 @@ def probe(scene, *, max_depth: int, own: int | None = None, seed: int = 0,
     for rr in depths:
         variance = spp * float(np.mean([_relmse_elsewhere(kept, rr, index, depths, rounds)
                                         for index in range(rounds)]))
-        figures.append(RouletteFigures(rr_depth=rr, variance=_finite(variance),
-                                       cost=_finite(path_cost(scene, max_depth, rr, seed=seed))))
+        figures.append(ProbeFigures(rr, _finite(variance),
+                                    _finite(path_cost(scene, max_depth, rr, seed=seed))))
     return tuple(figures)
 
 

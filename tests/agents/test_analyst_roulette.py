@@ -1,6 +1,6 @@
-"""The Analyst's roulette choice (probe-roulette): a real Analyst agent on a real scene package,
-asked twice; the choice travels in the analysis, and a later work of the same package and
-depth reuses it (no probe)."""
+"""The Analyst's roulette choice (choose-roulette, probe-roulette): a real Analyst agent on a
+real scene package; the choice travels in its own answer and in the analysis, and a later
+request for the same package and depth reuses it (no probe)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import pytest
 from magarro.agents.analyst import roulette_choice
 from magarro.agents.scene_package import pack_scene
 from magarro.ontology.rendering import (
-    ONTOLOGY_NAME as RENDERING, RENDERING as TERMS, AnalyseScene, Analysis, Roulette,
+    ONTOLOGY_NAME as RENDERING, RENDERING as TERMS, AnalyseScene, Analysis, ChooseRoulette,
+    Roulette,
 )
 from magarro.render.scene import load_scene
 from magarro.scenes import Baseline
@@ -21,26 +22,29 @@ pytestmark = pytest.mark.timeout(120)
 EARLY = Baseline(spp=16, max_depth=8, rr_depth=2)
 
 
-async def test_analyst__probe_roulette__chooses_no_roulette_and_a_later_work_reuses_it(
+async def test_analyst__choose_roulette__no_roulette_and_the_analysis_reuses_it(
         analyst_and_client, blob_server):  # noqa: F811
     analyst, client = analyst_and_client
     scene = blob_server(pack_scene("hetero", width=128, height=96, baseline=EARLY))
-    answers = []
-    for work in ("w-rr-1", "w-rr-2"):
-        outcome = await client.request(analyst.address, AnalyseScene(
-            work_id=work, scene=scene, tasks=4, probe_roulette=True), ontology=RENDERING,
-            timeout=90)
-        assert outcome.ok and isinstance(outcome.content, Analysis), outcome
-        answers.append(outcome.content.roulette)
-    first, again = answers
+    outcome = await client.request(analyst.address, ChooseRoulette(work_id="w-rr-1", scene=scene),
+                                   ontology=RENDERING, timeout=90)
+    assert outcome.ok and isinstance(outcome.content, Roulette), outcome
+    first = outcome.content
     assert first.rr_depth == 9 and first.own == 2 and first.max_depth == 8
     assert [c.rr_depth for c in first.candidates] == [2, 9] and first.ratio < 0.97
-    assert first.seconds > 0 and again.seconds == 0.0      # the second from the cache
-    assert again.rr_depth == first.rr_depth and again.candidates == first.candidates
+    assert first.seconds > 0
     assert list(analyst.roulettes) == [(scene.sha256, "", 8)]
 
     outcome = await client.request(analyst.address, AnalyseScene(
-        work_id="w-rr-3", scene=scene, tasks=4), ontology=RENDERING, timeout=90)
+        work_id="w-rr-1", scene=scene, tasks=4, probe_roulette=True), ontology=RENDERING,
+        timeout=90)
+    assert outcome.ok and isinstance(outcome.content, Analysis), outcome
+    again = outcome.content.roulette
+    assert again.seconds == 0.0      # from the cache: not probed again
+    assert again.rr_depth == first.rr_depth and again.candidates == first.candidates
+
+    outcome = await client.request(analyst.address, AnalyseScene(
+        work_id="w-rr-2", scene=scene, tasks=4), ontology=RENDERING, timeout=90)
     assert outcome.ok and outcome.content.roulette is None     # not asked: not probed
 
 

@@ -32,7 +32,8 @@ from magarro.ontology.baseline import Baseline
 from magarro.ontology.errors import ERROR_ONTOLOGY, error_content
 from magarro.ontology.rendering import (
     ONTOLOGY_NAME as RENDERING, AnalyseScene, Analysis, Bid, BidChoice, CallForBids,
-    FailureKind, PrepareScene, ProfileReport, Rectangle, RenderTask, TaskCost, TaskFailed,
+    ChooseRoulette, FailureKind, PrepareScene, ProfileReport, Rectangle, RenderTask, TaskCost,
+    TaskFailed,
     TaskOutline, TileResult, TileSpec, WorkAnnouncement,
 )
 from magarro.ontology.agent_management import ServiceDescription
@@ -91,6 +92,9 @@ class ScriptedAnalyst(FipaAgent):
         self.serve_requests(RENDERING, self._on_request)
 
     async def _on_request(self, incoming: Incoming) -> Reply:
+        if isinstance(incoming.content, ChooseRoulette) and self.roulette is not None:
+            self.requests.append(incoming.content)
+            return inform(self.roulette)
         if not isinstance(incoming.content, AnalyseScene):
             return refuse(error_content("not an analyse-scene"), ontology=ERROR_ONTOLOGY)
         self.requests.append(incoming.content)

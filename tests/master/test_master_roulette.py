@@ -1,15 +1,15 @@
-"""The Master and the Analyst's roulette choice (rules/roulette): which works render at it.
-
-The agents warm their kernels and render the pilot at the rr_depth of the prepare-scene, sent
-before the analysis comes; so a work renders at the choice the Master knew then (an earlier
-analysis of the same package and depth) and at most two kernels an agent are built."""
+"""The Master and the Analyst's roulette choice (rules/roulette): asked before the prepare-scene,
+since the agents warm their kernels and render the pilot at its rr_depth (at most two kernels
+an agent), then carried by the announcement and every render-task."""
 
 from __future__ import annotations
 
 import pytest
 
-from magarro.ontology.rendering import Roulette, RouletteCandidate, Rules, WorkResult
 from magarro.agents.render_summary import roulette_line, summary_text
+from magarro.ontology.rendering import (
+    AnalyseScene, ChooseRoulette, Roulette, RouletteCandidate, Rules, WorkResult,
+)
 from tests.master.scripted_agents import Script
 
 BLUE = (0.0, 0.0, 1.0)
@@ -25,41 +25,56 @@ def _seen(agent, work_id: str, what: str) -> set:
     return {rr for kind, work, rr in agent.rr_depths if kind == what and work == work_id}
 
 
-async def test_master__analyst_chooses_no_roulette__next_work_prepares_and_renders_at_it(farm):
-    # work 1 (cold): prepare-scene at the scene's own (None), tasks at rr 5, the analysis says 9;
-    # work 2 of the same scene: prepare-scene, announcement and every task at rr 9
+def _asked(farm, work_id: str, kind) -> list:
+    return [r for r in farm.analyst.requests if r.work_id == work_id and isinstance(r, kind)]
+
+
+async def test_master__analyst_chooses_no_roulette__prepare_announcement_and_tasks_carry_it(farm):
+    # choose-roulette -> the Analyst: roulette 9; prepare-scene, announcement and every task at
+    # 9; a second work of the same scene does not ask again (the Master keeps the answer)
     farm.analyst.roulette = CHOSEN
     async with farm.agents(a=Script(colour=BLUE)) as agents:
-        cold, warm = farm.work(tag="rr-cold"), farm.work(tag="rr-warm")
-        outcomes = [await farm.render(cold), await farm.render(warm)]
+        works = farm.work(tag="rr-1"), farm.work(tag="rr-2")
+        outcomes = [await farm.render(work) for work in works]
     assert all(o.ok and isinstance(o.content, WorkResult) for o in outcomes), outcomes
     agent = agents["a"]
-    requests = {r.work_id: r for r in farm.analyst.requests}
-    assert requests[cold.work_id].probe_roulette and requests[warm.work_id].probe_roulette
+    for work in works:
+        assert _seen(agent, work.work_id, "prepare-scene") == {9}
+        assert _seen(agent, work.work_id, "render-task") == {9}
+        assert agent.announcements[work.work_id].baseline.rr_depth == 9
+        assert _asked(farm, work.work_id, AnalyseScene)[0].probe_roulette
+    assert len(_asked(farm, works[0].work_id, ChooseRoulette)) == 1
+    assert not _asked(farm, works[1].work_id, ChooseRoulette)
 
-    assert _seen(agent, cold.work_id, "prepare-scene") == {None}
-    assert _seen(agent, cold.work_id, "render-task") == {5}
-    assert _seen(agent, warm.work_id, "prepare-scene") == {9}
-    assert _seen(agent, warm.work_id, "render-task") == {9}
-    assert agent.announcements[warm.work_id].baseline.rr_depth == 9
-
-    first, second = [await farm.report(o) for o in outcomes]
-    assert first["roulette"]["rr_depth"] == 5 and first["roulette"]["chosen"] == 9
-    assert "next work" in first["roulette"]["why"]
-    assert second["roulette"]["rr_depth"] == 9 and second["roulette"]["own"] == 5
-    assert [c["rr_depth"] for c in second["roulette"]["candidates"]] == [5, 9]
+    report = await farm.report(outcomes[0])
+    assert report["roulette"]["rr_depth"] == 9 and report["roulette"]["own"] == 5
+    assert [c["rr_depth"] for c in report["roulette"]["candidates"]] == [5, 9]
+    assert "roulette" in report["phases_seconds"]
 
 
-async def test_master__paper_rules__roulette_not_probed_and_the_scenes_own_used(farm):
+async def test_master__paper_rules__roulette_not_asked_and_the_scenes_own_used(farm):
     farm.analyst.roulette = CHOSEN
     async with farm.agents(b=Script(colour=BLUE)) as agents:
         work = farm.work(tag="rr-paper", rules=Rules.PAPER)
         outcome = await farm.render(work)
     assert outcome.ok, outcome
-    assert not next(r for r in farm.analyst.requests if r.work_id == work.work_id).probe_roulette
+    assert not _asked(farm, work.work_id, ChooseRoulette)
+    assert not _asked(farm, work.work_id, AnalyseScene)[0].probe_roulette
     assert _seen(agents["b"], work.work_id, "prepare-scene") == {None}
     assert _seen(agents["b"], work.work_id, "render-task") == {5}
     assert "roulette" not in await farm.report(outcome)
+
+
+async def test_master__no_roulette_answer__the_scenes_own_and_the_work_goes_on(farm):
+    # the Analyst refuses choose-roulette (an older Analyst): the work renders at rr 5
+    farm.analyst.roulette = None
+    async with farm.agents(c=Script(colour=BLUE)) as agents:
+        work = farm.work(tag="rr-none", scene=await farm.blobs.upload(
+            farm.repository_url, b"another scene the scripted agents never open"))
+        outcome = await farm.render(work)
+    assert outcome.ok, outcome
+    assert _seen(agents["c"], work.work_id, "prepare-scene") == {None}
+    assert _seen(agents["c"], work.work_id, "render-task") == {5}
 
 
 def test_summary__roulette__the_choice_the_scenes_own_and_the_probes_figures():
