@@ -9,8 +9,9 @@ not need (background only, no specular surface, uniform cost) and its cost per b
 pixels (`cost-map`, `magarro.render.block_cost`: what the Master's sample map weighs).
 Also a responder for `choose-roulette` (the default rules, asked before the render agents warm
 their kernels): where Russian roulette starts at the work's max_depth (`roulette`:
-render/roulette probes the candidates, rules/roulette chooses); an `analyse-scene` with
-`probe-roulette` carries the same choice in its analysis.
+render/roulette probes the candidates, rules/roulette chooses), or, without `probe`, only a
+choice made before; an `analyse-scene` with `probe-roulette` carries the choice in its
+analysis (never probing: the analysis is on the work's critical path).
 
 State owned: loaded scenes by package digest (the last few), unpacked in the cache folder, and
 the map of each (`maps`): the map is a deterministic pass over the scene alone, so a later work
@@ -60,6 +61,8 @@ class AnalystAgent(FipaAgent):
         # (package digest, variant, max_depth) -> its Roulette (the probe: 0.8-1.0 CPU s at
         # 640x480, bench/roulette.py --probe)
         self.roulettes: OrderedDict[tuple[str, str, int], Roulette] = OrderedDict()
+        # (digest, variant, the request's max_depth or None) -> the key above (its depth known)
+        self.known: dict[tuple[str, str, int | None], tuple[str, str, int]] = {}
 
     async def setup(self) -> None:
         self.serve_requests(ONTOLOGY_NAME, self._on_request)
@@ -90,11 +93,12 @@ class AnalystAgent(FipaAgent):
             return failed_because(f"analysis of {scene.name} failed: {error}")
         roulette = None
         if job.probe_roulette:
-            try:
-                roulette = await self._roulette(scene, roulette_key)
-            except Exception:  # noqa: BLE001 (no choice: the work keeps the scene's own)
-                log.exception("roulette probe of %s failed; the scene's rr_depth is kept",
-                              scene.name)
+            self.known[(*key, job.max_depth)] = roulette_key
+            # the choice made for this work's choose-roulette, if any (never probed here: the
+            # analysis is on the work's critical path)
+            roulette = self.roulettes.get(roulette_key)
+            if roulette is not None:
+                roulette = msgspec.structs.replace(roulette, seconds=0.0)
         _keep(self.maps, key, imap)
         from magarro.render.block_cost import with_cost_maps
 
@@ -111,13 +115,20 @@ class AnalystAgent(FipaAgent):
         return inform(analysis(tasks))
 
     async def _choose_roulette(self, job: ChooseRoulette) -> Reply:
+        known = self.roulettes.get(self.known.get((job.scene.sha256, job.variant or "",
+                                                   job.max_depth), ()))
+        if not job.probe:
+            return inform(msgspec.structs.replace(known, seconds=0.0)) if known else \
+                failed_because("no roulette choice made yet for this scene and depth")
         try:
             scene = await self.scenes.scene(job.scene, variant=job.variant)
         except SceneUnavailable as error:
             return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
         depth = scene.baseline.max_depth if job.max_depth is None else job.max_depth
+        key = (job.scene.sha256, job.variant or "", depth)
+        self.known[job.scene.sha256, job.variant or "", job.max_depth] = key
         try:
-            return inform(await self._roulette(scene, (job.scene.sha256, job.variant or "", depth)))
+            return inform(await self._roulette(scene, key))
         except Exception as error:  # noqa: BLE001 (a Mitsuba error becomes a FIPA failure)
             return failed_because(f"roulette probe of {scene.name} failed: {error}")
 

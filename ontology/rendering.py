@@ -327,8 +327,8 @@ class ProfileReport(_Value, tag="profile-report", kw_only=True):
 
 class AnalyseScene(_Value, tag="analyse-scene", kw_only=True):
     """Master -> Analyst (fipa-request): importance map and partition of a scene; with
-    `probe_roulette` also where Russian roulette should start at the work's `max_depth`
-    (None: the scene's own), rules/roulette."""
+    `probe_roulette` also the roulette choice made for the work's `max_depth` (None: the
+    scene's own) by a choose-roulette, if any (the analysis never probes)."""
 
     work_id: Id
     scene: BlobRef
@@ -344,12 +344,15 @@ class ChooseRoulette(_Value, tag="choose-roulette", kw_only=True):
     """Master -> Analyst (fipa-request), before the prepare-scene: where Russian roulette should
     start in a work of `scene` at `max_depth` (None: the scene's own); inform: `roulette`. The
     agents warm their kernels and render the pilot at the answer, so a work's kernels are its
-    own (at most 2 an agent); the Analyst keeps the answer per package, variant and depth."""
+    own (at most 2 an agent); the Analyst keeps the answer per package, variant and depth.
+    `probe` false: answer only a choice already made (failure otherwise, at once): a short
+    work does not wait for a probe."""
 
     work_id: Id
     scene: BlobRef
     variant: Variant | None = None
     max_depth: Depth | None = None
+    probe: bool = True
 
 
 class RouletteCandidate(_Value, tag="roulette-candidate", kw_only=True):

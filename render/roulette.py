@@ -17,6 +17,11 @@ the Analyst passes them; the render layer does not read the rules), a `ProbeFigu
   1.11-1.19 (cornell, load 7) and 0.3-2.3 at 128x128: a render's fixed cost and the load's
   noise are of the size of the difference.
 
+What it costs (hetero 640x480): 0.70-0.86 CPU s with its kernels compiled (load 4.5), 2.4 CPU s
+in a fresh process and 3.7 with drjit's disk cache empty (load 10): the path-count tracer's
+per-bounce kernels 1.1-1.3 CPU s a candidate cold, the two uniform kernels 0.2 each, the four
+stripe renders 0.22-0.25 each.
+
 `rules/roulette.choose` picks from these. Fewer than two candidates, or a splatting integrator
 (no per-pixel sample), or the scalar variant: nothing probed, ().
 """

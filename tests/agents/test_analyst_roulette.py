@@ -48,6 +48,22 @@ async def test_analyst__choose_roulette__no_roulette_and_the_analysis_reuses_it(
     assert outcome.ok and outcome.content.roulette is None     # not asked: not probed
 
 
+async def test_analyst__no_probe__no_choice_yet_and_the_analysis_does_not_probe(
+        analyst_and_client, blob_server):  # noqa: F811
+    # choose-roulette without a probe on a new package: failure at once; the analysis answers
+    # without a choice (it never probes: it is on the work's critical path)
+    analyst, client = analyst_and_client
+    scene = blob_server(pack_scene("hetero", width=128, height=96, baseline=EARLY))
+    quick = ChooseRoulette(work_id="w-q-1", scene=scene, probe=False)
+    outcome = await client.request(analyst.address, quick, ontology=RENDERING, timeout=30)
+    assert not outcome.ok and "no roulette choice" in outcome.reason
+    outcome = await client.request(analyst.address, AnalyseScene(
+        work_id="w-q-1", scene=scene, tasks=4, probe_roulette=True), ontology=RENDERING,
+        timeout=90)
+    assert outcome.ok and outcome.content.roulette is None
+    assert not analyst.roulettes
+
+
 def test_roulette_choice__an_unbounded_depth__the_scenes_own_with_nothing_probed():
     scene = load_scene("cornell", width=32, height=32,
                        baseline=Baseline(spp=4, max_depth=-1, rr_depth=5))

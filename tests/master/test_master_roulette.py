@@ -7,8 +7,10 @@ from __future__ import annotations
 import pytest
 
 from magarro.agents.render_summary import roulette_line, summary_text
+from magarro.agents.master import waits_for_roulette
 from magarro.ontology.rendering import (
-    AnalyseScene, ChooseRoulette, Roulette, RouletteCandidate, Rules, WorkResult,
+    AnalyseScene, BlobRef, ChooseRoulette, Roulette, RouletteCandidate, Rules, WorkRequest,
+    WorkResult,
 )
 from tests.master.scripted_agents import Script
 
@@ -44,6 +46,8 @@ async def test_master__analyst_chooses_no_roulette__prepare_announcement_and_tas
         assert agent.announcements[work.work_id].baseline.rr_depth == 9
         assert _asked(farm, work.work_id, AnalyseScene)[0].probe_roulette
     assert len(_asked(farm, works[0].work_id, ChooseRoulette)) == 1
+    # no time budget of a minute: the Master does not wait for a probe
+    assert not _asked(farm, works[0].work_id, ChooseRoulette)[0].probe
     assert not _asked(farm, works[1].work_id, ChooseRoulette)
 
     report = await farm.report(outcomes[0])
@@ -75,6 +79,14 @@ async def test_master__no_roulette_answer__the_scenes_own_and_the_work_goes_on(f
     assert outcome.ok, outcome
     assert _seen(agents["c"], work.work_id, "prepare-scene") == {None}
     assert _seen(agents["c"], work.work_id, "render-task") == {5}
+
+
+@pytest.mark.parametrize("budget, waits", [(None, False), (6.0, False), (19.9, False),
+                                           (20.0, True), (300.0, True)])
+def test_waits_for_roulette__only_a_work_of_twenty_seconds_or_more(budget, waits):
+    work = WorkRequest(work_id="w", scene=BlobRef(url="http://127.0.0.1:1/b", sha256="0" * 64,
+                                                  size=1), time_budget=budget)
+    assert waits_for_roulette(work) is waits
 
 
 def test_summary__roulette__the_choice_the_scenes_own_and_the_probes_figures():
