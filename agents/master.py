@@ -98,10 +98,6 @@ BID_DEADLINE_S = 5.0            # reply-by of a cfp
 ANNOUNCE_TIMEOUT_S = 600.0      # fetch the scene, load it, profile its tasks
 AGREE_TIMEOUT_S = 15.0          # an announced agent agrees at once (before fetching anything)
 ANALYSIS_TIMEOUT_S = 1800.0
-# A cold roulette probe keeps the agents waiting for 2-4 CPU s (above), once a package and
-# depth: the choice gains 5-9% of the rendering (hetero) of this work and every later one. A
-# work shorter than this (a test, the demo) does not wait; a one-shot farm never profits.
-ROULETTE_WAIT_MIN_S = 20.0
 RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own deadlines act first
 NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
 MIN_FREE_BYTES = 1 << 20        # less free space than this under the state folder: full
@@ -189,11 +185,6 @@ def _sample_weight(run: _Run, spp: int | None) -> float:
     if spp is None:
         return 1.0
     return min(1e6, max(1e-6, run.baseline.spp / spp))
-
-
-def waits_for_roulette(work: WorkRequest) -> bool:
-    """Whether `work` waits for a roulette probe (ROULETTE_WAIT_MIN_S of time budget or more)."""
-    return work.time_budget is not None and work.time_budget >= ROULETTE_WAIT_MIN_S
 
 
 SPEED_PRIOR_S = 1.0   # seconds of "as the pilot predicted" that the measured speed starts from
@@ -429,9 +420,11 @@ class MasterAgent(FipaAgent):
         probes a package once per variant and depth: 0.7-0.9 CPU s at 640x480 with its
         kernels compiled, 2.4-3.7 CPU s cold, mostly the path-count tracer's kernels; a cold
         work's wait was 8.6 s at load 6-9, bench/results/roulette-equal_time.log). Only a
-        work of a time budget of ROULETTE_WAIT_MIN_S or more waits for a probe; any other
+        work of a time budget of rules/roulette.WAIT_MIN_S or more waits for a probe; any other
         takes a choice already made, else the scene's own. None, the scene's own, for rules
         paper or when the Analyst gives no answer (best effort)."""
+        from magarro.rules.roulette import waits_for_probe
+
         if work.rules is not Rules.SAMPLES:
             return None
         key = (work.scene.sha256, work.variant or "", work.max_depth)
@@ -440,7 +433,7 @@ class MasterAgent(FipaAgent):
                 outcome = await self.request(
                     self.services.analyst, ChooseRoulette(
                         work_id=work.work_id, scene=work.scene, variant=work.variant,
-                        max_depth=work.max_depth, probe=waits_for_roulette(work)),
+                        max_depth=work.max_depth, probe=waits_for_probe(work.time_budget)),
                     ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
             except Exception as error:  # noqa: BLE001 (best effort, see above)
                 log.info("work=%s choose-roulette: %s", work.work_id, error)

@@ -134,11 +134,20 @@ def _render_path(run, composition, tiles) -> dict:
 
 def roulette_report(run) -> dict:
     """Where roulette started in the work, the scene's own, and what the Analyst's probe
-    measured (rules/roulette): {"roulette": {...}}, or {} when the rules did not probe."""
+    measured (rules/roulette): {"roulette": {...}}, or {} under rules paper (the scene's)."""
+    from magarro.rules.roulette import WAIT_MIN_S
+
     probed = run.analysis.roulette
-    if probed is None:
-        return {}
     used = run.baseline.rr_depth
+    if probed is None:
+        if not run.by_samples:
+            return {}
+        return {"roulette": {
+            "rr_depth": used, "own": run.analysis.baseline.rr_depth, "chosen": None,
+            "max_depth": run.baseline.max_depth, "ratio": 1.0, "probe_seconds": 0.0,
+            "why": f"not probed (a work of under {WAIT_MIN_S:g} s of --time waits for no "
+                   "probe, and no earlier one chose for this scene and depth)",
+            "candidates": []}}
     note = probed.why
     if probed.rr_depth != used:   # no choose-roulette answer before the prepare-scene
         note += f"; this work rendered at {used} (no choice before its agents warmed kernels)"

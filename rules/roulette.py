@@ -28,6 +28,10 @@ from typing import Sequence
 # queries), its variance's noise is the spread. A switch needs more than one std of it; where
 # the candidates are truly equal a switch by noise costs nothing.
 MARGIN = 0.03
+# A cold probe keeps the agents waiting for 2-4 CPU s (render/roulette), once a package and
+# depth: the choice gains 5-9% of the rendering (hetero) of that work and every later one. A
+# work with less time (a test, the demo) does not wait; a one-shot farm never profits.
+WAIT_MIN_S = 20.0
 # no roulette only where paths are short anyway: at depth 8 it cost 1.09x (hetero) and 1.15x
 # (cornell) of rr 5; a deeper bound lets a closed box's paths run to it
 NO_ROULETTE_MAX_DEPTH = 16
@@ -111,3 +115,9 @@ def choose(figures: Sequence[RouletteFigures], *, own: int,
     return RouletteChoice(rr_depth=own, own=own, ratio=1.0,
                           why=f"the scene's own: no candidate better by {100 * margin:.0f}%"
                           + (f" (best {ratio:.3f})" if best != own else ""))
+
+
+def waits_for_probe(time_budget: float | None) -> bool:
+    """Whether a work of this time budget (None: none given) waits for a probe: WAIT_MIN_S
+    seconds or more. Any other takes a choice made before, or the scene's own."""
+    return time_budget is not None and time_budget >= WAIT_MIN_S

@@ -7,10 +7,8 @@ from __future__ import annotations
 import pytest
 
 from magarro.agents.render_summary import roulette_line, summary_text
-from magarro.agents.master import waits_for_roulette
 from magarro.ontology.rendering import (
-    AnalyseScene, BlobRef, ChooseRoulette, Roulette, RouletteCandidate, Rules, WorkRequest,
-    WorkResult,
+    AnalyseScene, ChooseRoulette, Roulette, RouletteCandidate, Rules, WorkResult,
 )
 from tests.master.scripted_agents import Script
 
@@ -79,14 +77,10 @@ async def test_master__no_roulette_answer__the_scenes_own_and_the_work_goes_on(f
     assert outcome.ok, outcome
     assert _seen(agents["c"], work.work_id, "prepare-scene") == {None}
     assert _seen(agents["c"], work.work_id, "render-task") == {5}
-
-
-@pytest.mark.parametrize("budget, waits", [(None, False), (6.0, False), (19.9, False),
-                                           (20.0, True), (300.0, True)])
-def test_waits_for_roulette__only_a_work_of_twenty_seconds_or_more(budget, waits):
-    work = WorkRequest(work_id="w", scene=BlobRef(url="http://127.0.0.1:1/b", sha256="0" * 64,
-                                                  size=1), time_budget=budget)
-    assert waits_for_roulette(work) is waits
+    roulette = (await farm.report(outcome))["roulette"]
+    assert (roulette["rr_depth"], roulette["own"], roulette["chosen"]) == (5, 5, None)
+    assert roulette_line(roulette).startswith(
+        "Russian roulette from depth 5 (the scene's: 5): not probed")
 
 
 def test_summary__roulette__the_choice_the_scenes_own_and_the_probes_figures():

@@ -7,6 +7,7 @@ from hypothesis import given, strategies as st
 
 from magarro.rules.roulette import (
     MARGIN, NO_ROULETTE_MAX_DEPTH, RouletteFigures, candidates, choose, no_roulette,
+    waits_for_probe,
 )
 
 
@@ -86,3 +87,9 @@ def test_never_picks_a_candidate_not_better_by_the_margin(own_v, own_c, other_v,
     else:
         assert choice.ratio == 1.0
     assert MARGIN < 0.5
+
+
+@pytest.mark.parametrize("budget, waits", [(None, False), (6.0, False), (19.9, False),
+                                           (20.0, True), (300.0, True)])
+def test_only_a_work_of_twenty_seconds_or_more_waits_for_a_probe(budget, waits):
+    assert waits_for_probe(budget) is waits
