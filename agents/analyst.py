@@ -36,6 +36,7 @@ from magarro.ontology.rendering import (
 )
 from magarro.platform.agent import FipaAgent
 from magarro.platform.interaction import Incoming, Reply, agree, failed_because, inform, refused_because
+from magarro.rules.roulette import probes_by_samples
 
 log = logging.getLogger(__name__)
 
@@ -117,13 +118,19 @@ class AnalystAgent(FipaAgent):
     async def _choose_roulette(self, job: ChooseRoulette) -> Reply:
         known = self.roulettes.get(self.known.get((job.scene.sha256, job.variant or "",
                                                    job.max_depth), ()))
-        if not job.probe:
+        def made_before() -> Reply:
             return inform(msgspec.structs.replace(known, seconds=0.0)) if known else \
                 failed_because("no roulette choice made yet for this scene and depth")
+
+        if not job.probe:
+            return made_before()
         try:
             scene = await self.scenes.scene(job.scene, variant=job.variant)
         except SceneUnavailable as error:
             return failed_because(f"scene {job.scene.sha256[:12]} unavailable: {error}")
+        if not probes_by_samples(scene.width, scene.height, job.spp or scene.baseline.spp,
+                                 job.min_samples):
+            return made_before()
         depth = scene.baseline.max_depth if job.max_depth is None else job.max_depth
         key = (job.scene.sha256, job.variant or "", depth)
         self.known[job.scene.sha256, job.variant or "", job.max_depth] = key

@@ -420,10 +420,11 @@ class MasterAgent(FipaAgent):
         probes a package once per variant and depth: 0.7-0.9 CPU s at 640x480 with its
         kernels compiled, 2.4-3.7 CPU s cold, mostly the path-count tracer's kernels; a cold
         work's wait was 8.6 s at load 6-9, bench/results/roulette-equal_time.log). Only a
-        work of a time budget of rules/roulette.WAIT_MIN_S or more waits for a probe; any other
-        takes a choice already made, else the scene's own. None, the scene's own, for rules
+        work of a time budget of rules/roulette.WAIT_MIN_S or more, or one without a budget of
+        PROBE_MIN_SAMPLES pixel samples or more (the Analyst, who loads the scene, tells), waits
+        for a probe; any other takes a choice already made, else the scene's own. None, the scene's own, for rules
         paper or when the Analyst gives no answer (best effort)."""
-        from magarro.rules.roulette import waits_for_probe
+        from magarro.rules.roulette import probe_min_samples, waits_for_probe
 
         if work.rules is not Rules.SAMPLES:
             return None
@@ -433,7 +434,8 @@ class MasterAgent(FipaAgent):
                 outcome = await self.request(
                     self.services.analyst, ChooseRoulette(
                         work_id=work.work_id, scene=work.scene, variant=work.variant,
-                        max_depth=work.max_depth, probe=waits_for_probe(work.time_budget)),
+                        max_depth=work.max_depth, probe=waits_for_probe(work.time_budget),
+                        spp=work.spp, min_samples=probe_min_samples(work.time_budget)),
                     ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
             except Exception as error:  # noqa: BLE001 (best effort, see above)
                 log.info("work=%s choose-roulette: %s", work.work_id, error)

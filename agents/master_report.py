@@ -135,7 +135,7 @@ def _render_path(run, composition, tiles) -> dict:
 def roulette_report(run) -> dict:
     """Where roulette started in the work, the scene's own, and what the Analyst's probe
     measured (rules/roulette): {"roulette": {...}}, or {} under rules paper (the scene's)."""
-    from magarro.rules.roulette import WAIT_MIN_S
+    from magarro.rules.roulette import PROBE_MIN_SAMPLES, WAIT_MIN_S
 
     probed = run.analysis.roulette
     used = run.baseline.rr_depth
@@ -145,8 +145,9 @@ def roulette_report(run) -> dict:
         return {"roulette": {
             "rr_depth": used, "own": run.analysis.baseline.rr_depth, "chosen": None,
             "max_depth": run.baseline.max_depth, "ratio": 1.0, "probe_seconds": 0.0,
-            "why": f"not probed (a work of under {WAIT_MIN_S:g} s of --time waits for no "
-                   "probe, and no earlier one chose for this scene and depth)",
+            "why": f"not probed (a work of under {WAIT_MIN_S:g} s of --time, or without one "
+                   f"of under {PROBE_MIN_SAMPLES:,} pixel samples, waits for no probe, and no "
+                   "earlier one chose for this scene and depth)",
             "candidates": []}}
     note = probed.why
     if probed.rr_depth != used:   # no choose-roulette answer before the prepare-scene

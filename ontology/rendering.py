@@ -346,13 +346,17 @@ class ChooseRoulette(_Value, tag="choose-roulette", kw_only=True):
     agents warm their kernels and render the pilot at the answer, so a work's kernels are its
     own (at most 2 an agent); the Analyst keeps the answer per package, variant and depth.
     `probe` false: answer only a choice already made (failure otherwise, at once): a short
-    work does not wait for a probe."""
+    work does not wait for a probe. `min_samples` > 0: probe only a work of at least that many
+    pixel samples (the scene's pixels x `spp`, None: its own), else as without `probe` (a work
+    without a time budget is as long as its samples)."""
 
     work_id: Id
     scene: BlobRef
     variant: Variant | None = None
     max_depth: Depth | None = None
     probe: bool = True
+    spp: Samples | None = None
+    min_samples: Annotated[int, Meta(ge=0, le=1 << 62)] = 0
 
 
 class RouletteCandidate(_Value, tag="roulette-candidate", kw_only=True):

@@ -32,6 +32,10 @@ MARGIN = 0.03
 # depth: the choice gains 5-9% of the rendering (hetero) of that work and every later one. A
 # work with less time (a test, the demo) does not wait; a one-shot farm never profits.
 WAIT_MIN_S = 20.0
+# A work rendered by samples (no --time: its length is not known before the pilot) waits for a
+# probe when it renders at least this many pixel samples: 640x480 at 256 spp (79 M) took 24 s
+# of 2 cores here (plain mi.render, hetero), so 2^26 is about WAIT_MIN_S of such a scene.
+PROBE_MIN_SAMPLES = 1 << 26
 # no roulette only where paths are short anyway: at depth 8 it cost 1.09x (hetero) and 1.15x
 # (cornell) of rr 5; a deeper bound lets a closed box's paths run to it
 NO_ROULETTE_MAX_DEPTH = 16
@@ -119,5 +123,20 @@ def choose(figures: Sequence[RouletteFigures], *, own: int,
 
 def waits_for_probe(time_budget: float | None) -> bool:
     """Whether a work of this time budget (None: none given) waits for a probe: WAIT_MIN_S
-    seconds or more. Any other takes a choice made before, or the scene's own."""
-    return time_budget is not None and time_budget >= WAIT_MIN_S
+    seconds or more, or no budget (then as `probes_by_samples` says). Any other takes a choice
+    made before, or the scene's own."""
+    return time_budget is None or time_budget >= WAIT_MIN_S
+
+
+def probe_min_samples(time_budget: float | None) -> int:
+    """The pixel samples a work must render to wait for a probe: PROBE_MIN_SAMPLES without a
+    time budget (its length is its samples), none with one (the budget decided)."""
+    return PROBE_MIN_SAMPLES if time_budget is None else 0
+
+
+def probes_by_samples(width: int, height: int, spp: int, min_samples: int) -> bool:
+    """Whether a work of width x height pixels at spp renders at least `min_samples`."""
+    if width < 1 or height < 1 or spp < 1 or min_samples < 0:
+        raise ValueError(f"a {width}x{height} image at {spp} spp, at least {min_samples}: "
+                         "sizes and samples must be >= 1, the bound >= 0")
+    return width * height * spp >= min_samples

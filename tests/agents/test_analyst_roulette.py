@@ -64,6 +64,23 @@ async def test_analyst__no_probe__no_choice_yet_and_the_analysis_does_not_probe(
     assert not analyst.roulettes
 
 
+async def test_analyst__a_work_of_few_samples__not_probed_a_long_one_probed(
+        analyst_and_client, blob_server):  # noqa: F811
+    # a work without a time budget waits for a probe only if it renders min-samples pixel
+    # samples: 128x96 at 16 spp is 196,608, so a bound above it answers the known choice only
+    analyst, client = analyst_and_client
+    scene = blob_server(pack_scene("hetero", width=128, height=96, baseline=EARLY))
+    short = ChooseRoulette(work_id="w-s-1", scene=scene, min_samples=128 * 96 * 16 + 1)
+    outcome = await client.request(analyst.address, short, ontology=RENDERING, timeout=30)
+    assert not outcome.ok and "no roulette choice" in outcome.reason
+    assert not analyst.roulettes
+    long = ChooseRoulette(work_id="w-s-2", scene=scene, spp=64, min_samples=128 * 96 * 16 + 1)
+    outcome = await client.request(analyst.address, long, ontology=RENDERING, timeout=90)
+    assert outcome.ok and outcome.content.rr_depth == 9, outcome
+    outcome = await client.request(analyst.address, short, ontology=RENDERING, timeout=30)
+    assert outcome.ok and outcome.content.seconds == 0.0     # the choice made before
+
+
 def test_roulette_choice__an_unbounded_depth__the_scenes_own_with_nothing_probed():
     scene = load_scene("cornell", width=32, height=32,
                        baseline=Baseline(spp=4, max_depth=-1, rr_depth=5))

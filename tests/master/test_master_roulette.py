@@ -7,6 +7,7 @@ from __future__ import annotations
 import pytest
 
 from magarro.agents.render_summary import roulette_line, summary_text
+from magarro.rules.roulette import PROBE_MIN_SAMPLES
 from magarro.ontology.rendering import (
     AnalyseScene, ChooseRoulette, Roulette, RouletteCandidate, Rules, WorkResult,
 )
@@ -44,8 +45,9 @@ async def test_master__analyst_chooses_no_roulette__prepare_announcement_and_tas
         assert agent.announcements[work.work_id].baseline.rr_depth == 9
         assert _asked(farm, work.work_id, AnalyseScene)[0].probe_roulette
     assert len(_asked(farm, works[0].work_id, ChooseRoulette)) == 1
-    # no time budget of a minute: the Master does not wait for a probe
-    assert not _asked(farm, works[0].work_id, ChooseRoulette)[0].probe
+    # no time budget: a probe if the scene renders PROBE_MIN_SAMPLES (the Analyst tells)
+    asked = _asked(farm, works[0].work_id, ChooseRoulette)[0]
+    assert asked.probe and asked.min_samples == PROBE_MIN_SAMPLES
     assert not _asked(farm, works[1].work_id, ChooseRoulette)
 
     report = await farm.report(outcomes[0])

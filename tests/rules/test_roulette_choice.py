@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 from magarro.rules.roulette import (
-    MARGIN, NO_ROULETTE_MAX_DEPTH, RouletteFigures, candidates, choose, no_roulette,
-    waits_for_probe,
+    MARGIN, NO_ROULETTE_MAX_DEPTH, PROBE_MIN_SAMPLES, RouletteFigures, candidates, choose,
+    no_roulette, probe_min_samples, probes_by_samples, waits_for_probe,
 )
 
 
@@ -89,7 +89,21 @@ def test_never_picks_a_candidate_not_better_by_the_margin(own_v, own_c, other_v,
     assert MARGIN < 0.5
 
 
-@pytest.mark.parametrize("budget, waits", [(None, False), (6.0, False), (19.9, False),
+@pytest.mark.parametrize("budget, waits", [(None, True), (6.0, False), (19.9, False),
                                            (20.0, True), (300.0, True)])
-def test_only_a_work_of_twenty_seconds_or_more_waits_for_a_probe(budget, waits):
+def test_only_a_work_of_twenty_seconds_or_more_or_of_no_budget_waits_for_a_probe(budget, waits):
     assert waits_for_probe(budget) is waits
+
+
+def test_a_work_without_a_budget_is_probed_by_its_samples():
+    assert probe_min_samples(None) == PROBE_MIN_SAMPLES
+    assert probe_min_samples(20.0) == 0           # the budget decided
+    assert probes_by_samples(640, 480, 256, PROBE_MIN_SAMPLES)        # 79 M: about 24 s here
+    assert not probes_by_samples(160, 120, 64, PROBE_MIN_SAMPLES)     # the demo's size
+    assert probes_by_samples(1, 1, 1, 0)
+
+
+@pytest.mark.parametrize("width, height, spp, bound", [(0, 4, 4, 0), (4, 4, 0, 0), (4, 4, 4, -1)])
+def test_probes_by_samples__bad_sizes__value_error(width, height, spp, bound):
+    with pytest.raises(ValueError):
+        probes_by_samples(width, height, spp, bound)
