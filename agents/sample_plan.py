@@ -49,17 +49,21 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
     from magarro.render.block_cost import block_costs
     from magarro.render.sample_sums import W1, pixel_error
 
-    rel = pixel_error(pilot_data) if pilot_data is not None else None
+    # Per block, each measured task's variance is its shape's (below): the per-pixel relMSE of
+    # the pilot is then not needed at all (computing it cost 38 of the 103 CPU ms between the
+    # pilot and the first award, cornell 640x480).
+    shaped = per_block and pilot_data is not None and pilot_spp >= 2
+    rel = pixel_error(pilot_data) if pilot_data is not None and not shaped else None
     cost, variance = {}, {}
     for t in tasks:
         c = costs.get(t.task_id)
         if c is not None and c.profile_spp > 0:
             cost[t.task_id] = c.profile_seconds / (c.profile_spp * t.rect.size)
-        if rel is not None:
+        if pilot_data is not None:
             r = t.rect
             if (pilot_data[r.y:r.y + r.height, r.x:r.x + r.width, W1] > 0).all():
-                error = float(rel[r.y:r.y + r.height, r.x:r.x + r.width].mean())
-                variance[t.task_id] = error * pilot_spp
+                variance[t.task_id] = 0.0 if rel is None else \
+                    float(rel[r.y:r.y + r.height, r.x:r.x + r.width].mean()) * pilot_spp
     # A pilot of a few samples on a small task is mostly a pass's fixed cost and the machine's
     # load: its own figure is noise (at 40x30, costs 10x apart made one task take 97 spp of a
     # baseline of 8; at 160x120, `--opt N` rendered 176% of the baseline's samples). So the
@@ -76,7 +80,7 @@ def task_figures(tasks: Sequence[TaskOutline], costs: Mapping[str, TaskCost],
                     for k, v in cost.items()}
     fallback_cost = statistics.median(cost.values()) if cost else 1e-7
     shapes = {}
-    if per_block and pilot_data is not None and pilot_spp >= 2 and variance:
+    if shaped and variance:
         # Per block: where the pilot measured a task, its samples spread over its blocks by
         # sqrt(v_b / c_b) and the task's figures become that shape's V' and C'
         # (rules/pixel_allocation), so the allocation between tasks is the per-block optimum.
@@ -221,19 +225,38 @@ def pixel_variance(data: np.ndarray, spp: int) -> np.ndarray:
     squared difference of the two halves over 4 (the variance of their mean) times the
     samples, over the square of the image blurred 3x3 (+ eps, as relMSE): a pixel that the
     few pilot samples left dark by chance must not read as a huge relative error. 0 where a
-    half has no samples. One difference per pixel is noisy: pool it (render/sample_map)."""
+    half has no samples. One difference per pixel is noisy: pool it (render/sample_map).
+
+    Channel by channel on planes (one reciprocal per weight, not a divide per channel): the
+    same figures in 26 against 52 CPU ms at 640x480 (strided reads of 3 channels of 8 were
+    most of it), on the Master's path from the pilot to the first award."""
     from magarro.render.metrics import RELMSE_EPSILON
-    from magarro.render.sample_sums import W, W1, halves
+    from magarro.render.sample_sums import B, R, R1, W, W1
 
-    image, even, odd = halves(data)
-    both = (data[..., W] - data[..., W1] > 0) & (data[..., W1] > 0)
-    spread = ((even.astype(np.float64) - odd) ** 2 / 4.0 * spp)
-    level = _box3(image.astype(np.float64))
-    return np.where(both, (spread / (level ** 2 + RELMSE_EPSILON)).mean(axis=-1), 0.0)
+    planes = np.moveaxis(np.asarray(data), -1, 0).astype(np.float64, order="C")
+    weight, odd_weight = planes[W], planes[W1]
+    even_weight = weight - odd_weight
+    both = (even_weight > 0) & (odd_weight > 0)
+    inverse, even_inverse, odd_inverse = (_inverse(w) for w in (weight, even_weight, odd_weight))
+    total = np.zeros(weight.shape)
+    for c in range(B - R + 1):
+        odd = planes[R1 + c] * odd_inverse
+        spread = (planes[R + c] - planes[R1 + c]) * even_inverse - odd
+        level = _box3_plane(planes[R + c] * inverse)
+        total += spread * spread / (level * level + RELMSE_EPSILON)
+    total *= spp / (4.0 * (B - R + 1))
+    total[~both] = 0.0
+    return total
 
 
-def _box3(image: np.ndarray) -> np.ndarray:
-    """A 3x3 box blur of (h, w, c), edges repeated."""
-    padded = np.pad(image, ((1, 1), (1, 1), (0, 0)), mode="edge")
-    h, w = image.shape[:2]
-    return sum(padded[dy:dy + h, dx:dx + w] for dy in range(3) for dx in range(3)) / 9.0
+def _inverse(weight: np.ndarray) -> np.ndarray:
+    """1 / weight where weight > 0, else 0."""
+    return np.divide(1.0, weight, out=np.zeros(weight.shape), where=weight > 0)
+
+
+def _box3_plane(plane: np.ndarray) -> np.ndarray:
+    """A 3x3 box blur of (h, w), edges repeated (separable: rows, then columns)."""
+    padded = np.pad(plane, 1, mode="edge")
+    h, w = plane.shape
+    rows = padded[:, 0:w] + padded[:, 1:w + 1] + padded[:, 2:w + 2]
+    return (rows[0:h] + rows[1:h + 1] + rows[2:h + 2]) / 9.0

@@ -276,3 +276,53 @@ def test_task_figures__cost_map__dear_blocks_get_fewer_samples_cost_figure_follo
     assert ratio == pytest.approx(4 ** (SHAPE_COST_WEIGHT / 2), rel=0.12) and ratio > 1.2
     assert np.ptp(flat_counts) <= 64
     assert shaped.cost < 0.95 * flat.cost
+
+
+def test_pixel_variance__random_sums_some_half_empty__halves_spread_over_blurred_level():
+    # the per-pixel variance as its definition says, pixel by pixel: (even - odd)^2 / 4 * spp
+    # over (3x3-blurred image)^2 + eps, channel mean; 0 where a half has no samples (here: no
+    # odd samples in row 0, none at all in one pixel)
+    from magarro.agents.sample_plan import pixel_variance
+    from magarro.render.metrics import RELMSE_EPSILON
+
+    rng = np.random.default_rng(7)
+    h, w, spp = 6, 9, 8
+    data = np.zeros((h, w, CHANNELS))
+    even, odd = rng.uniform(0.0, 2.0, (h, w, 3)), rng.uniform(0.0, 2.0, (h, w, 3))
+    data[..., 0:3], data[..., 3] = (even + odd) * spp / 2, spp
+    data[..., 4:7], data[..., 7] = odd * spp / 2, spp / 2
+    data[0, :, 4:8] = 0.0
+    data[0, :, 0:3] = even[0] * spp / 2
+    data[0, :, 3] = spp / 2
+    data[3, 4] = 0.0
+    image = np.where(data[..., 3:4] > 0, data[..., 0:3] / np.maximum(data[..., 3:4], 1e-300), 0)
+    padded = np.pad(image, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    expected = np.zeros((h, w))
+    for y in range(h):
+        for x in range(w):
+            if data[y, x, 7] <= 0 or data[y, x, 3] - data[y, x, 7] <= 0:
+                continue
+            e = (data[y, x, 0:3] - data[y, x, 4:7]) / (data[y, x, 3] - data[y, x, 7])
+            o = data[y, x, 4:7] / data[y, x, 7]
+            level = padded[y:y + 3, x:x + 3].mean(axis=(0, 1))
+            expected[y, x] = ((e - o) ** 2 / 4 * spp / (level ** 2 + RELMSE_EPSILON)).mean()
+    got = pixel_variance(data, spp)
+    assert got.shape == (h, w)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-15)
+    assert (got[0] == 0).all() and got[3, 4] == 0 and (got[1:] > 0).sum() == (h - 1) * w - 1
+
+
+def test_task_figures__per_block_or_not__same_measured_tasks_and_costs():
+    # the per-block figures skip the pixels' relMSE (the shapes give the variance), not the
+    # check of which tasks the pilot measured: a task without pilot samples takes the median
+    # in both ways
+    tasks = [_outline("a", 0, 4), _outline("b", 4, 4)]
+    pilot = _pilot(0.2, 0.4, spp=4)
+    pilot[:, 4:] = 0
+    costs = {"a": TaskCost(task_id="a", cost=1.0, profile_seconds=0.01, profile_spp=4)}
+    flat = {f.task_id: f for f in task_figures(tasks, costs, pilot, pilot_spp=4, per_block=False)}
+    shaped = {f.task_id: f for f in task_figures(tasks, costs, pilot, pilot_spp=4)}
+    for figures in (flat, shaped):
+        assert figures["a"].done_spp == 4 and figures["b"].done_spp == 0
+        assert figures["b"].variance == figures["a"].variance > 0
+    assert shaped["a"].shape is not None and flat["a"].shape is None
