@@ -593,15 +593,34 @@ class MasterAgent(FipaAgent):
         run.announced.update(agents)
         pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
         shares = {a: tuple(t.task_id for t in pending[i::len(agents)]) for i, a in enumerate(agents)}
-        if preparing is not None and run.by_samples and await self._whole_pilot(run, preparing):
-            shares = {a: () for a in agents}
-        for agent in agents:
-            run.timeline.begin(agent, "pilot")
-        outcomes = await self._announced(run, {
-            agent: self._timed(run, agent, self.request(
-                agent, self._announcement(run, shares[agent]), ontology=RENDERING,
-                timeout=ANNOUNCE_TIMEOUT_S, agree_timeout=self.agree_timeout))
-            for agent in agents})
+        outcomes = None
+        if preparing is not None and run.by_samples:
+            # The announcement (nothing to profile) goes out beside the wait for the pilot's
+            # stripes, not after it: an agent takes it without waiting for its render. After
+            # the pilot it was 60-130 ms of both agents' time between their stripes and the
+            # first award (cornell and hetero 640x480, warm works). Only if the pilot is left
+            # out are the tasks profiled, by a second announcement (below).
+            early = self._announced(run, {agent: self.request(
+                agent, self._announcement(run, ()), ontology=RENDERING,
+                timeout=ANNOUNCE_TIMEOUT_S, agree_timeout=self.agree_timeout)
+                for agent in agents})
+            outcomes, whole = await asyncio.gather(early, self._whole_pilot(run, preparing))
+            if whole:
+                shares = {a: () for a in agents}
+            else:   # profiled one by one, by those that took the first announcement
+                agents = [a for a, o in zip(agents, outcomes)
+                          if o.ok and isinstance(o.content, ProfileReport)] or agents
+                shares = {a: tuple(t.task_id for t in pending[i::len(agents)])
+                          for i, a in enumerate(agents)}
+                outcomes = None
+        if outcomes is None:
+            for agent in agents:
+                run.timeline.begin(agent, "pilot")
+            outcomes = await self._announced(run, {
+                agent: self._timed(run, agent, self.request(
+                    agent, self._announcement(run, shares[agent]), ontology=RENDERING,
+                    timeout=ANNOUNCE_TIMEOUT_S, agree_timeout=self.agree_timeout))
+                for agent in agents})
         for agent, outcome in zip(agents, outcomes):
             if outcome.ok and isinstance(outcome.content, ProfileReport):
                 run.agents.add(agent)

@@ -251,13 +251,12 @@ class RenderAgent(FipaAgent):
                 return build_kernels(scene, max_depth=baseline.max_depth,
                                      rr_depth=baseline.rr_depth)
 
-            async with self.mitsuba:
-                built = await asyncio.to_thread(build)
             stripes = pilot_stripes(prepare.pilot_index, prepare.pilot_parts, scene.width,
                                     scene.height) if prepare.pilot_parts else ()
             if stripes:
                 from magarro.render.pilot import stripes_pass
 
+                # stripes_pass warms (builds) both kernels itself: counted in pilot.kernels
                 spp = prepare.pilot_spp or pilot_samples(scene.baseline.spp)
                 async with self.mitsuba:
                     pilot = await asyncio.to_thread(
@@ -268,7 +267,9 @@ class RenderAgent(FipaAgent):
                 return inform(ProfileReport(
                     work_id=prepare.work_id, vcp=self.vcp, pilot=ref, pilot_spp=spp,
                     pilot_region=pilot.region,
-                    pilot_seconds=max(pilot.seconds[0], 1e-9), kernels=built + pilot.kernels))
+                    pilot_seconds=max(pilot.seconds[0], 1e-9), kernels=pilot.kernels))
+            async with self.mitsuba:
+                built = await asyncio.to_thread(build)
             self.kernels[prepare.scene.sha256] = self.kernels.get(prepare.scene.sha256, 0) + built
         except RenderFailure as error:
             return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
@@ -301,9 +302,16 @@ class RenderAgent(FipaAgent):
             self.log.warning("work %s: asked to profile unknown task %s", announcement.work_id,
                              task_id)
         try:
-            async with self.mitsuba:
-                pilot = await asyncio.to_thread(self._pilot, scene, announcement.work_id,
-                                                chosen, spp, depth, rr)
+            if chosen:
+                async with self.mitsuba:
+                    pilot = await asyncio.to_thread(self._pilot, scene, announcement.work_id,
+                                                    chosen, spp, depth, rr)
+            else:   # nothing to profile: answered at once, not after the Mitsuba lock (the
+                # whole-image pilot's stripes may be rendering) nor drjit's kernel count
+                from magarro.render.pilot import Pilot
+
+                pilot = Pilot(seconds=(), fixed_seconds=0.0, region=None, data=None, spp=spp,
+                              kernels=0)
         except Exception as error:  # noqa: BLE001 (a Mitsuba error fails the profiling)
             detail = (f"{FailureKind.RENDER_ERROR.value}: pilot pass: {type(error).__name__}: "
                       f"{error}")

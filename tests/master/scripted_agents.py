@@ -4,7 +4,7 @@ The render side of the Master's protocol lives here, in one place, as main speak
 
 | conversation | the Master sends | a scripted agent answers |
 |---|---|---|
-| fipa-request | `prepare-scene` | inform, the same term |
+| fipa-request | `prepare-scene` | inform, the same term; or (`Script.pilot`) agree, then inform `profile-report` with its stripes of the whole-image pilot |
 | fipa-request | `work-announcement` | agree, then inform `profile-report` (a cost per task it was asked to profile, its pilot's sums); or refuse; or silence |
 | fipa-contract-net | cfp `call-for-bids` | propose `bid` (the open tasks, most complex first), refuse, a malformed propose, or a propose after the reply-by |
 | | accept-proposal `render-task` | `bb-write-real` to the Blackboard, then inform `tile-result` (sums in the Repository); or failure `task-failed`; or a tile whose sums have the wrong shape |
@@ -116,7 +116,12 @@ class Script:
     accept: Sequence[str] = (TILE,)           # per accept-proposal, in order (the last repeats)
     seconds: float = 0.05                     # the t_real it reports (and its bids' t_est)
     delay: float = 0.0                        # wall seconds it takes over each accepted task
+    # (width, height): prepare-scene renders its stripes of the whole-image pilot, taking
+    # `prepare_delay` wall seconds; None: it answers the prepare-scene at once, no pilot
+    pilot: tuple[int, int] | None = None
+    prepare_delay: float = 0.0
     log: list[tuple[str, str]] = field(default_factory=list)   # (performative, task or work)
+    profiles: list[tuple[str, ...]] = field(default_factory=list)  # each announcement's profile
 
     def next(self, what: str) -> str:
         steps = self.cfp if what == "cfp" else self.accept
@@ -158,9 +163,12 @@ class ScriptedRenderAgent(FipaAgent):
             case PrepareScene() as prepare:
                 self.script.log.append(("prepare-scene", prepare.work_id))
                 self.rr_depths.append(("prepare-scene", prepare.work_id, prepare.rr_depth))
-                return inform(prepare)
+                if self.script.pilot is None or not prepare.pilot_parts:
+                    return inform(prepare)
+                return agree(then=lambda: self._stripes(prepare))
             case WorkAnnouncement() as announcement:
                 self.script.log.append(("work-announcement", announcement.work_id))
+                self.script.profiles.append(announcement.profile)
                 if self.script.announce == REFUSE:
                     return refuse(error_content("scripted: not taking works"),
                                   ontology=ERROR_ONTOLOGY)
@@ -171,6 +179,23 @@ class ScriptedRenderAgent(FipaAgent):
             case _:
                 return refuse(error_content("scripted: unexpected request"),
                               ontology=ERROR_ONTOLOGY)
+
+    async def _stripes(self, prepare: PrepareScene) -> Reply:
+        """Its stripes of the whole-image pilot (agents/pilot_plan), its colour, over the image."""
+        from magarro.agents.pilot_plan import pilot_stripes
+
+        await asyncio.sleep(self.script.prepare_delay)
+        width, height = self.script.pilot
+        spp = prepare.pilot_spp or 2
+        data = np.zeros((height, width, 8), dtype=np.float32)
+        for r in pilot_stripes(prepare.pilot_index, prepare.pilot_parts, width, height):
+            data[r.y:r.y + r.height, r.x:r.x + r.width] = sums(self.script.colour, r.height,
+                                                               r.width, weight=spp)
+        pilot = await self.blobs.upload(self.repository_url, array_to_npy(data))
+        self.script.log.append(("prepare-answered", prepare.work_id))
+        return inform(ProfileReport(work_id=prepare.work_id, vcp=1.0, pilot=pilot, pilot_spp=spp,
+                                    pilot_region=Rectangle(x=0, y=0, width=width, height=height),
+                                    pilot_seconds=0.01))
 
     async def _profile(self, announcement: WorkAnnouncement) -> Reply:
         """A cost per profiled task, and the pilot's sums over the profiled tasks' bounds."""

@@ -14,7 +14,7 @@ import pytest
 
 from magarro.ontology.blackboard import TaskState
 from magarro.ontology.rendering import Rules, WorkFailed, WorkResult
-from tests.master.conftest import TASKS
+from tests.master.conftest import HEIGHT, TASKS, WIDTH
 from tests.master.scripted_agents import (
     BAD_TILE, FAIL, LATE, MALFORMED, REFUSE, SILENT, TILE, Script,
 )
@@ -272,3 +272,47 @@ async def test_master_with_the_real_analyst__its_partition_rendered_and_composed
         image = await farm.image(outcome)
         np.testing.assert_allclose(image, np.broadcast_to(GREEN, image.shape), atol=1e-5)
     assert counts[1] < counts[0]   # the second work's own partition of the same map
+
+
+async def test_master__whole_image_pilot__announced_beside_the_stripes_once_image_exact(farm):
+    # prepare-scene -> a, b: their stripes of the whole-image pilot, 0.5 s each; the
+    # work-announcement (nothing to profile) reaches each agent while its stripes still render,
+    # not after them, and only once; pilot + tasks compose to the agents' one colour
+    scripts = {"a": Script(colour=GREY, pilot=(WIDTH, HEIGHT), prepare_delay=0.5),
+               "b": Script(colour=GREY, pilot=(WIDTH, HEIGHT), prepare_delay=0.5)}
+    async with farm.agents(**scripts):
+        outcome = await farm.render(farm.work(tag="samples", spp=16))
+    assert outcome.ok, outcome
+    report = await farm.report(outcome)
+    assert report["pilot"]["added"] and report["pilot"]["tasks"] == len(TASKS), report["pilot"]
+    for name, script in scripts.items():
+        said = [p for p, _ in script.log]
+        assert said.count("work-announcement") == 1, script.log
+        assert said.index("work-announcement") < said.index("prepare-answered"), script.log
+        assert script.profiles == [()], script.profiles
+        assert _accepted(script) or name == "b", script.log
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(image, np.broadcast_to(GREY, image.shape), atol=1e-5)
+
+
+async def test_master__one_agent_without_its_stripes__tasks_profiled_by_a_second_announcement(
+        farm):
+    # prepare-scene -> a: its stripes; b: no pilot. The whole-image pilot is left out (a
+    # share is missing), so both are announced again with tasks to profile, and the work
+    # composes from the per-task pilots and the tasks
+    scripts = {"a": Script(colour=RED, pilot=(WIDTH, HEIGHT), prepare_delay=0.2),
+               "b": Script(colour=RED)}
+    async with farm.agents(**scripts):
+        outcome = await farm.render(farm.work(tag="samples", spp=16))
+    assert outcome.ok, outcome
+    report = await farm.report(outcome)
+    assert any("whole-image pilot left out" in e for e in report["events"]), report["events"]
+    profiled = []
+    for script in scripts.values():
+        said = [p for p, _ in script.log]
+        assert said.count("work-announcement") == 2, script.log
+        assert len(script.profiles) == 2 and script.profiles[0] == (), script.profiles
+        profiled += script.profiles[1]
+    assert sorted(profiled) == sorted(t.task_id for t in TASKS)
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(image, np.broadcast_to(RED, image.shape), atol=1e-5)
