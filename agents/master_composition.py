@@ -20,6 +20,7 @@ side and uploaded as each is ready (`ship_image`).
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -40,6 +41,7 @@ class Composed:
     rejected: tuple = ()
     band_seconds: float = 0.0       # what blending across bands cost (mode "bands")
     estimated_error: float | None = None
+    sums: np.ndarray | None = None  # the image's sums, when its error is left to estimate
 
 
 async def fetch_sums(blobs: BlobClient, ref: BlobRef, region: Rectangle,
@@ -123,15 +125,16 @@ def pass_scales(passes: list[PassFigures], *, pilot_spp: float = 0.0,
 
 
 def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height: int, *,
-                 pilot=None, pilot_spp: int = 0) -> Composed:
+                 pilot=None, pilot_spp: int = 0, estimate: bool = True) -> Composed:
     """Pure: the image of the tasks' sums (plus `pilot`, a SumsAccumulator of `pilot_spp`
     samples a pixel, when given), and its error estimated from its own two halves (rules
-    samples; none across bands). `tiles` may hold any number of passes of a task: each pass
+    samples; none across bands; with `estimate` False, left to the caller: `sums` holds the
+    image's sums for `estimated_error`). `tiles` may hold any number of passes of a task: each pass
     that says its density is scaled by one number (`pass_scales`) so that the weight per unit
     area is the same everywhere; one that does not (a splatting integrator's share of the
     whole image, an old agent's) is added as it is."""
     from magarro.render.interpolation_band import compose
-    from magarro.render.sample_sums import SumsAccumulator, estimated_relmse
+    from magarro.render.sample_sums import SumsAccumulator
 
     if any(t.spec.band > 0 for t, _ in tiles):
         started = time.perf_counter()
@@ -145,9 +148,17 @@ def compose_sums(tiles: list[tuple[TileResult, np.ndarray]], width: int, height:
     scales = _scales(tiles, pilot, pilot_spp)
     for (tile, sums), scale in zip(tiles, scales):
         total.add(tile.sums_region, sums if scale == 1.0 else sums * np.float32(scale))
-    error = estimated_relmse(total.data)
     return Composed(image=total.image(), mode="sums", uncovered_pixels=int(total.uncovered.sum()),
-                    estimated_error=error if np.isfinite(error) else None)
+                    estimated_error=estimated_error(total.data) if estimate else None,
+                    sums=None if estimate else total.data)
+
+
+def estimated_error(sums: np.ndarray) -> float | None:
+    """The image's relMSE estimated from its two halves (render/sample_sums), None if none."""
+    from magarro.render.sample_sums import estimated_relmse
+
+    error = estimated_relmse(sums)
+    return error if np.isfinite(error) else None
 
 
 def _scales(tiles, pilot, pilot_spp: int) -> list[float]:
@@ -205,7 +216,9 @@ def encode_png(image: np.ndarray) -> bytes:
 
     check_image(image, "the image")
     out = io.BytesIO()
-    Image.fromarray(to_srgb8(image[..., :3])).save(out, format="PNG")
+    # zlib level 1: 23 against 41 CPU ms at 640x480 for 8% more bytes (a noisy image), so the
+    # PNG is ready when the EXR beside it is (32 ms): the end of a work is all agents' idle time
+    Image.fromarray(to_srgb8(image[..., :3])).save(out, format="PNG", compress_level=1)
     return out.getvalue()
 
 
@@ -247,9 +260,16 @@ async def compose_work(blobs: BlobClient, repository_url: str, analysis: Analysi
     tiles.extend(passes)     # further passes of tasks (top-up passes), already fetched
     composed = await asyncio.to_thread(
         compose_sums, tiles, analysis.image_width, analysis.image_height, pilot=pilot,
-        pilot_spp=pilot_spp)
-    exr_ref, png_ref = await ship_image(blobs, repository_url, composed.image)
-    return exr_ref, png_ref, composed
+        pilot_spp=pilot_spp, estimate=False)
+    if composed.sums is None:
+        exr_ref, png_ref = await ship_image(blobs, repository_url, composed.image)
+        return exr_ref, png_ref, composed
+    # The error estimate (47 CPU ms at 640x480) is for the report: beside the encoding and
+    # uploads, not before them (the end of a work is all agents' idle time).
+    (exr_ref, png_ref), error = await asyncio.gather(
+        ship_image(blobs, repository_url, composed.image),
+        asyncio.to_thread(estimated_error, composed.sums))
+    return exr_ref, png_ref, dataclasses.replace(composed, estimated_error=error, sums=None)
 
 
 # -- the preview of a running work (the dashboard's partially composed image) -------------------
