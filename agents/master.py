@@ -42,6 +42,7 @@ advertised at the last DF search, `failures` the farm's record (`isolated()`, `c
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import hashlib
 import json
 import logging
@@ -102,6 +103,7 @@ RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own dea
 NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
 MIN_FREE_BYTES = 1 << 20        # less free space than this under the state folder: full
 REFUSED_REST_S = 1.0            # an agent that refused a run's cfp is not asked again sooner
+CONTINUATION_GRACE_S = 1.0      # the end waits this long at most for a pilot continuation
 # The end of a work (last result -> image shipped), until this Master measured its own: 0.1 s
 # plus EXR + PNG encoding and uploads, about 1.5 us a pixel (0.56 s at 640x480, measured here).
 END_FIXED_S = 0.1
@@ -146,6 +148,9 @@ class _Run:
     started: float = 0.0                              # perf_counter at the work-request
     pilot: object = None                              # SumsAccumulator of the pilots' sums
     pilot_spp: int = 0
+    continuations: dict = field(default_factory=dict)  # agent -> future of its continuation
+    continuation_spp: int = 0       # samples of the pilot's continuation, planned, not yet added
+    continuation_seconds: float = 0.0                 # its render seconds, once added
     profiles: dict = field(default_factory=dict)      # task id -> TaskCost
     allocation: object = None                         # rules.sample_allocation.Allocation
     figures: dict = field(default_factory=dict)       # task id -> TaskFigures (the pilots')
@@ -168,6 +173,12 @@ class _Run:
     @property
     def by_samples(self) -> bool:
         return self.work.rules is Rules.SAMPLES
+
+    @property
+    def pilot_done(self) -> int:
+        """Samples per pixel of the pilot the plan counts as done in every task it covers: its
+        sums and its continuation's (rendering while the Master plans)."""
+        return self.pilot_spp + self.continuation_spp
 
     @property
     def baseline(self) -> Baseline:
@@ -349,6 +360,8 @@ class MasterAgent(FipaAgent):
             timeline.phase("rendering", t0)
         timeline.rendering_end = timeline.now()
         t0 = time.perf_counter()
+        if run.by_samples:
+            await self._add_continuations(run)
         try:
             image_exr, image_png, composed = await compose_work(
                 self.blobs, self.services.repository_url, analysis, progress, run.pixels,
@@ -372,37 +385,62 @@ class MasterAgent(FipaAgent):
         future of its pilot's report and fetched sums (None without a report). Best effort: silence or a failure here
         changes nothing, the work-announcement loads what is missing, and profiles per task
         when no pilot came."""
-        from magarro.agents.pilot_plan import pilot_samples
+        from magarro.agents.pilot_plan import continuation_samples, pilot_samples
 
         try:
             agents = eligibility.offered(  # only those its tasks may go to
                 {a: self.capabilities.get(a) for a in await self.render_agents()}, work.requires,
                 cut_off=self.failures.cut_off(work.work_id), isolated=self.failures.isolated())
             parts = len(agents) if work.rules is Rules.SAMPLES else 0
+            pilot_spp = pilot_samples(work.spp) if parts and work.spp else None
 
-            async def one(index: int, agent: str) -> tuple[ProfileReport, tuple | None] | None:
-                timeline.begin(agent, "prepare")
+            async def stripes(index: int, agent: str, pilot_pass: int = 0,
+                              spp: int | None = None) -> ProfileReport | None:
+                label = "continuation" if pilot_pass else ""
+                timeline.begin(agent, "prepare", label=label)
                 report = None
                 try:
                     outcome = await self.request(agent, PrepareScene(
                         work_id=work.work_id, scene=work.scene, max_depth=work.max_depth,
                         rr_depth=rr_depth, variant=work.variant, pilot_index=index if parts else 0,
-                        pilot_parts=parts, pilot_spp=pilot_samples(work.spp) if parts and
-                        work.spp else None), ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S)
+                        pilot_parts=parts, pilot_spp=spp, pilot_pass=pilot_pass),
+                        ontology=RENDERING, timeout=ANNOUNCE_TIMEOUT_S)
                     if outcome.ok and isinstance(outcome.content, ProfileReport):
                         report = outcome.content
                 except Exception as error:  # noqa: BLE001 (best effort, see above)
                     log.info("work=%s prepare-scene on %s: %s", work.work_id, agent, error)
                 finally:
-                    timeline.end(agent, "prepare",
+                    timeline.end(agent, "prepare", label=label,
                                  busy=(report.pilot_seconds or 0.0) if report else 0.0)
+                return report
+
+            async def continuation(index: int, agent: str, spp: int) -> tuple | None:
+                report = await stripes(index, agent, 1, spp)
+                if report is None or report.pilot is None or report.pilot_region is None \
+                        or report.pilot_spp != spp:
+                    return None
+                sums, problem = await fetch_sums(self.blobs, report.pilot, report.pilot_region,
+                                                 f"pilot continuation of {agent}")
+                return None if problem else (report, sums)
+
+            async def one(index: int, agent: str) -> tuple | None:
+                report = await stripes(index, agent, 0, pilot_spp)
                 if report is None or report.pilot is None or report.pilot_region is None:
-                    return None if report is None else (report, None)
+                    return None if report is None else (report, None, None)
+                # The continuation asked at once: the agent renders it while the others'
+                # stripes come and the Master plans (agents/pilot_plan.CONTINUATION_SPP).
+                extra = continuation_samples(work.spp, report.pilot_spp or 0) \
+                    if work.spp and report.pilot_spp else 0
+                more = None
+                if extra:
+                    more = asyncio.ensure_future(continuation(index, agent, extra))
+                    self._background.add(more)
+                    more.add_done_callback(self._background.discard)
                 # The band's sums fetched as it comes, beside the analysis and the slower
                 # agents' bands: fetched after all had come (4.9 MB a 640x240 band), the
                 # announcement followed the last band by 60-80 ms here.
                 return report, await fetch_sums(self.blobs, report.pilot, report.pilot_region,
-                                                f"pilot of {agent}")
+                                                f"pilot of {agent}"), more
 
             futures = {a: asyncio.ensure_future(one(i, a)) for i, a in enumerate(agents)}
             for future in futures.values():
@@ -697,9 +735,12 @@ class MasterAgent(FipaAgent):
         results = await self._announced(run, futures) if futures else []
         a = run.analysis
         bands, missing = [], []
+        continuations = {}
         for index, (agent, result) in enumerate(zip(futures, results)):
             stripes = pilot_stripes(index, len(futures), a.image_width, a.image_height)
-            report, fetched = result if isinstance(result, tuple) else (None, None)
+            report, fetched, more = result if isinstance(result, tuple) else (None, None, None)
+            if more is not None and report is not None:
+                continuations[agent] = (more, report.pilot_seconds or 0.0)
             if report is not None:
                 run.kernels[agent] = run.kernels.get(agent, 0) + report.kernels
                 run.vcp[agent] = report.vcp
@@ -709,16 +750,64 @@ class MasterAgent(FipaAgent):
             elif stripes:
                 missing.append(agent)
         if missing:
+            self._expect_continuations(run, continuations, 0)   # none: cancelled
             run.pilot = None
             run.progress.events.append(f"whole-image pilot left out: no stripes from "
                                        f"{', '.join(missing)}; tasks profiled one by one"[:300])
             return False
+        self._expect_continuations(run, continuations, len(futures))
         pending = [t for t in run.analysis.tasks if t.task_id not in run.progress.done]
         costs = pilot_costs(pending, bands, spp=run.pilot_spp, baseline_spp=baseline)
         for task_id, cost in costs.items():
             run.profiles[task_id] = cost
             run.progress.costs[task_id] = cost.cost
         return bool(costs)
+
+    @staticmethod
+    def _expect_continuations(run: _Run, continuations: dict, agents: int) -> None:
+        """The pilot's continuations (agent -> (future, its first pass's seconds)), counted
+        by the plan as done samples when every agent renders one (the same samples over every
+        stripe: a uniform density), and as agent time in flight until each comes."""
+        from magarro.agents.pilot_plan import continuation_samples
+
+        extra = continuation_samples(run.baseline.spp, run.pilot_spp) if run.pilot_spp else 0
+        if not extra or not agents or len(continuations) != agents:
+            for future, _ in continuations.values():
+                future.cancel()
+            return
+        run.continuations = {agent: future for agent, (future, _) in continuations.items()}
+        run.continuation_spp = extra
+        now = time.monotonic()
+        for agent, (future, seconds) in continuations.items():
+            row = f"continuation/{agent}"
+            run.in_flight[row] = (seconds * extra / run.pilot_spp, now)
+            future.add_done_callback(lambda _, row=row: run.in_flight.pop(row, None))
+
+    async def _add_continuations(self, run: _Run) -> None:
+        """Before composing: the continuations' sums into the pilot when every agent's came
+        whole (its samples then count like the pilot's: one weight for all), else none. One
+        still on its way (a work shorter than it) is waited for CONTINUATION_GRACE_S at most."""
+        futures, extra = run.continuations, run.continuation_spp
+        run.continuations, run.continuation_spp = {}, 0
+        if not futures or run.pilot is None:
+            return
+        pending = [f for f in futures.values() if not f.done()]
+        if pending:
+            await asyncio.wait(pending, timeout=CONTINUATION_GRACE_S)
+        came = {a: f.result() for a, f in futures.items()
+                if f.done() and not f.cancelled() and f.exception() is None}
+        if len(came) != len(futures) or any(r is None for r in came.values()):
+            missing = sorted(a for a in futures if came.get(a) is None)
+            run.progress.events.append(f"pilot continuation left out: none came from "
+                                       f"{', '.join(missing)} in time"[:300])
+            for f in futures.values():
+                f.cancel()
+            return
+        for agent, (report, sums) in came.items():
+            run.pilot.add(report.pilot_region, sums)
+            run.continuation_seconds += report.pilot_seconds or 0.0
+            run.kernels[agent] = run.kernels.get(agent, 0) + report.kernels
+        run.pilot_spp += extra
 
     async def _add_pilot(self, run: _Run, agent: str, report: ProfileReport,
                          fetched: tuple | None = None) -> bool:
@@ -759,13 +848,18 @@ class MasterAgent(FipaAgent):
         figures = await asyncio.to_thread(
             task_figures, pending, dict(run.profiles),
             run.pilot.data if run.pilot is not None else None, pilot_spp=run.pilot_spp)
+        if run.continuation_spp:   # rendering now: done samples of every task the pilot has
+            figures = [dataclasses.replace(f, done_spp=run.pilot_done) if f.done_spp else f
+                       for f in figures]
         baseline = run.baseline.spp
         budget = None
         if work.time_budget is not None:
-            budget = render_budget(time_budget=work.time_budget,
-                                   end_seconds=self._end_seconds(run),
-                                   elapsed=time.perf_counter() - run.started,
-                                   agents=max(1, len(run.agents)))
+            now = time.monotonic()
+            budget = max(0.0, render_budget(time_budget=work.time_budget,
+                                            end_seconds=self._end_seconds(run),
+                                            elapsed=time.perf_counter() - run.started,
+                                            agents=max(1, len(run.agents)))
+                         - sum(max(0.0, s - (now - since)) for s, since in run.in_flight.values()))
         elif work.target_error is None:
             budget = level_budget(work.optimisation.value, figures, baseline)
         run.figures = {f.task_id: f for f in figures}
@@ -946,7 +1040,7 @@ class MasterAgent(FipaAgent):
     def _spp_so_far(run: _Run) -> dict[str, int]:
         """Samples per pixel of each task in the image or on its way: the pilot's and every pass
         done or assigned."""
-        so_far = {t: (run.pilot_spp if t in run.profiles else 0) for t in run.figures}
+        so_far = {t: (run.pilot_done if t in run.profiles else 0) for t in run.figures}
         live = set(run.progress.done) | set(run.progress.assigned)
         for row, spp in run.row_spp.items():
             task_id = split_row_id(row)[0]
@@ -1099,7 +1193,7 @@ class MasterAgent(FipaAgent):
                 total = min(total, run.allocation.spp[task_id])
             log.info("work=%s task=%s planned %d spp: open %d, busy %.2f s, speed %.3f",
                      run.work.work_id, task_id, total, len(run.progress.open), busy, _speed(run))
-        done = run.pilot_spp if task_id in run.profiles else 0
+        done = run.pilot_done if task_id in run.profiles else 0
         spp = max(1, min(total - done, 1 << 20))
         if figure is not None:
             run.in_flight[row] = (figure.cost * figure.pixels * spp, time.monotonic())

@@ -117,7 +117,8 @@ def _render_path(run, composition, tiles) -> dict:
         "estimated_relmse": getattr(composition, "estimated_error", None),
         "time_budget": run.work.time_budget, "target_error": run.work.target_error,
         "pilot": {"spp": run.pilot_spp, "added": pilot, "tasks": len(run.profiles),
-                  "seconds": sum(c.profile_seconds for c in run.profiles.values())}
+                  "seconds": sum(c.profile_seconds for c in run.profiles.values())
+                  + getattr(run, "continuation_seconds", 0.0)}
         if run.pilot_spp else None,
         "allocation": None if allocation is None else {
             "estimated_relmse": allocation.estimated_error,

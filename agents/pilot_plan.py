@@ -21,6 +21,24 @@ def pilot_samples(baseline_spp: int) -> int:
     return min(baseline_spp, max(2, profile_spp(baseline_spp)))
 
 
+# The pilot's continuation (prepare-scene pass 1): asked of each agent as soon as its stripes
+# came, so that it renders while the Master waits for the other agents' stripes and plans (the
+# last pilot to the first award took 0.16-0.20 s on the loaded 2 cores, cornell 640x480, with
+# the agents' stripes ending up to 0.17 s apart). 2 samples a pixel take 0.24-0.32 s an agent
+# there (one thread); an even count keeps the halves (even and odd samples) balanced. Only
+# where the pilot and it stay a small part of the baseline: uniform samples are worth less
+# than allocated ones.
+CONTINUATION_SPP = 2
+
+
+def continuation_samples(baseline_spp: int, pilot_spp: int) -> int:
+    """Samples per pixel of the pilot's continuation: CONTINUATION_SPP while pilot and
+    continuation together stay within 1/8 of the baseline, else 0 (none)."""
+    if pilot_spp < 1 or baseline_spp < 1:
+        raise ValueError(f"pilot of {pilot_spp} spp for a baseline of {baseline_spp}")
+    return CONTINUATION_SPP if 8 * (pilot_spp + CONTINUATION_SPP) <= baseline_spp else 0
+
+
 # Rows of one stripe: agent i of n renders stripes i, i + n, ..., so every agent's share has
 # the same mix of cheap and expensive rows. With one band of contiguous rows each, the agent of
 # hetero's upper half finished its band 0.44-0.57 s before the other's (its band 0.71-1.10 s

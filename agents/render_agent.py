@@ -261,7 +261,8 @@ class RenderAgent(FipaAgent):
                 async with self.mitsuba:
                     pilot = await asyncio.to_thread(
                         stripes_pass, scene, prepare.work_id,
-                        f"stripes-{prepare.pilot_index}-of-{prepare.pilot_parts}", stripes,
+                        f"stripes-{prepare.pilot_index}-of-{prepare.pilot_parts}"
+                        + (f"-pass{prepare.pilot_pass}" if prepare.pilot_pass else ""), stripes,
                         spp=spp, max_depth=baseline.max_depth, rr_depth=baseline.rr_depth)
                 ref = await self._store(await asyncio.to_thread(pilot.to_npy))
                 return inform(ProfileReport(

@@ -5,15 +5,17 @@ one of
 
 - `prepare`: from prepare-scene sent to its answer (fetch, unpack and load the scene, build the
   kernel; beside the analysis), less its `pilot_render` when it rendered a band of the
-  whole-image pilot (rules samples);
+  whole-image pilot (rules samples); the pilot's continuation is a second such interval;
 - `pilot`: from the work-announcement sent to its profile-report, of which `pilot_render` is
   the pilot's own render time (the rest: waiting for the lock, load, upload, Blackboard writes);
 - `task`: from an award sent to its result taken, of which `render` is the agent's T_real (the
   rest: accept, upload, the Master's fetch and check of the sums);
 - `idle`: none of these, between the work's start and the end of its rendering phase.
 
-The Master's own phases (analysis, composition, shipping) are intervals of `master`. Times are
-seconds since the work started (perf_counter).
+Intervals of one agent may overlap (an award sent while the pilot's continuation still renders:
+the task waits for it): each second counts once, in the interval that began first. The Master's
+own phases (analysis, composition, shipping) are intervals of `master`. Times are seconds since
+the work started (perf_counter).
 """
 
 from __future__ import annotations
@@ -76,11 +78,16 @@ class WorkTimeline:
             kinds = dict.fromkeys(("prepare", "pilot_render", "pilot_other", "render",
                                    "task_other"), 0.0)
             covered = []
-            for i in intervals:
+            reach = float("-inf")
+            for i in sorted(intervals, key=lambda i: i.start):
                 stop = min(end, i.end if i.end is not None else end)
-                if stop <= i.start:
+                # each second once: an interval that begins inside an earlier one (an award
+                # sent while the pilot's continuation renders) counts from where that ended
+                start = max(i.start, reach)
+                if stop <= start:
                     continue
-                span = stop - i.start
+                reach = max(reach, stop)
+                span = stop - start
                 if i.what == "prepare":   # its busy seconds: the whole-image pilot's band
                     kinds["pilot_render"] += min(i.busy, span)
                     kinds["prepare"] += span - min(i.busy, span)
@@ -90,7 +97,7 @@ class WorkTimeline:
                 else:
                     kinds["render"] += min(i.busy, span)
                     kinds["task_other"] += span - min(i.busy, span)
-                covered.append((i.start, stop))
+                covered.append((start, stop))
             kinds["idle"] = max(0.0, end - _union(covered))
             out[agent] = {k: round(v, 3) for k, v in kinds.items()}
         return out

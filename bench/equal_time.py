@@ -161,6 +161,8 @@ async def _scene_runs(name, args, log) -> dict:
                                     "phases": report["phases_seconds"],
                                     "timeline": _timeline_summary(report, wall),
                                     "top_up_passes": report.get("top_up_passes", 0),
+                                    "pilot_spp": pilot.get("spp"),
+                                    "events": report.get("events", [])[-8:],
                                     "samples": report.get("rendered_samples"),
                                     "intervals": (report.get("timeline") or {}).get("agents"),
                                     "tasks": [{k: t.get(k) for k in (
@@ -169,7 +171,7 @@ async def _scene_runs(name, args, log) -> dict:
             log(f"{name} #{repeat}: MAgarRO budget {seconds:.2f}s wall {wall:.2f}s relMSE {err_m:.4g} "
                 f"(estimated {report.get('estimated_relmse') or float('nan'):.4g}) overhead "
                 f"{100 * overhead:.1f}% kernels/agent {kernels} cpu {cpu_m:.1f}s cost/sample "
-                f"x{cost_ratio:.2f} of plain's "
+                f"x{cost_ratio:.2f} of plain's pilot {pilot.get('spp')} spp "
                 f"phases {report['phases_seconds']}")
         for spp in sorted({max(1, args.spp // 8), max(1, args.spp // 4), max(1, args.spp // 2)}
                           if args.curve else ()):

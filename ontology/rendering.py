@@ -283,7 +283,9 @@ class PrepareScene(_Value, tag="prepare-scene", kw_only=True):
     of the image, the stripes of rows `pilot_index` of `pilot_parts` (agents/pilot_plan's
     `pilot_stripes`), at `pilot_spp` samples per pixel (None: agents/pilot_plan's
     `pilot_samples` of the scene's baseline), and informs a `profile-report` with the sums and
-    `pilot_seconds` instead: the pilot overlaps the analysis too."""
+    `pilot_seconds` instead: the pilot overlaps the analysis too. `pilot_pass` 1 asks for the
+    pilot's continuation: the same stripes again with their own seed (more samples of the same
+    uniform pass), rendered while the Master plans from pass 0."""
 
     work_id: Id
     scene: BlobRef
@@ -293,6 +295,7 @@ class PrepareScene(_Value, tag="prepare-scene", kw_only=True):
     pilot_index: Annotated[int, Meta(ge=0, le=MAX_TASKS)] = 0
     pilot_parts: Annotated[int, Meta(ge=0, le=MAX_TASKS)] = 0
     pilot_spp: Samples | None = None
+    pilot_pass: Annotated[int, Meta(ge=0, le=1)] = 0
 
 
 class TaskCost(_Value, tag="task-cost", kw_only=True):

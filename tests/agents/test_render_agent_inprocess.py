@@ -329,6 +329,31 @@ async def test_render_agent__prepare_scene_with_a_pilot_share__its_stripes_summe
     assert (weight[:4] == 0).all()     # share 0's rows, beyond the filter's reach: not here
 
 
+async def test_render_agent__pilot_continuation__same_stripes_other_samples(platform):
+    # prepare-scene pass 0 then pass 1 (the continuation), the same share and samples: the same
+    # stripes and density (filter weights by pixel vary with the sample positions), but other
+    # samples (its own seed): the sums differ
+    from magarro.ontology.rendering import PrepareScene
+    from magarro.render.sample_sums import sums_from_npy
+
+    passes = []
+    for pilot_pass in (0, 1):
+        prepare = PrepareScene(work_id="w-more", scene=platform["scene"], max_depth=8,
+                               pilot_index=0, pilot_parts=2, pilot_spp=2, pilot_pass=pilot_pass)
+        outcome = await platform["master"].request(platform["render"].address, prepare,
+                                                   ontology=RENDERING, timeout=60)
+        report = outcome.content
+        assert outcome.ok and isinstance(report, ProfileReport) and report.pilot_spp == 2
+        passes.append((report.pilot_region, sums_from_npy(
+            await platform["blobs"].fetch(report.pilot),
+            shape=(report.pilot_region.height, report.pilot_region.width))))
+    (region0, first), (region1, second) = passes
+    assert region0 == region1
+    assert ((first[..., 3] > 0) == (second[..., 3] > 0)).all() and (first[..., 3] > 0).any()
+    assert second[..., 3].sum() == pytest.approx(first[..., 3].sum(), rel=0.05)
+    assert not np.allclose(first[..., 0:3], second[..., 0:3])
+
+
 async def test_render_agent__prepare_scene_of_missing_blob__failure_names_it(platform):
     # request(prepare-scene, a blob the Repository lacks) -> agree, failure(scene-unavailable)
     from magarro.ontology.rendering import PrepareScene

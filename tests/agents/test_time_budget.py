@@ -131,6 +131,26 @@ def test_timeline__agent_seconds__attributed_to_pilot_tasks_and_idle():
                      "task_other": 1.0, "idle": 2.0}
 
 
+def test_timeline__award_sent_while_the_pilot_continuation_renders__each_second_once():
+    # prepare 0-1 (0.8 rendering), continuation 1-2 (0.9), an award at 1.5 whose render (1.0)
+    # starts when the continuation ends: its task counts from 2.0, not 1.5, so the kinds add
+    # up to the wall time (3.5 s to the rendering's end)
+    timeline = WorkTimeline(started=0.0)
+    clock = iter([0.0, 1.0, 1.0, 1.5, 2.0, 3.2])
+    timeline.now = lambda: next(clock)
+    timeline.begin("a", "prepare")
+    timeline.end("a", "prepare", label="", busy=0.8)
+    timeline.begin("a", "prepare", label="continuation")
+    timeline.begin("a", "task", label="0")
+    timeline.end("a", "prepare", label="continuation", busy=0.9)
+    timeline.task_done("a", "0", 1.0)
+    timeline.rendering_end = 3.5
+    kinds = timeline.breakdown()["a"]
+    assert kinds == pytest.approx({"prepare": 0.3, "pilot_render": 1.7, "pilot_other": 0.0,
+                                   "render": 1.0, "task_other": 0.2, "idle": 0.3})
+    assert sum(kinds.values()) == pytest.approx(3.5)
+
+
 def _outline(task_id, x, y, w, h, cost):
     from magarro.ontology.rendering import TaskOutline
 

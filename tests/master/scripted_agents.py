@@ -120,8 +120,10 @@ class Script:
     # `prepare_delay` wall seconds; None: it answers the prepare-scene at once, no pilot
     pilot: tuple[int, int] | None = None
     prepare_delay: float = 0.0
+    continuation: str = "render"              # pilot-pass 1: render it, or REFUSE
     log: list[tuple[str, str]] = field(default_factory=list)   # (performative, task or work)
     profiles: list[tuple[str, ...]] = field(default_factory=list)  # each announcement's profile
+    prepares: list[tuple[int, int]] = field(default_factory=list)  # (pilot-index, pilot-pass)
 
     def next(self, what: str) -> str:
         steps = self.cfp if what == "cfp" else self.accept
@@ -163,8 +165,12 @@ class ScriptedRenderAgent(FipaAgent):
             case PrepareScene() as prepare:
                 self.script.log.append(("prepare-scene", prepare.work_id))
                 self.rr_depths.append(("prepare-scene", prepare.work_id, prepare.rr_depth))
+                self.script.prepares.append((prepare.pilot_index, prepare.pilot_pass))
                 if self.script.pilot is None or not prepare.pilot_parts:
                     return inform(prepare)
+                if prepare.pilot_pass and self.script.continuation == REFUSE:
+                    return refuse(error_content("scripted: no continuation"),
+                                  ontology=ERROR_ONTOLOGY)
                 return agree(then=lambda: self._stripes(prepare))
             case WorkAnnouncement() as announcement:
                 self.script.log.append(("work-announcement", announcement.work_id))

@@ -316,3 +316,56 @@ async def test_master__one_agent_without_its_stripes__tasks_profiled_by_a_second
     assert sorted(profiled) == sorted(t.task_id for t in TASKS)
     image = await farm.image(outcome)
     np.testing.assert_allclose(image, np.broadcast_to(RED, image.shape), atol=1e-5)
+
+
+def _stripes_and_tasks(scripts, report):
+    """Per pixel the colour of the agent whose pilot stripes hold it, and of the task's agent."""
+    from magarro.agents.pilot_plan import pilot_stripes
+
+    stripe_colour = np.zeros((HEIGHT, WIDTH, 3))
+    for script in scripts.values():
+        for r in pilot_stripes(script.prepares[0][0], 2, WIDTH, HEIGHT):
+            stripe_colour[r.y:r.y + r.height, r.x:r.x + r.width] = script.colour
+    task_colour = np.zeros((HEIGHT, WIDTH, 3))
+    for task in report["per_task"]:
+        x, y, w, h = task["rect"]
+        task_colour[y:y + h, x:x + w] = _colour_of(task["agent"].split("@")[0], scripts)
+    return stripe_colour, task_colour
+
+
+async def test_master__pilot_continuation__both_agents_render_it_and_it_weighs_as_the_pilot(farm):
+    # prepare-scene -> a, b: stripes at 2 spp; at once a second prepare-scene (pilot-pass 1):
+    # 2 spp more of the same stripes. The image adds them to the pilot: a pixel of agent i's
+    # stripes in a task rendered by agent j is (4 c_i + 32 c_j) / 36 (the pilot 2 + 2 samples
+    # of weight 1, the task the baseline's 32 per unit area); dropped or counted twice, 2 or 6
+    scripts = {"a": Script(colour=RED, pilot=(WIDTH, HEIGHT), prepare_delay=0.2, delay=0.1),
+               "b": Script(colour=BLUE, pilot=(WIDTH, HEIGHT), prepare_delay=0.2, delay=0.1)}
+    async with farm.agents(**scripts):
+        outcome = await farm.render(farm.work(tag="samples", spp=32))
+    assert outcome.ok, outcome
+    report = await farm.report(outcome)
+    assert report["pilot"]["spp"] == 4 and report["pilot"]["added"], report["pilot"]
+    assert not any("continuation left out" in e for e in report["events"]), report["events"]
+    for script in scripts.values():
+        assert [p for _, p in script.prepares] == [0, 1], script.prepares
+    stripe_colour, task_colour = _stripes_and_tasks(scripts, report)
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(image, (4 * stripe_colour + 32 * task_colour) / 36, atol=1e-5)
+
+
+async def test_master__one_agent_refuses_the_continuation__none_added_pilot_weighs_its_own(farm):
+    # prepare-scene pass 1 -> a: its 2 spp; b: refuse. Only one stripe set would have the
+    # extra samples (an uneven density): neither is added, the pilot is its 2 spp,
+    # (2 c_i + 32 c_j) / 34, and the report says why
+    scripts = {"a": Script(colour=RED, pilot=(WIDTH, HEIGHT), prepare_delay=0.1, delay=0.1),
+               "b": Script(colour=BLUE, pilot=(WIDTH, HEIGHT), prepare_delay=0.1, delay=0.1,
+                           continuation=REFUSE)}
+    async with farm.agents(**scripts):
+        outcome = await farm.render(farm.work(tag="samples", spp=32))
+    assert outcome.ok, outcome
+    report = await farm.report(outcome)
+    assert report["pilot"]["spp"] == 2, report["pilot"]
+    assert any("continuation left out" in e for e in report["events"]), report["events"]
+    stripe_colour, task_colour = _stripes_and_tasks(scripts, report)
+    image = await farm.image(outcome)
+    np.testing.assert_allclose(image, (2 * stripe_colour + 32 * task_colour) / 34, atol=1e-5)
