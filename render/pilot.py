@@ -10,6 +10,7 @@ compiled on one pixel first (untimed, reused by every later pass), so the times 
 from __future__ import annotations
 
 import hashlib
+import weakref
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -49,18 +50,31 @@ def pilot_pass(scene, work_id: str, tasks: Sequence[tuple[str, Rectangle]], *, s
                  data=pilot.data, spp=spp, kernels=built.compiled)
 
 
+# A scene object's fixed cost of a pass, by (max_depth, rr_depth), once measured: its kernels
+# are warm then, and a later pass (the pilot's continuation, the next work's pilot) skips the
+# four launches (19 ms of wall time at 640x480, more on a loaded machine) in its agent's time
+# between the work-request and the first task.
+_FIXED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _warm_and_fixed(scene, first: Rectangle, *, max_depth: int, rr_depth: int) -> float:
     """Both kernels warmed (untimed), then the fixed cost of a pass (launch, the full-size
     block read back), which does not scale with the samples: measured on one pixel of `first`
     and taken off each pass's time, so that the cost per sample the Master allocates with is
     the part that scales (a cost inflated by it made an allocation spend 3.5x its budget at
-    160x120). Two samples: a launch of one lane is a kernel of its own (see build_kernels)."""
+    160x120). Two samples: a launch of one lane is a kernel of its own (see build_kernels).
+    Once per scene object and settings (`_FIXED`)."""
     from magarro.render.pixel_kernel import render_sums, warm_kernels
 
+    known = _FIXED.setdefault(scene, {})
+    if (max_depth, rr_depth) in known:
+        return known[max_depth, rr_depth]
     warm_kernels(scene, max_depth=max_depth, rr_depth=rr_depth)
     one = [Rectangle(first.x, first.y, 1, 1)]
-    return min(render_sums(scene, one, spp=2, seed=1, max_depth=max_depth,
-                           rr_depth=rr_depth).seconds for _ in range(2))
+    fixed = min(render_sums(scene, one, spp=2, seed=1, max_depth=max_depth,
+                            rr_depth=rr_depth).seconds for _ in range(2))
+    known[max_depth, rr_depth] = fixed
+    return fixed
 
 
 def _pilot_pass(scene, work_id, tasks, *, spp, max_depth, rr_depth) -> Pilot:
