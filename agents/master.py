@@ -151,6 +151,8 @@ class _Run:
     continuations: dict = field(default_factory=dict)  # agent -> future of its continuation
     continuation_spp: int = 0       # samples of the pilot's continuation, planned, not yet added
     continuation_seconds: float = 0.0                 # its render seconds, once added
+    merging: asyncio.Future | None = None             # the continuations into the pilot
+    merge_started: bool = False                       # ... in a thread now: awaited, not cancelled
     profiles: dict = field(default_factory=dict)      # task id -> TaskCost
     allocation: object = None                         # rules.sample_allocation.Allocation
     figures: dict = field(default_factory=dict)       # task id -> TaskFigures (the pilots')
@@ -352,6 +354,8 @@ class MasterAgent(FipaAgent):
             if run.by_samples:
                 # beside the first auction round (its cfp and bids): awards wait for it
                 run.allocating = asyncio.ensure_future(self._allocate(run))
+                if run.continuations:
+                    run.merging = asyncio.ensure_future(self._merge_continuations(run))
             if self.queue.control_of(work.work_id).cancelled:
                 raise WorkCancelled(f"work {work.work_id} was cancelled")
             t0 = time.perf_counter()
@@ -783,28 +787,56 @@ class MasterAgent(FipaAgent):
             run.in_flight[row] = (seconds * extra / run.pilot_spp, now)
             future.add_done_callback(lambda _, row=row: run.in_flight.pop(row, None))
 
-    async def _add_continuations(self, run: _Run) -> None:
-        """Before composing: the continuations' sums into the pilot when every agent's came
-        whole (its samples then count like the pilot's: one weight for all), else none. One
-        still on its way (a work shorter than it) is waited for CONTINUATION_GRACE_S at most."""
-        futures, extra = run.continuations, run.continuation_spp
-        run.continuations, run.continuation_spp = {}, 0
-        if not futures or run.pilot is None:
-            return
-        pending = [f for f in futures.values() if not f.done()]
-        if pending:
-            await asyncio.wait(pending, timeout=CONTINUATION_GRACE_S)
+    async def _merge_continuations(self, run: _Run) -> dict | None:
+        """The continuations' sums into the pilot, in a thread, once every agent's came whole
+        and the allocation (whose thread reads the pilot) is done: by agent, what came; None
+        (the pilot untouched) when one failed. Off the end of the work: added there, the two
+        full-image adds and their checks took 0.1 s of the loaded Master before the image."""
+        futures = dict(run.continuations)
+        await asyncio.wait(futures.values())
         came = {a: f.result() for a, f in futures.items()
-                if f.done() and not f.cancelled() and f.exception() is None}
-        if len(came) != len(futures) or any(r is None for r in came.values()):
-            missing = sorted(a for a in futures if came.get(a) is None)
-            run.progress.events.append(f"pilot continuation left out: none came from "
-                                       f"{', '.join(missing)} in time"[:300])
+                if not f.cancelled() and f.exception() is None and f.result() is not None}
+        if len(came) != len(futures):
+            return None
+        if run.allocating is not None:
+            await asyncio.wait({run.allocating})
+
+        def merge() -> None:
+            for report, sums in came.values():
+                run.pilot.add(report.pilot_region, sums)
+
+        run.merge_started = True
+        await asyncio.to_thread(merge)
+        return came
+
+    async def _add_continuations(self, run: _Run) -> None:
+        """Before composing: the continuations' samples count like the pilot's (one weight for
+        all) when every agent's came whole and was merged, else none is added. A merge still
+        waiting (a work shorter than its continuation) is waited for CONTINUATION_GRACE_S."""
+        merging, extra, futures = run.merging, run.continuation_spp, run.continuations
+        run.continuations, run.continuation_spp, run.merging = {}, 0, None
+        if merging is None or run.pilot is None:
+            return
+        if not merging.done():
+            await asyncio.wait({merging}, timeout=CONTINUATION_GRACE_S)
+        if not merging.done() and run.merge_started:
+            await asyncio.wait({merging})       # in its thread: it ends, and touched the pilot
+        came = merging.result() if merging.done() and not merging.cancelled() \
+            and merging.exception() is None else None
+        if came is None:
+            merging.cancel()
             for f in futures.values():
                 f.cancel()
+            if run.merge_started and merging.done() and not merging.cancelled() \
+                    and merging.exception() is not None:   # the pilot may be half merged
+                raise WorkError(f"the pilot's continuation could not be added: "
+                                f"{merging.exception()}")
+            missing = sorted(a for a, f in futures.items() if not f.done() or f.cancelled()
+                             or f.exception() is not None or f.result() is None)
+            run.progress.events.append(f"pilot continuation left out: none came from "
+                                       f"{', '.join(missing)} in time"[:300])
             return
-        for agent, (report, sums) in came.items():
-            run.pilot.add(report.pilot_region, sums)
+        for agent, (report, _) in came.items():
             run.continuation_seconds += report.pilot_seconds or 0.0
             run.kernels[agent] = run.kernels.get(agent, 0) + report.kernels
         run.pilot_spp += extra
