@@ -177,6 +177,18 @@ def test_pilot_stripes__shares__cover_the_image_once_each_mixing_top_and_bottom(
         pilot_stripes(3, 3, 40, 10)
 
 
+def test_continuation_samples__small_share_of_the_baseline__two_else_none():
+    # 2 samples (even: the halves stay balanced) while pilot + continuation are within 1/8 of
+    # the baseline (256 spp: 5 + 2; 32: 2 + 2); a baseline of 16 gets none; nonsense refused
+    from magarro.agents.pilot_plan import continuation_samples, pilot_samples
+
+    assert [continuation_samples(b, pilot_samples(b)) for b in (16, 32, 256, 4096)] == \
+        [0, 2, 2, 2]
+    assert continuation_samples(64, 7) == 0
+    with pytest.raises(ValueError):
+        continuation_samples(256, 0)
+
+
 def test_pilot_costs__each_shares_seconds__split_by_the_maps_cost_over_its_stripes():
     from magarro.agents.pilot_plan import pilot_costs
 
