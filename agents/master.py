@@ -103,7 +103,8 @@ RESULT_TIMEOUT_S = 24 * 3600.0  # a contract net's results; the Master's own dea
 NO_AGENT_PATIENCE_S = 60.0      # open tasks and no agent at all for this long: give up
 MIN_FREE_BYTES = 1 << 20        # less free space than this under the state folder: full
 REFUSED_REST_S = 1.0            # an agent that refused a run's cfp is not asked again sooner
-CONTINUATION_GRACE_S = 1.0      # the end waits this long at most for a pilot continuation
+CONTINUATION_GRACE_S = 0.5      # the end waits this long at most for a pilot continuation (one
+# stuck behind another work's task of its agent, works of the queue at once, is left out)
 # The end of a work (last result -> image shipped), until this Master measured its own: 0.1 s
 # plus EXR + PNG encoding and uploads, about 1.5 us a pixel (0.56 s at 640x480, measured here).
 END_FIXED_S = 0.1
