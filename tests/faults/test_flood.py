@@ -1,23 +1,30 @@
 """Issue 11, item 14: a flood of 2000 messages from one sender does not hold up everyone else.
 The DF runs in its own process (`magarro up --xmpp` on each of the session's servers); the
 flooder and the asker are agents of this process. Side by side, the same flood against a DF
-whose flow control is off (`MAGARRO_FLOW_RATE=0`) shows what it prevents."""
+whose flow control is off (`MAGARRO_FLOW_RATE=0`) shows what it prevents.
+
+No sleeps and no ratios of times: the search is sent once the whole flood has been routed to the
+DF (an XMPP ping to the server on the flooder's own stream, answered after the server has
+routed every stanza before it: RFC 6120 10.1, in-order processing), so the flood is ahead of
+the search at the DF's intake in both runs; what the DF answered before it is read from the
+DF's trace (counts), against a bound of the flow's burst and rate over the seconds measured."""
 
 from __future__ import annotations
 
-import asyncio
 import os
 import signal
 import subprocess
 import sys
 import time
 import uuid
+from xml.etree import ElementTree
 from pathlib import Path
 
 import pytest
 
 from magarro.ontology.agent_management import AGENT_MANAGEMENT, DfAgentDescription, Search
-from magarro.platform.acl import AclMessage, Performative as P, new_id
+from magarro.platform import codec
+from magarro.platform.acl import AclMessage, Performative as P
 from magarro.platform.agent import FipaAgent
 from magarro.platform.flow_control import BURST, RATE, FlowControl
 from magarro.platform.membership import join
@@ -25,7 +32,6 @@ from magarro.platform.protocols import request
 from magarro.platform.tracing import read_trace
 
 FLOOD = 2000
-SETTLE_S = 0.5
 
 
 def _platform(xmpp, tmp_path, **env) -> tuple[subprocess.Popen, str, str, Path, str]:
@@ -53,9 +59,38 @@ def _answered_before_last_search(trace: Path, df: str, asker: str) -> int:
     return sum(1 for to in sent[:last] if to != asker)
 
 
-async def _search_during_flood(xmpp, tmp_path, **env) -> tuple[float, float, int]:
-    """(seconds of a DF search when idle, right after a flood of FLOOD requests, and how many of
-    the flood's requests the DF had answered before it answered that search)."""
+def _flood_stanzas(flooder: FipaAgent, df: str, count: int) -> list[str]:
+    """`count` DF search requests from `flooder` as the XML its client sends (one encoded
+    through the codec, the others with their own conversation and reply ids). Written raw, the
+    flood leaves in milliseconds: sent one by one through `send_acl` (encoded, traced,
+    serialised each), it took this process 3-19 s under load (load 5-11), during which the
+    DF's rate let 300-1600 of it through and the asker's heartbeats waited (the AMS, 10 s
+    without one, dropped the asker and the DF refused its search)."""
+    marker = "flood0000000000"
+    [message] = codec.to_spade(AclMessage(
+        performative=P.REQUEST, sender=flooder.address, receivers=(df,),
+        content=AGENT_MANAGEMENT.encode(Search(description=DfAgentDescription())),
+        ontology=AGENT_MANAGEMENT.name, protocol=request.NAME,
+        conversation_id=f"c-{marker}", reply_with=f"w-{marker}"), f"m-{marker}")
+    xml = str(message.prepare(flooder.client))
+    assert xml.count(marker) >= 3, xml     # the ids are in the stanza, to be made unique
+    return [xml.replace(marker, f"flood{i:010d}") for i in range(count)]
+
+
+async def _routed_by_server(agent: FipaAgent, domain: str) -> None:
+    """Returns once the server has routed every stanza `agent` sent before: it answers a ping
+    on the agent's stream only after those (the server processes one stream's stanzas in order
+    and routes a message to a local session as it processes it; so does pyjabber)."""
+    iq = agent.client.Iq()
+    iq["type"], iq["to"] = "get", domain
+    iq.append(ElementTree.Element("{urn:xmpp:ping}ping"))
+    await iq.send(timeout=60)
+
+
+async def _search_during_flood(xmpp, tmp_path, **env) -> tuple[float, float, float, int]:
+    """(seconds of a DF search when idle; seconds of one sent once a flood of FLOOD requests
+    has reached the DF; seconds from the flood's first request to that search's answer; how
+    many of the flood's requests the DF answered before that search)."""
     process, ams, df, trace, token = _platform(xmpp, tmp_path, **env)
     flooder = FipaAgent(xmpp.unique_jid("flood"), "pw", port=xmpp.port, recorder=None)
     asker = FipaAgent(xmpp.unique_jid("ask"), "pw", port=xmpp.port, recorder=None)
@@ -71,37 +106,38 @@ async def _search_during_flood(xmpp, tmp_path, **env) -> tuple[float, float, int
             return time.monotonic() - started
 
         idle = await search()
-        content = AGENT_MANAGEMENT.encode(Search(description=DfAgentDescription()))
-        for _ in range(FLOOD):
-            await flooder.send_acl(AclMessage(
-                performative=P.REQUEST, sender=flooder.address, receivers=(df,),
-                content=content, ontology=AGENT_MANAGEMENT.name, protocol=request.NAME,
-                conversation_id=new_id("c-"), reply_with=new_id("w-")))
-        await asyncio.sleep(SETTLE_S)    # the flood is at the DF (not overtaken by the search)
+        flood = _flood_stanzas(flooder, df, FLOOD)
+        flood_started = time.monotonic()
+        for stanza in flood:
+            flooder.client.send_raw(stanza)
+        await _routed_by_server(flooder, xmpp.domain)   # the flood is ahead of the search
         during = await search()
+        since_flood = time.monotonic() - flood_started
     finally:
         for agent in (flooder, asker):
             await agent.stop()
         os.killpg(process.pid, signal.SIGKILL)
         process.wait(5)
-    return idle, during, _answered_before_last_search(trace, df, asker.address)
+    return idle, during, since_flood, _answered_before_last_search(trace, df, asker.address)
 
 
 @pytest.mark.slow
 async def test_df__flood_of_2000_from_one_sender__others_searches_stay_fast(xmpp, tmp_path):
-    # 2000 requests from one sender, then one search from another: without flow control the
-    # DF answers the whole flood first (first come, first served); with it, the search passes
-    # after the flood's burst and what its rate let through meanwhile
-    idle, during, ahead = await _search_during_flood(xmpp, tmp_path)
-    _, unprotected, ahead_unprotected = await _search_during_flood(xmpp, tmp_path,
-                                                                   MAGARRO_FLOW_RATE="0")
-    print(f"DF search on {xmpp.kind}: {idle:.3f} s idle; right after a flood of {FLOOD}: "
-          f"{during:.3f} s with flow control ({ahead} flood requests answered before it), "
-          f"{unprotected:.3f} s without ({ahead_unprotected})")
-    assert ahead < BURST + RATE * (SETTLE_S + during + 1.0)   # the burst, then the rate
-    # without: behind all of the flood that had reached the DF (pyjabber relays all 2000 at
-    # once; Prosody paces a client, so part of the flood was still on its way there)
-    assert ahead_unprotected > 2 * ahead
+    # 2000 requests from one sender, all routed to the DF, then one search from another:
+    # without flow control the DF answers the whole flood first (first come, first served);
+    # with it, the search passes after the flood's burst and what its rate let through
+    idle, during, since_flood, ahead = await _search_during_flood(xmpp, tmp_path)
+    _, unprotected, _, ahead_unprotected = await _search_during_flood(
+        xmpp, tmp_path, MAGARRO_FLOW_RATE="0")
+    print(f"DF search on {xmpp.kind}: {idle:.3f} s idle; after a flood of {FLOOD}: "
+          f"{during:.3f} s with flow control ({ahead} flood requests answered before it, "
+          f"{since_flood:.3f} s after the flood began), {unprotected:.3f} s without "
+          f"({ahead_unprotected})")
+    # the DF's bucket filled at most from its first flood request to the search's arrival,
+    # both inside the seconds measured here
+    assert ahead <= BURST + RATE * since_flood
+    assert ahead < FLOOD
+    assert ahead_unprotected == FLOOD   # all of the flood was ahead of it, and answered first
 
 
 def test_flow_control__burst_then_rate__order_kept_and_others_unaffected():
