@@ -214,17 +214,32 @@ def test_cost_map__unknown_render_path__value_error():
 
 
 def test_cost_map__kernel_path_on_a_real_scene__positive_density_no_margin():
+    # measure_cost_map's set-up: one drjit thread (on two, under load, a call of the same
+    # render read 2 or 22 ms, one worker waiting on the other). And samples enough that a
+    # block's own work dwarfs a call's fixed cost: at 4 spp a 16x16 image's 8x8 block is 256
+    # samples, 0.05 ms against a fixed 1.8-2.3 ms and its jitter, so all four blocks could
+    # read less than the fixed cost (density 0 everywhere); at 1024 spp a block's samples took
+    # 29-35 ms (density > 0 unless the fixed cost's median of 5 is itself 15x too long)
+    import drjit as dr
     from tile_costs import measure_cost_map, measure_tiles
 
     from magarro.render.scene import load_scene
     from magarro.scenes import Baseline
 
     scene = load_scene("cornell", width=16, height=16, baseline=Baseline(spp=4, max_depth=3))
-    m = measure_cost_map(scene, spp=4, max_depth=3, block=8)
-    assert m.margin == 0 and m.density.shape == (16, 16)
-    assert (m.density >= 0).all() and m.total() > 0 and m.fixed > 0
-    [seconds] = measure_tiles(scene, [Rectangle(0, 0, 8, 8)], spp=4, max_depth=3)
-    assert seconds > 0
+    before = dr.thread_count()
+    dr.set_thread_count(1)
+    try:
+        m = measure_cost_map(scene, spp=1024, max_depth=3, block=8)
+        [seconds] = measure_tiles(scene, [Rectangle(0, 0, 8, 8)], spp=1024, max_depth=3)
+    finally:
+        dr.set_thread_count(before)
+    assert m.margin == 0 and m.density.shape == (16, 16) and m.fixed > 0
+    assert (m.density >= 0).all() and m.total() > 0
+    for y in (0, 8):       # one value per block: its seconds less the fixed cost, per pixel
+        for x in (0, 8):
+            assert (m.density[y:y + 8, x:x + 8] == m.density[y, x]).all()
+    assert seconds > m.fixed      # a block's 65536 samples cost more than a call's fixed part
 
 
 def test_process_cpu_seconds__own_process_busy__counts_its_cpu_time():
