@@ -288,7 +288,11 @@ async def test_render_agent__nan_tile__failure_nonfinite_not_shipped(platform):
 
 async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_work(platform):
     # request(prepare-scene) -> agree, inform(prepare-scene); the scene is then loaded, and the
-    # work's pilot builds no kernel of its own
+    # work's pilot builds no kernel of its own. How many the prepare compiles is not this
+    # test's to fix: a kernel bakes in the drjit registry ids of the scene's objects (a scene
+    # loaded while another lives gets new ids, so new kernels) and drjit's disk cache, shared by
+    # every process on the machine, serves one compiled before; so 0, 1 or 2 (its uniform and
+    # sample-map kernels; `built <= 1` failed in the suite when the reloaded scene's ids moved)
     from magarro.ontology.rendering import PrepareScene
     render = platform["render"]
     render.scenes.clear()
@@ -298,10 +302,11 @@ async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_w
     assert outcome.ok and outcome.agreed and outcome.content == prepare
     assert render.scenes.loaded(platform["scene"].sha256) is not None
     built = render.kernels.get(platform["scene"].sha256, 0)
-    assert built <= 1
+    assert built <= 2      # the two kernels of the depth, never a third (one-lane) one
     report = (await _announce(platform, "w-prep")).content
-    # the prepare's kernel is reported with the pilot; the pilot built none of its own
+    # the prepare's kernels are reported with the pilot; the pilot built none of its own
     assert isinstance(report, ProfileReport) and report.kernels == built
+    assert render.kernels.get(platform["scene"].sha256, 0) == 0   # reported once
 
 
 async def test_render_agent__prepare_scene_with_a_pilot_share__its_stripes_summed(platform):
