@@ -3,10 +3,13 @@
     magarro submit scene.xml --xmpp localhost:PORT --token-file farm/join-token --priority 5
     magarro submit anim.xml --frames 1-48 ...        # the XML's $frame takes 1, 2, ... 48
     magarro submit shot_%04d.xml --frames 1-48:2 ... # a numbered sequence of XML files
+    magarro submit scene.xml --require-tag gpu ...    # only agents started with --tag gpu
 
 It loads and checks the scene here first (every frame's file of a sequence, the first frame of a
 `$frame` scene), as `magarro render` does, uploads one scene package per frame and prints the
-work's id alone on stdout. The frames are written by the Master as they complete, into the
+work's id alone on stdout. `--require-tag` (repeatable) and `--require-variant` go with the
+work's request: the Master offers its tasks only to agents that advertise them, and until one
+joins the queue says what it waits for ("no agent with tag gpu"). The frames are written by the Master as they complete, into the
 folder `magarro status` names (`out_0001.exr`, `.png`, `.json`). `magarro render --xmpp ...
 --detach` queues its work the same way (`submit_detached`).
 """
@@ -20,7 +23,7 @@ from pathlib import Path
 from magarro.agents.commands.farm_connection import (
     connection_arguments, fail, farm_client, run_async,
 )
-from magarro.agents.work_settings import LEVELS, scene_baseline
+from magarro.agents.work_settings import LEVELS, requirement_of, scene_baseline
 
 
 def register(subparsers) -> None:
@@ -53,6 +56,15 @@ def add_work_arguments(parser) -> None:
         parser.add_argument("--variant", help="Mitsuba variant of the agents")
         parser.add_argument("--asset-dir", type=Path, action="append", default=[],
                             help="another folder the scene may read files from")
+        from magarro.agents.commands.agent import tag
+        from magarro.agents.commands.render import backend
+
+        parser.add_argument("--require-tag", action="append", default=[], type=tag,
+                            metavar="TAG", help="only agents advertising this tag render the "
+                            "work (repeatable; `magarro agent --tag TAG`); it waits for one")
+        parser.add_argument("--require-variant", type=backend, metavar="VARIANT",
+                            help="only agents running this variant render the work: a backend "
+                                 "(llvm, scalar, cuda) or a full name (llvm_ad_rgb)")
 
 
 def frame_sources(scene: str, frames: list[int] | None) -> list[tuple[str, dict | None]]:
@@ -124,7 +136,8 @@ async def _submit(args, *, command: str = "submit") -> int:
             request = WorkRequest(work_id=work_id, scene=refs[0],
                                   scene_name=str(args.scene)[:4096], level=args.level,
                                   tasks=args.tasks, optimisation=Level(args.opt), spp=args.spp,
-                                  max_depth=args.max_depth, variant=args.variant)
+                                  max_depth=args.max_depth, variant=args.variant,
+                                  requires=requirement_of(args))
             submit = SubmitWork(request=request, priority=args.priority, frames=frames,
                                 frame_scenes=tuple(refs) if frames else (), output_name=name)
             try:

@@ -1,7 +1,7 @@
 """A farm's queue as a client sees it, in its own process (the test's own process may hold
 another event loop's agents): polls queue-status until `--until EXPR` holds (EXPR sees `works`,
-snake-case dicts by id, and `agents`), optionally cancels `--cancel ID` at once from the same
-client, prints the last status as JSON.
+snake-case dicts by id, and `agents`), optionally cancels `--cancel ID` (repeatable) at once
+from the same client, prints the last status as JSON.
 
     python queue_probe.py --xmpp ... --until 'works["w-1"]["state"] == "done"' --timeout 60
 """
@@ -37,10 +37,10 @@ async def probe(args) -> dict:
             works = {w["work_id"]: w for w in status.get("works", [])}
             agents = status.get("agents", [])
             if eval(args.until, {}, {"works": works, "agents": agents}):  # noqa: S307 (test)
-                if args.cancel:
-                    cancel = await client.control(args.cancel, "cancel")
+                for work_id in args.cancel:
+                    cancel = await client.control(work_id, "cancel")
                     if not cancel.ok or cancel.content.state != "cancelled":
-                        raise SystemExit(f"cancel {args.cancel}: {cancel}")
+                        raise SystemExit(f"cancel {work_id}: {cancel}")
                 return status
             if time.monotonic() > deadline:
                 raise SystemExit(f"not within {args.timeout} s: {args.until}\n{works}\n{agents}")
@@ -51,7 +51,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     connection_arguments(parser)
     parser.add_argument("--until", default="True")
-    parser.add_argument("--cancel")
+    parser.add_argument("--cancel", action="append", default=[])
     parser.add_argument("--timeout", type=float, default=60.0)
     args = parser.parse_args()
     print(json.dumps(asyncio.run(probe(args))))

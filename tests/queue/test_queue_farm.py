@@ -81,14 +81,16 @@ def farm(tmp_path_factory):
         served.stop()
 
 
-def _wait_for(platform, until: str, timeout: float, then_cancel: str | None = None) -> dict:
+def _wait_for(platform, until: str, timeout: float, then_cancel: str | tuple = ()) -> dict:
     """The queue-status once `until` (a Python expression over `works` by id and `agents`)
     holds, read by a client in its own process (queue_probe.py), which cancels `then_cancel`
-    at once when given (no process start between what was seen and the cancel)."""
+    (a work id, or several) at once when given (no process start between what was seen and
+    the cancel)."""
+    cancels = (then_cancel,) if isinstance(then_cancel, str) else then_cancel
     run = subprocess.run(
         [sys.executable, str(Path(__file__).parent / "queue_probe.py"), *platform,
          "--until", until, "--timeout", str(timeout),
-         *(["--cancel", then_cancel] if then_cancel else [])],
+         *(arg for work_id in cancels for arg in ("--cancel", work_id))],
         capture_output=True, text=True, timeout=timeout + 60)
     assert run.returncode == 0, run.stdout + run.stderr
     return json.loads(run.stdout.strip().splitlines()[-1])
@@ -181,3 +183,29 @@ def test_three_works_at_once__priority_first__one_cancelled__frames_written__tra
     assert [works[ids[n]]["state"] for n in ("high", "mid", "frames")] == [
         "done", "cancelled", "done"]
     assert (outputs / late_id / "out_0005.png").is_file()
+
+
+@pytest.mark.slow
+def test_submit_and_detached_render__require_tag_no_agent_has__queued_waiting_saying_why(farm):
+    # `magarro submit --require-tag gpu` and `magarro render --xmpp ... --detach --require-tag
+    # gpu` on a farm whose two agents advertise no tag: both queued, the Master offers their
+    # tasks to nobody and the queue says why (the requirement travelled with the request; a
+    # detached render used to drop it); then both cancelled (the probe checks each answer)
+    small = ["--width", "16", "--height", "16", "--spp", "4", "--tasks", "2",
+             "--require-tag", "gpu", *farm.platform]
+    commands = (["submit", "cornell", *small],
+                ["render", "hetero", "-o", "unused.png", "--detach", *small])
+    processes = [subprocess.Popen([sys.executable, "-m", "magarro.agents.cli", *command],
+                                  cwd=farm.folder, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for command in commands]
+    ids = []
+    for process in processes:
+        out, err = process.communicate(timeout=120)
+        assert process.returncode == 0, err
+        ids.append(out.strip().splitlines()[-1])
+    waiting = " and ".join(f"works[{i!r}].get('waiting_for') == 'no agent with tag gpu'"
+                           for i in ids)
+    status = _wait_for(farm.platform, waiting, timeout=120, then_cancel=tuple(ids))
+    works = {w["work_id"]: w for w in status["works"]}
+    assert all(works[i].get("tasks_done", 0) == 0 for i in ids)    # nobody rendered them
+    assert not any(a.get("work_id", "") in ids for a in status["agents"])
