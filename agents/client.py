@@ -31,6 +31,7 @@ import aiohttp
 from magarro.agents.blob_store import BlobClient
 from magarro.agents.eligibility import advertised, is_empty
 from magarro.agents.eligibility import waiting_for as eligibility_waiting_for
+from magarro.agents.progress_line import pass_counts, shown_counts, stale_split
 from magarro.agents.service_directory import ServiceDirectory, ServiceUnavailable
 from magarro.ontology.agent_management import (
     DfAgentDescription, ServiceDescription,
@@ -64,11 +65,13 @@ class Progress:
     """Where a work stands, as its Blackboard rows show it (see `phase_of`)."""
 
     phase: str
-    done: int
+    done: int               # tasks (first passes) done, of `total`
     total: int
     elapsed: float          # seconds since the work was sent
     phase_elapsed: float    # seconds since this phase was first seen
     waiting_for: str = ""   # phase "waiting": why no agent takes the work ("no agent with tag X")
+    passes_done: int = 0    # top-up passes done, of `passes` (rows `TASK:pK`)
+    passes: int = 0
 
 
 def phase_of(rows) -> str:
@@ -286,6 +289,20 @@ class RenderClient:
                                          ontology=BLACKBOARD, timeout=5.0)
         return outcome.content.rows if outcome.ok and isinstance(outcome.content, BbRows) else ()
 
+    async def all_tasks(self, work_id: str) -> tuple | None:
+        """Every Blackboard row of the work (all pages), or None when the Blackboard does not
+        answer one of them."""
+        rows, offset = [], 0
+        while offset is not None:
+            outcome = await self.agent.query(
+                self.jids["blackboard"], BbQuery(id_work=work_id, offset=offset),
+                ontology=BLACKBOARD, timeout=5.0)
+            if not outcome.ok or not isinstance(outcome.content, BbRows):
+                return None
+            rows.extend(outcome.content.rows)
+            offset = outcome.content.next_offset
+        return tuple(rows)
+
     async def render_agents(self) -> dict[str, Capabilities | None]:
         """The agents offering `render` at the DF, with the capabilities they advertise."""
         template = DfAgentDescription(services=(ServiceDescription(type="render"),))
@@ -315,6 +332,8 @@ class RenderClient:
         at_df = None if is_empty(work.requires) else \
             RenderDirectory(self.agent, self.membership.df)  # the DF's render agents
 
+        split, split_at = None, float("-inf")   # the rows as tasks and top-up passes
+
         def on_inform(incoming) -> None:
             nonlocal latest
             if isinstance(incoming.content, BbProgress):
@@ -338,9 +357,20 @@ class RenderClient:
                 now = time.monotonic()
                 if current != phase:
                     phase, since = current, now
-                on_progress(Progress(phase=phase, done=latest.done, total=latest.total,
+                counts = shown_counts(split, latest)
+                on_progress(Progress(phase=phase, done=counts.tasks_done, total=counts.tasks,
                                        elapsed=now - started, phase_elapsed=now - since,
-                                       waiting_for=waiting))
+                                       waiting_for=waiting, passes_done=counts.passes_done,
+                                       passes=counts.passes))
+                # tasks and top-up passes apart (agents/progress_line): the rows read after the
+                # line is drawn (not to hold it up), at most once a CLOCK_S; once at first,
+                # then only when rows were added or a pass finished
+                if stale_split(split, latest) and now - split_at >= CLOCK_S:
+                    split_at = now
+                    rows = await self.all_tasks(work.work_id)
+                    split = pass_counts(rows) if rows is not None else split
+                    if shown_counts(split, latest) != counts:
+                        continue        # drawn again at once
                 changed.clear()
                 informed = asyncio.ensure_future(changed.wait())
                 wakes = {informed, handle.ended}

@@ -13,7 +13,7 @@ from magarro.agents.blackboard import BlackboardAgent
 from magarro.agents.blackboard_watches import TooMany, Watch, Watches
 from magarro.agents.client import Progress, RenderClient
 from magarro.ontology.blackboard import (
-    BbAssign, BbCreateWork, BbError, BbErrorReason, BbProgress, BbTask, BbWatch, BbWriteReal,
+    BbAddPass, BbAssign, BbCreateWork, BbError, BbErrorReason, BbProgress, BbTask, BbWatch, BbWriteReal,
 )
 from magarro.ontology.rendering import BlobRef, WorkRequest
 from magarro.platform.agent import FipaAgent
@@ -95,6 +95,40 @@ async def test_client_progress__writes__statuses_follow_without_polling(board, s
         watcher.cancel()
         await asyncio.gather(watcher, return_exceptions=True)
     await until(lambda: not bb.watches.of("w2"), 3, "the client's subscription cancelled")
+
+
+async def test_client_progress__top_up_pass__tasks_and_passes_counted_apart(board, started):
+    # RenderClient._watch over the real Blackboard: 2 tasks, t1 done, then the Master adds
+    # t1's top-up pass (row t1:p1) and it is rendered: the statuses read 1/2 tasks + 0/1
+    # passes, then + 1/1, and never 3 tasks (the rows read back, agents/progress_line)
+    bb, master = board
+    client = RenderClient.__new__(RenderClient)
+    client.agent = await started(FipaAgent, "user")
+    client.jids = {"blackboard": bb.address}
+    statuses: list[Progress] = []
+    work = WorkRequest(work_id="w5", scene=BlobRef(sha256="0" * 64, size=1, url="http://x/0"))
+    watcher = asyncio.ensure_future(client._watch(work, statuses.append, lease=60))
+    shown = lambda: (statuses[-1].done, statuses[-1].total, statuses[-1].passes_done,  # noqa: E731
+                     statuses[-1].passes)
+    user = client.agent
+
+    async def write(agent, content):
+        assert (await agent.request(bb.address, content, ontology=BB, timeout=10)).ok
+
+    try:
+        await write(master, BbCreateWork(id_work="w5", tasks=TASKS))
+        await until(lambda: statuses and statuses[-1].total == 2, 5, "the work's 2 tasks")
+        await write(master, BbAssign(id_work="w5", id_task="t1", agent=user.address))
+        await write(user, BbWriteReal(id_work="w5", id_task="t1", t_real=0.5))
+        await write(master, BbAddPass(id_work="w5", id_task="t1", pass_index=1))
+        await until(lambda: shown() == (1, 2, 0, 1), 5, "1/2 tasks + 0/1 passes")
+        await write(master, BbAssign(id_work="w5", id_task="t1:p1", agent=user.address))
+        await write(user, BbWriteReal(id_work="w5", id_task="t1:p1", t_real=0.5))
+        await until(lambda: shown() == (1, 2, 1, 1), 5, "1/2 tasks + 1/1 passes")
+        assert all(s.total <= 2 for s in statuses)      # the pass never counted as a task
+    finally:
+        watcher.cancel()
+        await asyncio.gather(watcher, return_exceptions=True)
 
 
 async def test_bb_watch__lease_runs_out__failure_subscription_ended(board, started):
