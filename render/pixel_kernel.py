@@ -78,8 +78,11 @@ def reach(filter_radius: float) -> int:
 
 @dataclass(frozen=True)
 class KernelCount:
-    """Kernels compiled (not served from drjit's in-memory cache) during a render, when drjit's
-    kernel history is on; None when it is off (counting costs nothing, but stays opt-in)."""
+    """Kernels compiled (not served from drjit's caches: in memory, or on disk, where any
+    process of the machine may have left it) during a render, when drjit's kernel history is
+    on; None when it is off (counting costs nothing, but stays opt-in). How many a render
+    compiles depends on the scenes alive and on the thread
+    (docs/measured-facts.md#mitsuba-391-and-drjit-150)."""
 
     compiled: int
     launched: int
