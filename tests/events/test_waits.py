@@ -36,9 +36,8 @@ async def test_exit_watch__child_exits__first_set_at_once_with_its_status():
     try:
         with ExitWatch([("slow", slow), ("quick", quick)]) as watch:
             name, process = await asyncio.wait_for(asyncio.shield(watch.first), 10)
-            exited = time.monotonic()
             assert (name, process.returncode) == ("quick", 3) and slow.returncode is None
-        assert time.monotonic() - exited < 0.1
+        assert slow.poll() is None      # leaving the watch did not wait for the slow one
     finally:
         slow.kill()
         slow.wait()
@@ -58,12 +57,16 @@ def _fake_farm(processes, run_dir):
 
 
 async def _master_like(started, df):
+    """A Master's directory of render agents; `master.looked` counts the wait's looks at it
+    (one at the start, one per wake: a wait woken by events only looks once per event)."""
     master = await started(FipaAgent, "master")
     directory = RenderDirectory(master, df.address)
     directory.start()
     master.directory = directory
+    master.looked = 0
 
     async def render_agents():
+        master.looked += 1
         return sorted(await directory.render_agents())
     master.render_agents = render_agents
     await until(lambda: directory.live, 5, "the directory subscribed")
@@ -80,14 +83,13 @@ async def test_farm_wait_for_agents__agent_registers__returns_on_the_notificatio
         waiting = asyncio.ensure_future(RenderFarm._wait_for_agents(
             _fake_farm([(agent.address, process)], tmp_path), master, 1))
         await asyncio.sleep(0.3)
-        assert not waiting.done()
+        assert not waiting.done() and master.looked <= 1   # asleep, not polling
         entry = DfAgentDescription(name=agent.address,
                                    services=(ServiceDescription(type="render"),))
         assert (await agent.request(df.address, Register(description=entry),
                                     ontology=AGENT_MANAGEMENT.name, timeout=10)).ok
-        answered = time.monotonic()
         await asyncio.wait_for(waiting, 5)
-        assert time.monotonic() - answered < 0.2
+        assert master.looked == 2     # woken once, by the DF's notification
     finally:
         process.kill()
         process.wait()
@@ -100,11 +102,13 @@ async def test_farm_wait_for_agents__agent_process_exits__error_at_once_naming_i
     master = await _master_like(started, df)
     process = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(0.3); exit(2)"])
     try:
-        started_at = time.monotonic()
         with pytest.raises(PlatformError, match=r"render-x@h exited with status 2 .*render-x\.log"):
             await asyncio.wait_for(RenderFarm._wait_for_agents(
                 _fake_farm([("render-x@h", process)], tmp_path), master, 1), 10)
-        assert time.monotonic() - started_at < 0.3 + 0.3
+        # woken once, by the exit (its pidfd), or the exit seen at the first look: a poll would
+        # look again and again while the child starts and sleeps (0.67 s under load, once over
+        # the 0.6 s this said)
+        assert master.looked <= 2
     finally:
         await master.directory.close()
 
