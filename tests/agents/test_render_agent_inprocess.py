@@ -305,6 +305,9 @@ async def test_render_agent__prepare_scene__loaded_and_kernel_built_before_the_w
     assert built <= 2      # the two kernels of the depth, never a third (one-lane) one
     report = (await _announce(platform, "w-prep")).content
     # the prepare's kernels are reported with the pilot; the pilot built none of its own
+    # (on an empty disk cache it can build one: the first render of a new scene on a worker
+    # thread that rendered another compiles a uniform-kernel variant, docs/measured-facts.md;
+    # the agent's Mitsuba work on one thread would close it)
     assert isinstance(report, ProfileReport) and report.kernels == built
     assert render.kernels.get(platform["scene"].sha256, 0) == 0   # reported once
 
