@@ -13,9 +13,9 @@ clients can use one platform at once.
 A client is admitted like any agent (docs/security.md): it registers with the AMS presenting the
 farm's join token (`token`), then asks the Repository, which answers with its upload credential.
 
-A server that does not answer is a `PlatformError` within `CONNECT_TIMEOUT_S`; a connection
-lost while a work runs ends `render` at once with `ConnectionLost` (a PlatformError), and so
-does a platform that stops answering (its farm process died on a server that lives on: the
+A server that does not answer is a `PlatformError` within `CONNECT_TIMEOUT_S`
+(`magarro.agents.server_answers`); a connection lost while a work runs ends `render` at once
+with `ConnectionLost` (a PlatformError), and so does a platform that stops answering (its farm process died on a server that lives on: the
 Blackboard, a service of the same farm as the Master, silent for `patience` seconds), instead of
 waiting out the work's timeout (24 h by default).
 """
@@ -32,6 +32,7 @@ from magarro.agents.blob_store import BlobClient
 from magarro.agents.eligibility import advertised, is_empty
 from magarro.agents.eligibility import waiting_for as eligibility_waiting_for
 from magarro.agents.progress_line import pass_counts, shown_counts, stale_split
+from magarro.agents.server_answers import require_server
 from magarro.agents.service_directory import ServiceDirectory, ServiceUnavailable
 from magarro.ontology.agent_management import (
     DfAgentDescription, ServiceDescription,
@@ -46,11 +47,10 @@ from magarro.ontology.rendering import (
 from magarro.platform.agent import FipaAgent
 from magarro.platform.launcher import PlatformError, start_agent
 from magarro.platform.membership import MembershipError, join, search_df
-from magarro.platform.xmpp_server import ServerError, XmppEndpoint, wait_until_answering
+from magarro.platform.xmpp_server import XmppEndpoint
 
 SERVICES = ("master", "blackboard", "repository")
 DISCOVERY_TIMEOUT_S = 10.0
-CONNECT_TIMEOUT_S = 3.0
 PLATFORM_PATIENCE_S = 30.0   # the platform silent this long while a work runs: it is gone
 CLOCK_S = 1.0                # the progress line's clock between changes: a redraw, no message
 RESUBSCRIBE_S = 2.0          # after the Blackboard ended or refused the progress subscription
@@ -124,12 +124,7 @@ class RenderClient:
         await self.close()
 
     async def _start(self) -> None:
-        try:
-            await asyncio.to_thread(wait_until_answering, self.endpoint.domain,
-                                    self.endpoint.port, CONNECT_TIMEOUT_S)
-        except ServerError:
-            raise PlatformError(f"no XMPP server answers at {self.endpoint.domain}:"
-                                f"{self.endpoint.port} (waited {CONNECT_TIMEOUT_S:g} s)") from None
+        await require_server(self.endpoint.domain, self.endpoint.port)
         jid = self.endpoint.unique_jid("user")
         self.agent = FipaAgent(jid, XmppEndpoint.password_for(jid), port=self.endpoint.port)
         await start_agent(self.agent, self.endpoint)

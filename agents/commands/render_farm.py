@@ -64,6 +64,11 @@ async def render_through_agents(args) -> int:
         print(f"magarro render: {error}", file=sys.stderr)
         return 1
     progress.phase("starting agents")
+    if args.xmpp:   # nothing there: said before the platform's imports (seconds under load)
+        from magarro.agents.server_answers import require_server
+        from magarro.platform.launcher import parse_xmpp_address
+
+        await require_server(*parse_xmpp_address(args.xmpp))
     # The platform's modules (SPADE, aiohttp: seconds to import) only once the scene is good.
     from magarro.agents.agent_processes import AgentProcesses
     from magarro.agents.blob_store import BlobError

@@ -91,13 +91,23 @@ def test_served_farm__client_sigterm_then_server_death__each_noticed_in_seconds(
 
 
 def test_render__xmpp_server_not_there__clear_error_in_seconds(tmp_path):
+    # Once it turns to the server ("starting agents"), it says nothing answers after its
+    # CONNECT_TIMEOUT_S wait. Timed from that line, not from the process's start: Python,
+    # Mitsuba and the scene before it took 6.3 s at load 7.4 (and the platform's imports,
+    # then done before the wait, 12 s more: 19.9 s against the 10 s this test allowed)
+    from magarro.agents.server_answers import CONNECT_TIMEOUT_S
+
     port = free_port()
-    started = time.monotonic()
-    run = subprocess.run([*MAGARRO, "render", "hetero", "-o", "o.png", "--xmpp",
-                          f"localhost:{port}", *SMALL], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=60)
-    assert run.returncode == 2 and time.monotonic() - started < 10
-    assert f"no XMPP server answers at localhost:{port}" in run.stderr
+    render = subprocess.Popen([*MAGARRO, "render", "hetero", "-o", "o.png", "--xmpp",
+                               f"localhost:{port}", *SMALL], cwd=tmp_path, text=True,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    seen = {}
+    for line in render.stderr:
+        seen.setdefault(line.split("  ")[0].strip(), (time.monotonic(), line))
+    assert render.wait(30) == 2
+    said = next(key for key in seen if key.startswith("magarro render: "))
+    assert said == f"magarro render: no XMPP server answers at localhost:{port} (waited 3 s)"
+    assert seen[said][0] - seen["starting agents"][0] < CONNECT_TIMEOUT_S + 1.0, seen
 
 
 def test_up__sigint__exit_130_with_a_message(tmp_path):
