@@ -15,9 +15,10 @@ farm's join token (`token`), then asks the Repository, which answers with its up
 
 A server that does not answer is a `PlatformError` within `CONNECT_TIMEOUT_S`
 (`magarro.agents.server_answers`); a connection lost while a work runs ends `render` at once
-with `ConnectionLost` (a PlatformError), and so does a platform that stops answering (its farm process died on a server that lives on: the
-Blackboard, a service of the same farm as the Master, silent for `patience` seconds), instead of
-waiting out the work's timeout (24 h by default).
+with `ConnectionLost` (a PlatformError), and so does a platform that stops answering (its farm
+process died on a server that lives on: the Blackboard, a service of the same farm as the
+Master, silent for `patience` seconds), instead of waiting out the work's timeout (24 h by
+default).
 """
 
 from __future__ import annotations
