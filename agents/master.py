@@ -239,6 +239,7 @@ class MasterAgent(FipaAgent):
         self.end_rate: float | None = None   # seconds per pixel of the end of the last works
         # (scene digest, variant, max_depth override) -> the Analyst's roulette choice
         self.roulettes: dict[tuple[str, str, int | None], int] = {}
+        self._probing: set[tuple[str, str, int | None]] = set()   # probes asked, not answered
 
     async def setup(self) -> None:
         # One fipa-request responder for both ontologies: the content's type picks the handler.
@@ -329,14 +330,17 @@ class MasterAgent(FipaAgent):
         t0 = time.perf_counter()
         timeline = WorkTimeline(started=started)
         # Roulette (r11): the agents warm their kernels and render the pilot at the prepare-
-        # scene's rr_depth, so it is chosen first (at most 2 kernels an agent).
-        rr_depth = await self._roulette(work)
+        # scene's rr_depth, so it is chosen first (at most 2 kernels an agent): a choice made
+        # before, at once; none yet, the scene's own, and a probe after the analysis.
+        rr_depth, probe_later = await self._roulette(work)
         roulette_s = time.perf_counter() - t0
         # Not awaited: it runs beside the analysis; the announcement waits for the load anyway.
         preparing = asyncio.ensure_future(self._prepare_agents(work, timeline, rr_depth))
         self._background.add(preparing)
         preparing.add_done_callback(self._background.discard)
         analysis = await self._analysis(work)
+        if probe_later:
+            self._probe_roulette(work)
         phases = {"analysis": time.perf_counter() - t0}   # the roulette's wait included
         if work.rules is Rules.SAMPLES:
             phases["roulette"] = roulette_s
@@ -458,36 +462,67 @@ class MasterAgent(FipaAgent):
             log.info("work=%s prepare-scene: %s", work.work_id, error)
             return {}
 
-    async def _roulette(self, work: WorkRequest) -> int | None:
-        """Rules samples: where Russian roulette starts in `work`, the Analyst's choice (it
-        probes a package once per variant and depth: 0.7-0.9 CPU s at 640x480 with its
-        kernels compiled, 2.4-3.7 CPU s cold, mostly the path-count tracer's kernels; a cold
-        work's wait was 8.6 s at load 6-9, bench/results/roulette-equal_time.log). Only a
-        work of a time budget of rules/roulette.WAIT_MIN_S or more, or one without a budget of
-        PROBE_MIN_SAMPLES pixel samples or more (the Analyst, who loads the scene, tells), waits
-        for a probe; any other takes a choice already made, else the scene's own. None, the scene's own, for rules
-        paper or when the Analyst gives no answer (best effort)."""
-        from magarro.rules.roulette import probe_min_samples, waits_for_probe
+    async def _roulette(self, work: WorkRequest) -> tuple[int | None, bool]:
+        """Rules samples: where Russian roulette starts in `work` (None: the scene's own), and
+        whether to probe for later works. A choice made before (here, or the Analyst's cache) is
+        used at once; without one the work renders at the scene's own and the Analyst probes
+        after its analysis (`_probe_roulette`), beside the rendering: a probe costs 0.7-0.9 CPU
+        s at 640x480 with its kernels compiled, 2.4-3.7 CPU s cold (mostly the path-count
+        tracer's kernels), and a work that waited for it idled its agents that long (a 20 s
+        cornell work waited 3.15 s, 15% of it, for the answer "the scene's own", run F in
+        docs/benchmarks.md). Only a work worth it is probed (rules/roulette.waits_for_probe:
+        20 s of budget or more, or without one PROBE_MIN_SAMPLES pixel samples, the Analyst
+        tells). Rules paper: (None, False)."""
+        from magarro.rules.roulette import waits_for_probe
 
         if work.rules is not Rules.SAMPLES:
-            return None
+            return None, False
         key = (work.scene.sha256, work.variant or "", work.max_depth)
-        if key not in self.roulettes:
+        if key in self.roulettes:
+            return self.roulettes[key], False
+        known = await self._choose_roulette(work, probe=False)
+        if known is not None:
+            self.roulettes[key] = known
+            return known, False
+        return None, waits_for_probe(work.time_budget) and key not in self._probing
+
+    def _probe_roulette(self, work: WorkRequest) -> None:
+        """The Analyst's probe for `work`'s scene and depth, not awaited: after the work's
+        analysis (the Analyst makes one Mitsuba call at a time), its answer for later works."""
+        key = (work.scene.sha256, work.variant or "", work.max_depth)
+        self._probing.add(key)
+
+        async def probe() -> None:
             try:
-                outcome = await self.request(
-                    self.services.analyst, ChooseRoulette(
-                        work_id=work.work_id, scene=work.scene, variant=work.variant,
-                        max_depth=work.max_depth, probe=waits_for_probe(work.time_budget),
-                        spp=work.spp, min_samples=probe_min_samples(work.time_budget)),
-                    ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
-            except Exception as error:  # noqa: BLE001 (best effort, see above)
-                log.info("work=%s choose-roulette: %s", work.work_id, error)
-                return None
-            if not outcome.ok or not isinstance(outcome.content, Roulette):
-                log.info("work=%s choose-roulette: %s", work.work_id, outcome.reason or outcome.kind)
-                return None
-            self.roulettes[key] = outcome.content.rr_depth
-        return self.roulettes[key]
+                chosen = await self._choose_roulette(work, probe=True)
+                if chosen is not None:
+                    self.roulettes[key] = chosen
+            finally:
+                self._probing.discard(key)
+
+        task = asyncio.ensure_future(probe())
+        self._background.add(task)
+        task.add_done_callback(self._background.discard)
+
+    async def _choose_roulette(self, work: WorkRequest, *, probe: bool) -> int | None:
+        """The Analyst's choose-roulette answer for `work` (its rr_depth), None on any failure
+        (best effort: the scene's own)."""
+        from magarro.rules.roulette import probe_min_samples
+
+        try:
+            outcome = await self.request(
+                self.services.analyst, ChooseRoulette(
+                    work_id=work.work_id, scene=work.scene, variant=work.variant,
+                    max_depth=work.max_depth, probe=probe, spp=work.spp,
+                    min_samples=probe_min_samples(work.time_budget)),
+                ontology=RENDERING, timeout=ANALYSIS_TIMEOUT_S)
+        except Exception as error:  # noqa: BLE001 (best effort, see above)
+            log.info("work=%s choose-roulette: %s", work.work_id, error)
+            return None
+        if not outcome.ok or not isinstance(outcome.content, Roulette):
+            log.info("work=%s choose-roulette: %s", work.work_id, outcome.reason or outcome.kind)
+            return None
+        return outcome.content.rr_depth
 
     async def _analysis(self, work: WorkRequest) -> Analysis:
         """The work's tasks: from an earlier run of this work (same id), else from the Analyst."""

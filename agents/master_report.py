@@ -146,9 +146,10 @@ def roulette_report(run) -> dict:
         return {"roulette": {
             "rr_depth": used, "own": run.analysis.baseline.rr_depth, "chosen": None,
             "max_depth": run.baseline.max_depth, "ratio": 1.0, "probe_seconds": 0.0,
-            "why": f"not probed (a work of under {WAIT_MIN_S:g} s of --time, or without one "
-                   f"of under {PROBE_MIN_SAMPLES:,} pixel samples, waits for no probe, and no "
-                   "earlier one chose for this scene and depth)",
+            "why": "not probed before this work (no earlier work chose for this scene and "
+                   f"depth; a work of {WAIT_MIN_S:g} s of --time or more, or without one of "
+                   f"{PROBE_MIN_SAMPLES:,} pixel samples or more, has the Analyst probe beside "
+                   "it, for the later works)",
             "candidates": []}}
     note = probed.why
     if probed.rr_depth != used:   # no choose-roulette answer before the prepare-scene

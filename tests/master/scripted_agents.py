@@ -87,13 +87,20 @@ class ScriptedAnalyst(FipaAgent):
         self.width, self.height, self.tasks, self.baseline_spp = width, height, tasks, baseline_spp
         self.requests: list[AnalyseScene] = []
         self.roulette = None     # a `roulette` term to answer a probe-roulette request with
+        self.probed = False      # a choose-roulette with `probe` answered: the choice is made
 
     async def setup(self) -> None:
         self.serve_requests(RENDERING, self._on_request)
 
     async def _on_request(self, incoming: Incoming) -> Reply:
         if isinstance(incoming.content, ChooseRoulette) and self.roulette is not None:
+            # as the real Analyst: without `probe` only a choice made before (by a probe)
             self.requests.append(incoming.content)
+            if incoming.content.probe:
+                self.probed = True
+            if not self.probed:
+                return failure(error_content("no roulette choice made yet"),
+                               ontology=ERROR_ONTOLOGY)
             return inform(self.roulette)
         if not isinstance(incoming.content, AnalyseScene):
             return refuse(error_content("not an analyse-scene"), ontology=ERROR_ONTOLOGY)
@@ -102,8 +109,8 @@ class ScriptedAnalyst(FipaAgent):
                                image_height=self.height,
                                baseline=Baseline(spp=self.baseline_spp, max_depth=8),
                                tasks=self.tasks, seconds=0.01,
-                               roulette=self.roulette if incoming.content.probe_roulette
-                               else None))
+                               roulette=self.roulette
+                               if self.probed and incoming.content.probe_roulette else None))
 
 
 @dataclass

@@ -30,27 +30,35 @@ def _asked(farm, work_id: str, kind) -> list:
     return [r for r in farm.analyst.requests if r.work_id == work_id and isinstance(r, kind)]
 
 
-async def test_master__analyst_chooses_no_roulette__prepare_announcement_and_tasks_carry_it(farm):
-    # choose-roulette -> the Analyst: roulette 9; prepare-scene, announcement and every task at
-    # 9; a second work of the same scene does not ask again (the Master keeps the answer)
+async def test_master__no_choice_yet__the_first_work_at_the_scenes_own_the_next_at_the_probes(farm):
+    # choose-roulette without a probe first: no choice yet, so the first work renders at the
+    # scene's own (5) and the Analyst probes after its analysis, beside it (never stalling it);
+    # the second work's prepare-scene, announcement and every task carry the probe's 9, and
+    # the third does not ask again (the Master keeps the answer)
     farm.analyst.roulette = CHOSEN
     async with farm.agents(a=Script(colour=BLUE)) as agents:
-        works = farm.work(tag="rr-1"), farm.work(tag="rr-2")
+        works = farm.work(tag="rr-1"), farm.work(tag="rr-2"), farm.work(tag="rr-3")
         outcomes = [await farm.render(work) for work in works]
     assert all(o.ok and isinstance(o.content, WorkResult) for o in outcomes), outcomes
     agent = agents["a"]
-    for work in works:
+    assert _seen(agent, works[0].work_id, "prepare-scene") == {None}
+    assert _seen(agent, works[0].work_id, "render-task") == {5}
+    asked = _asked(farm, works[0].work_id, ChooseRoulette)
+    assert [a.probe for a in asked] == [False, True]
+    # no time budget: a probe if the scene renders PROBE_MIN_SAMPLES (the Analyst tells)
+    assert asked[1].min_samples == PROBE_MIN_SAMPLES
+    for work in works[1:]:
         assert _seen(agent, work.work_id, "prepare-scene") == {9}
         assert _seen(agent, work.work_id, "render-task") == {9}
         assert agent.announcements[work.work_id].baseline.rr_depth == 9
+    for work in works:
         assert _asked(farm, work.work_id, AnalyseScene)[0].probe_roulette
-    assert len(_asked(farm, works[0].work_id, ChooseRoulette)) == 1
-    # no time budget: a probe if the scene renders PROBE_MIN_SAMPLES (the Analyst tells)
-    asked = _asked(farm, works[0].work_id, ChooseRoulette)[0]
-    assert asked.probe and asked.min_samples == PROBE_MIN_SAMPLES
-    assert not _asked(farm, works[1].work_id, ChooseRoulette)
+    assert not _asked(farm, works[2].work_id, ChooseRoulette)
 
-    report = await farm.report(outcomes[0])
+    first = (await farm.report(outcomes[0]))["roulette"]
+    assert (first["rr_depth"], first["chosen"]) == (5, None)
+    assert "probe beside it" in first["why"]
+    report = await farm.report(outcomes[1])
     assert report["roulette"]["rr_depth"] == 9 and report["roulette"]["own"] == 5
     assert [c["rr_depth"] for c in report["roulette"]["candidates"]] == [5, 9]
     assert "roulette" in report["phases_seconds"]
