@@ -39,8 +39,10 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import functools
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -145,6 +147,11 @@ class RenderAgent(FipaAgent):
         # (its parser sets the process-wide file resolver) beside a render crashed the agent
         # process (general protection fault in a drjit thread).
         self.mitsuba = asyncio.Lock()
+        # ... and all on one thread: drjit's kernels bake in the thread's state, so the first
+        # render of a new scene on a worker thread that had rendered another compiled one more
+        # uniform kernel (asyncio.to_thread picks any pool thread: a prepare-scene on one, the
+        # pilot on another built a third kernel with drjit's disk cache empty).
+        self._mitsuba_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mitsuba")
         self._http: aiohttp.ClientSession | None = None
         self.scenes: SceneCache | None = None   # the loaded scenes, made with the HTTP session
         self._blobs: BlobClient | None = None
@@ -200,6 +207,11 @@ class RenderAgent(FipaAgent):
         if not self.joined.done():
             self.joined.set_result(self.membership.platform)
 
+    async def _on_mitsuba_thread(self, fn, *args, **kwargs):
+        """`fn(*args, **kwargs)` on the agent's one Mitsuba thread (see `_mitsuba_thread`)."""
+        return await asyncio.get_running_loop().run_in_executor(
+            self._mitsuba_thread, functools.partial(fn, *args, **kwargs))
+
     async def stop(self) -> None:
         """Leaves the platform (DF and AMS deregister, when they answer), then disconnects."""
         if self.membership is not None and self.is_alive():
@@ -209,6 +221,7 @@ class RenderAgent(FipaAgent):
             except (MembershipError, asyncio.TimeoutError) as error:
                 self.log.info("leaving the platform: %s", error)
         await super().stop()
+        self._mitsuba_thread.shutdown(wait=False)
         if self._http is not None:
             await self._http.close()
             self._http = None
@@ -259,7 +272,7 @@ class RenderAgent(FipaAgent):
                 # stripes_pass warms (builds) both kernels itself: counted in pilot.kernels
                 spp = prepare.pilot_spp or pilot_samples(scene.baseline.spp)
                 async with self.mitsuba:
-                    pilot = await asyncio.to_thread(
+                    pilot = await self._on_mitsuba_thread(
                         stripes_pass, scene, prepare.work_id,
                         f"stripes-{prepare.pilot_index}-of-{prepare.pilot_parts}"
                         + (f"-pass{prepare.pilot_pass}" if prepare.pilot_pass else ""), stripes,
@@ -270,7 +283,7 @@ class RenderAgent(FipaAgent):
                     pilot_region=pilot.region,
                     pilot_seconds=max(pilot.seconds[0], 1e-9), kernels=pilot.kernels))
             async with self.mitsuba:
-                built = await asyncio.to_thread(build)
+                built = await self._on_mitsuba_thread(build)
             self.kernels[prepare.scene.sha256] = self.kernels.get(prepare.scene.sha256, 0) + built
         except RenderFailure as error:
             return failure(error_content(str(error)), ontology=ERROR_ONTOLOGY)
@@ -305,8 +318,8 @@ class RenderAgent(FipaAgent):
         try:
             if chosen:
                 async with self.mitsuba:
-                    pilot = await asyncio.to_thread(self._pilot, scene, announcement.work_id,
-                                                    chosen, spp, depth, rr)
+                    pilot = await self._on_mitsuba_thread(
+                        self._pilot, scene, announcement.work_id, chosen, spp, depth, rr)
             else:   # nothing to profile: answered at once, not after the Mitsuba lock (the
                 # whole-image pilot's stripes may be rendering) nor drjit's kernel count
                 from magarro.render.pilot import Pilot
@@ -461,7 +474,7 @@ class RenderAgent(FipaAgent):
 
             try:
                 async with self.mitsuba:
-                    tile, kernels = await asyncio.to_thread(render)
+                    tile, kernels = await self._on_mitsuba_thread(render)
             except Exception as error:  # noqa: BLE001 (Mitsuba raises RuntimeError and others)
                 raise RenderFailure(FailureKind.RENDER_ERROR, f"{type(error).__name__}: "
                                     f"{error}") from None
