@@ -470,10 +470,10 @@ class MasterAgent(FipaAgent):
         s at 640x480 with its kernels compiled, 2.4-3.7 CPU s cold (mostly the path-count
         tracer's kernels), and a work that waited for it idled its agents that long (a 20 s
         cornell work waited 3.15 s, 15% of it, for the answer "the scene's own", run F in
-        docs/benchmarks.md). Only a work worth it is probed (rules/roulette.waits_for_probe:
+        docs/benchmarks.md). Only a work worth it is probed (rules/roulette.worth_probing:
         20 s of budget or more, or without one PROBE_MIN_SAMPLES pixel samples, the Analyst
         tells). Rules paper: (None, False)."""
-        from magarro.rules.roulette import waits_for_probe
+        from magarro.rules.roulette import worth_probing
 
         if work.rules is not Rules.SAMPLES:
             return None, False
@@ -484,7 +484,7 @@ class MasterAgent(FipaAgent):
         if known is not None:
             self.roulettes[key] = known
             return known, False
-        return None, waits_for_probe(work.time_budget) and key not in self._probing
+        return None, worth_probing(work.time_budget) and key not in self._probing
 
     def _probe_roulette(self, work: WorkRequest) -> None:
         """The Analyst's probe for `work`'s scene and depth, not awaited: after the work's

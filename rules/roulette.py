@@ -28,11 +28,11 @@ from typing import Sequence
 # queries), its variance's noise is the spread. A switch needs more than one std of it; where
 # the candidates are truly equal a switch by noise costs nothing.
 MARGIN = 0.03
-# A cold probe keeps the agents waiting for 2-4 CPU s (render/roulette), once a package and
-# depth: the choice gains 5-9% of the rendering (hetero) of that work and every later one. A
-# work with less time (a test, the demo) does not wait; a one-shot farm never profits.
+# A cold probe costs 2-4 CPU s (render/roulette), once a package and depth, beside the work that
+# asked it (never waited for: the Master's _roulette); its choice gains 5-9% of the rendering
+# (hetero) of every later work. A work with less time (a test, the demo) asks for none.
 WAIT_MIN_S = 20.0
-# A work rendered by samples (no --time: its length is not known before the pilot) waits for a
+# A work rendered by samples (no --time: its length is not known before the pilot) asks for a
 # probe when it renders at least this many pixel samples: 640x480 at 256 spp (79 M) took 24 s
 # of 2 cores here (plain mi.render, hetero), so 2^26 is about WAIT_MIN_S of such a scene.
 PROBE_MIN_SAMPLES = 1 << 26
@@ -84,7 +84,7 @@ def candidates(own: int, max_depth: int) -> tuple[int, ...]:
     can reach, no roulette. A single candidate means there is nothing to probe."""
     if own < 1:
         raise ValueError(f"rr_depth must be >= 1, got {own}")
-    if max_depth == -1 or max_depth < 1 or max_depth > NO_ROULETTE_MAX_DEPTH or own > max_depth:
+    if max_depth < 1 or max_depth > NO_ROULETTE_MAX_DEPTH or own > max_depth:
         return (own,)
     return (own, no_roulette(max_depth))
 
@@ -121,15 +121,14 @@ def choose(figures: Sequence[RouletteFigures], *, own: int,
                           + (f" (best {ratio:.3f})" if best != own else ""))
 
 
-def waits_for_probe(time_budget: float | None) -> bool:
-    """Whether a work of this time budget (None: none given) waits for a probe: WAIT_MIN_S
-    seconds or more, or no budget (then as `probes_by_samples` says). Any other takes a choice
-    made before, or the scene's own."""
+def worth_probing(time_budget: float | None) -> bool:
+    """Whether a work of this time budget (None: none given) asks for a probe for the later
+    works: WAIT_MIN_S seconds or more, or no budget (then as `probes_by_samples` says)."""
     return time_budget is None or time_budget >= WAIT_MIN_S
 
 
 def probe_min_samples(time_budget: float | None) -> int:
-    """The pixel samples a work must render to wait for a probe: PROBE_MIN_SAMPLES without a
+    """The pixel samples a work must render to ask for a probe: PROBE_MIN_SAMPLES without a
     time budget (its length is its samples), none with one (the budget decided)."""
     return PROBE_MIN_SAMPLES if time_budget is None else 0
 

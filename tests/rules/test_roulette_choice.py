@@ -7,7 +7,7 @@ from hypothesis import given, strategies as st
 
 from magarro.rules.roulette import (
     MARGIN, NO_ROULETTE_MAX_DEPTH, PROBE_MIN_SAMPLES, RouletteFigures, candidates, choose,
-    no_roulette, probe_min_samples, probes_by_samples, waits_for_probe,
+    no_roulette, probe_min_samples, probes_by_samples, worth_probing,
 )
 
 
@@ -91,8 +91,8 @@ def test_never_picks_a_candidate_not_better_by_the_margin(own_v, own_c, other_v,
 
 @pytest.mark.parametrize("budget, waits", [(None, True), (6.0, False), (19.9, False),
                                            (20.0, True), (300.0, True)])
-def test_only_a_work_of_twenty_seconds_or_more_or_of_no_budget_waits_for_a_probe(budget, waits):
-    assert waits_for_probe(budget) is waits
+def test_only_a_work_of_twenty_seconds_or_more_or_of_no_budget_asks_for_a_probe(budget, waits):
+    assert worth_probing(budget) is waits
 
 
 def test_a_work_without_a_budget_is_probed_by_its_samples():
